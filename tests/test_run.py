@@ -97,3 +97,82 @@ def test_bad_config_part_id(strip_config, tmp_path):
     cfg = load_config(strip_config)
     with pytest.raises(ConfigError, match="parts\\[0\\].id = 3: the mesh has no part 3"):
         run_config(cfg, tmp_path / "x", quiet=True)
+
+
+def test_interrupted_run_keeps_its_crack_initiation(strip_config, tmp_path):
+    """The initiation goes into the manifest at the step it happens: a run stopped by
+    Ctrl-C after it reports the same initiation as the uninterrupted run."""
+    strip_config.write_text(strip_config.read_text().replace("Gc = 0.15", "Gc = 0.003"))
+    cfg = load_config(strip_config)
+    full = run_config(cfg, tmp_path / "full", quiet=True)
+    assert full.initiation is not None, "the strip must crack for this test"
+    k = int(full.initiation["step"])
+
+    def interrupt(rec):
+        if rec.step == k:
+            raise KeyboardInterrupt
+
+    part = run_config(cfg, tmp_path / "part", quiet=True, on_step=interrupt)
+    assert part.status == "interrupted"
+    man = json.loads((tmp_path / "part" / "manifest.json").read_text())
+    assert man["initiation"] is not None
+    assert man["initiation"]["step"] == k
+    assert man["initiation"]["vertex"] == full.initiation["vertex"]
+    assert part.initiation == man["initiation"]
+
+
+def test_series_stress_is_divided_by_each_parts_mu(tmp_path):
+    """Two side-by-side strips of the same gel at different stiffness (mu, chi both x3)
+    under the same homogeneous stretch: stress / mu (each part's own) is equal in both."""
+    from gelshell.io import read_mesh_with_data
+
+    mesh = rectangle(4, 2, 2.0, 0.5)
+    centroid_y = mesh.points[mesh.triangles, 1].mean(axis=1)
+    mesh = mesh.replace(part=(centroid_y > 0.25).astype(int))
+    write_mesh(tmp_path / "two.vtu", mesh)
+    text = CONFIG.replace('file = "strip.vtu"', 'file = "two.vtu"')
+    text = text.replace("[[parts]]\n", "[[parts]]\nid = 0\n", 1)
+    text = text.replace("[[bc]]", "[[parts]]\nid = 1\nthickness = 0.05\nmu = 3.0\n"
+                        "chi = 6.51\nK = 1e-3\nGc = 0.45\nl = 0.1\n\n[[bc]]", 1)
+    text = text.replace("x = 0.8", "x = 0.1").replace("steps = 6", "steps = 1")
+    (tmp_path / "two.toml").write_text(text)
+    cfg = load_config(tmp_path / "two.toml")
+    run_config(cfg, tmp_path / "out", quiet=True)
+    files = sorted((tmp_path / "out").glob("fields_*.vtu"))
+    _, _, cell = read_mesh_with_data(files[-1])
+    s = np.asarray(cell["von_mises_over_mu"]).ravel()
+    part = mesh.part
+    assert s[part == 0].mean() > 0.01
+    # the stretch is homogeneous to ~1e-3 (boundary vertices' phase field); dividing by
+    # the wrong mu would put the two parts a factor 3 apart
+    assert s[part == 1].mean() == pytest.approx(s[part == 0].mean(), rel=5e-3)
+
+
+def test_bending_under_displacement_control_does_not_deadlock(tmp_path):
+    """Regression: a thin plate pushed out of plane at mid-span. The first residual of an
+    increment (prescribed vertices moved, the rest not) is far above the equilibrium force
+    level; the inner mechanics tolerance used to stay relative to it, so every later
+    staggered iteration stopped at once and the increment stalled at dlam_min."""
+    mesh = rectangle(40, 4, 2.0, 0.5)
+    mid = np.nonzero(np.isclose(mesh.points[:, 0], 1.0))[0]
+    mesh = mesh.replace(vertex_sets={**mesh.vertex_sets, "middle": mid})
+    write_mesh(tmp_path / "plate.vtu", mesh)
+    text = CONFIG.replace('file = "strip.vtu"', 'file = "plate.vtu"')
+    text = text.replace("thickness = 0.05", "thickness = 0.01").replace("Gc = 0.15",
+                                                                        "Gc = 1e-4")
+    head, _, rest = text.partition("[[bc]]")
+    bcs = ('[[bc]]\ntype = "fixed"\nset = "left"\ncomponents = "xyz"\n'
+           '[[bc]]\ntype = "fixed"\nset = "right"\ncomponents = "xyz"\n'
+           '[[bc]]\ntype = "displacement"\nset = "middle"\nz = 0.1\n\n')
+    solver = "[solver]" + rest.partition("[solver]")[2]
+    solver = solver.replace("steps = 6", "steps = 4\nlam_end = 0.1")
+    solver = solver.replace("staggered_tol = 1e-9", "").replace("newton_rtol = 1e-10", "")
+    (tmp_path / "plate.toml").write_text(head + bcs + solver)
+    cfg = load_config(tmp_path / "plate.toml")
+    out = run_config(cfg, tmp_path / "out", quiet=True)
+    rows = read_history(tmp_path / "out" / "history.csv")
+    assert out.status == "completed", out.reason
+    assert rows[-1]["lam"] == pytest.approx(0.1)
+    assert all(r["converged"] for r in rows)
+    assert sum(r["cutbacks"] for r in rows) == 0  # the old test cut the first increment
+    assert max(r["stagger_iterations"] for r in rows[1:]) < 20

@@ -154,6 +154,7 @@ class StepRecord:
     converged: bool
     broken: bool
     wall: float                   # seconds for this step, rejected attempts included
+    initiation: "Initiation | None" = None  # set on the step at which the crack starts
 
 
 @dataclass(frozen=True)
@@ -576,7 +577,13 @@ def _stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray
                     break
         Ew = E - lam * (problem.external.f @ u) if problem.external.is_linear else \
             problem.energy(u, lam)
-        mech = _mechanics(problem, amap, y, lam, opts, tan, fscale, start=(Ew, rr))
+        # the inner tolerance must be below the staggered test's: from the second
+        # iteration on it is relative to the current force level, not to the first
+        # residual of the increment (which, under displacement control of a
+        # bending-dominated shell, can be 1e2-1e4 times the equilibrium force level and
+        # would let every later mechanics solve stop at once: a deadlock)
+        scale = fscale if k == 1 else level
+        mech = _mechanics(problem, amap, y, lam, opts, tan, scale, start=(Ew, rr))
         if not mech.converged and k == 1 and y_fallback is not None:
             out.newton += mech.iterations
             out.tangents += mech.tangents
@@ -722,6 +729,7 @@ def run_fracture(model: FractureModel, lam_end: float = 1.0, n_steps: int = 20,
             v, pv, _ = att.first_crack
             initiation = Initiation(st.step, st.lam, v, model.mesh.points[v].copy(), pv)
             st.initiated = True
+            rec.initiation = initiation
             log.info("crack initiation at step %d, lam = %.6g, vertex %d at %s",
                      st.step, st.lam, v, np.round(initiation.point, 6).tolist())
         # next increment: from how fast p changed and how hard Newton worked

@@ -183,6 +183,11 @@ def _row(rec: Any) -> dict[str, Any]:
     return row
 
 
+def _initiation_dict(ini: Any) -> dict[str, Any]:
+    return {"step": int(ini.step), "lam": float(ini.lam), "vertex": int(ini.vertex),
+            "point": [float(c) for c in ini.point], "p": float(ini.p)}
+
+
 def _state_arrays(st: Any, n_rows: int) -> dict[str, Any]:
     return {"lam": st.lam, "u": st.u, "p": st.p, "H": st.H, "step": st.step,
             "dlam": np.nan if st.dlam is None else st.dlam, "initiated": st.initiated,
@@ -201,13 +206,14 @@ def _state_from(ck: dict[str, np.ndarray]) -> Any:
 
 
 def _fields(model: Any, st: Any) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """Point and cell data of one state for ParaView (stress / mu of the first part; the
-    part ids travel with the mesh)."""
+    """Point and cell data of one state for ParaView: effective stress divided by the mu
+    of each triangle's own part (a stiff sensor on soft tissue reads in its own units);
+    the part ids travel with the mesh."""
     shell = model.shell
     nv = model.mesh.n_vertices
     pe = model.phasefield.element_field(st.p)
     f = shell.point_fields(st.u, pe)
-    mu = next(iter(shell.sections.values())).material.mu
+    mu = _mu_per_triangle(model)
     point = {"displacement": st.u[:3 * nv].reshape(-1, 3), "p": st.p, "H": st.H}
     cell = {"von_mises_over_mu": np.nanmax(f["von_mises"], axis=1) / mu,
             "stretch_max": np.nanmax(f["stretch_max"], axis=1), "p_element": pe}
@@ -280,6 +286,9 @@ def run_config(cfg: SimulationConfig, folder: str | Path | None = None, resume: 
 
     def callback(rec: Any, st: Any) -> bool | None:
         nonlocal n_rows
+        if getattr(rec, "initiation", None) is not None:
+            # into the manifest at once: an interrupted run must not lose it
+            rf.update_manifest(initiation=_initiation_dict(rec.initiation))
         rf.add_row(_row(rec))
         n_rows += 1
         if series is not None and (rec.step % cfg.output.every == 0 or rec.broken):
@@ -315,10 +324,8 @@ def run_config(cfg: SimulationConfig, folder: str | Path | None = None, resume: 
     k = int(np.nanargmax(forces)) if len(forces) and np.isfinite(forces).any() else -1
     initiation = None
     if result is not None and result.initiation is not None:
-        ini = result.initiation
-        initiation = {"step": ini.step, "lam": ini.lam, "vertex": ini.vertex,
-                      "point": ini.point, "p": ini.p}
-    elif resume and "initiation" in rf.manifest:
+        initiation = _initiation_dict(result.initiation)
+    elif rf.manifest.get("initiation"):  # recorded by the callback (interrupted, resumed)
         initiation = rf.manifest["initiation"]
     timings = dict(rf.manifest.get("timings", {}))
     timings["solve_total"] = timings.get("solve_total", 0.0) + wall
@@ -372,7 +379,6 @@ def _pictures(cfg: SimulationConfig, model: Any, rf: Any, initiation: Any) -> No
                 ylabel=ylabel, title=cfg.name, marks=marks)
     sel_tri = _picture_triangles(model)
     view = _picture_view(model.mesh, sel_tri)
-    scale = _mu_per_triangle(model)
     series = _series_files(rf.path / "fields.pvd")
     wanted: list[tuple[str, int, str]] = []
     for level in cfg.output.contour_levels:
@@ -395,11 +401,11 @@ def _pictures(cfg: SimulationConfig, model: Any, rf: Any, initiation: Any) -> No
 
         _, point, cell = read_mesh_with_data(f)
         _contours(cfg, model, point["displacement"], point["p"],
-                  cell["von_mises_over_mu"] * scale, sel_tri, view, rf.path, tag, what)
+                  cell["von_mises_over_mu"], sel_tri, view, rf.path, tag, what)
     ck = rf.load_checkpoint()
     st = _state_from(ck)
     point, cell = _fields(model, st)
-    _contours(cfg, model, point["displacement"], st.p, cell["von_mises_over_mu"] * scale,
+    _contours(cfg, model, point["displacement"], st.p, cell["von_mises_over_mu"],
               sel_tri, view, rf.path, "final", f"last state, {xlabel} = "
               f"{x[-1]:.4g}" if len(x) else "last state")
 
@@ -447,12 +453,9 @@ def _picture_view(mesh: SurfaceMesh, sel: np.ndarray) -> tuple[float, float]:
 
 
 def _mu_per_triangle(model: Any) -> np.ndarray:
-    """(m,) factor turning the series' stress / mu-of-the-first-part into stress / mu of
-    each triangle's own part."""
+    """(m,) mu of each triangle's part (the unit of its stress in the series and pictures)."""
     secs = model.shell.sections
-    mu0 = next(iter(secs.values())).material.mu
-    mu = np.array([secs[int(p)].material.mu for p in model.mesh.part], float)
-    return mu0 / mu
+    return np.array([secs[int(p)].material.mu for p in model.mesh.part], float)
 
 
 def _series_files(pvd: Path) -> dict[int, Path]:
