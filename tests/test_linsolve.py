@@ -40,3 +40,28 @@ def test_pardiso_inertia_counts_negative_eigenvalues():
 def test_unknown_solver_name():
     with pytest.raises(ValueError, match="unknown linear solver 'mumps'"):
         make_solver("mumps")
+
+
+def test_pardiso_threads_from_the_environment(monkeypatch):
+    from gelshell.linsolve import pardiso_threads
+
+    monkeypatch.delenv("GELSHELL_PARDISO_THREADS", raising=False)
+    monkeypatch.delenv("MKL_NUM_THREADS", raising=False)
+    assert pardiso_threads() == 1
+    monkeypatch.setenv("MKL_NUM_THREADS", "3")
+    assert pardiso_threads() == 3
+    monkeypatch.setenv("GELSHELL_PARDISO_THREADS", "2")
+    assert pardiso_threads() == 2
+    monkeypatch.setenv("GELSHELL_PARDISO_THREADS", "two")
+    with pytest.raises(ValueError, match="GELSHELL_PARDISO_THREADS = 'two'"):
+        pardiso_threads()
+    monkeypatch.setenv("GELSHELL_PARDISO_THREADS", "0")
+    with pytest.raises(ValueError, match="positive integer"):
+        pardiso_threads()
+
+
+def test_pardiso_solver_applies_its_thread_count(monkeypatch):
+    if "pardiso" not in available_solvers():
+        pytest.skip("pypardiso not available on this platform")
+    monkeypatch.setenv("GELSHELL_PARDISO_THREADS", "1")
+    assert make_solver("pardiso").threads == 1

@@ -15,11 +15,19 @@ the reduced system of a constrained model), so the direct solvers are used in th
 
 ``make_solver("auto")`` picks PARDISO where pypardiso imports and works, SuperLU otherwise,
 and logs the choice.
+
+PARDISO's threads: MKL's default (one per core) busy-waits when the cores are shared with
+other work, and the staggered fracture runs make hundreds of factorisations of mid-size
+systems. On the project's 2-core machine a coarse biosensor run took 89 s with MKL's
+default threads (42 s of it in 349 PARDISO calls) and 48 s with one thread;
+``benchmarks/pardiso_threads.py`` measures the factorisation alone. So PARDISO uses
+``GELSHELL_PARDISO_THREADS`` threads if that is set, else ``MKL_NUM_THREADS`` if set, else 1.
 """
 
 from __future__ import annotations
 
 import logging
+import os
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -108,6 +116,8 @@ class PardisoSolver:
         self._handle = pypardiso.PyPardisoSolver(mtype=-2)
         self._handle.set_statistical_info_off()
         self._used = False
+        self.threads = set_pardiso_threads(self._handle, pardiso_threads())
+
 
     def factorize(self, A: sp.spmatrix) -> _PardisoFactor:
         upper = sp.triu(sp.csr_matrix(A), format="csr")
@@ -117,6 +127,36 @@ class PardisoSolver:
         self._handle.factorize(upper)
         self._used = True
         return _PardisoFactor(self._handle, upper)
+
+
+def pardiso_threads() -> int:
+    """Threads for PARDISO: ``GELSHELL_PARDISO_THREADS``, else ``MKL_NUM_THREADS``, else 1
+    (see the module docstring)."""
+    for var in ("GELSHELL_PARDISO_THREADS", "MKL_NUM_THREADS"):
+        text = os.environ.get(var, "").strip()
+        if text:
+            try:
+                n = int(text)
+            except ValueError:
+                raise ValueError(f"{var} = {text!r}: expected a positive integer") from None
+            if n < 1:
+                raise ValueError(f"{var} = {n}: expected a positive integer")
+            return n
+    return 1
+
+
+def set_pardiso_threads(handle: object, n: int) -> int:
+    """Set MKL's thread count through the library pypardiso loaded; returns the count MKL
+    reports afterwards (or n if the library does not expose the call)."""
+    import ctypes
+
+    lib = getattr(handle, "libmkl", None)
+    try:
+        lib.MKL_Set_Num_Threads(ctypes.c_int(int(n)))  # type: ignore[union-attr]
+        return int(lib.MKL_Get_Max_Threads())  # type: ignore[union-attr]
+    except AttributeError:
+        log.debug("MKL thread control not available; PARDISO uses MKL's default")
+        return n
 
 
 def available_solvers() -> list[str]:
