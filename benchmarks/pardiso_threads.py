@@ -1,12 +1,14 @@
-"""PARDISO factorisation time against MKL's thread count, on shell tangents.
+"""PARDISO factorisation time on shell tangents: full vs. numerical-only, 1 vs. 2 threads.
 
     python benchmarks/pardiso_threads.py [--repeat 5] [--sizes 0.06 0.0208]
 
 Mesh: the capsule eighth model (hydrogel, t = 0.02 R) with its symmetry planes; the reduced
-tangent at a small random displacement. Prints the median over --repeat factor+solve calls
-for 1 and 2 threads (``gelshell.linsolve.set_pardiso_threads``) and their ratio. The
-library's default is one thread (``gelshell.linsolve`` docstring); run this with the machine
-idle and again while it is busy to see why.
+tangent at a small random displacement. For 1 and 2 MKL threads
+(``gelshell.linsolve.set_pardiso_threads``) prints the median over --repeat calls of a
+full factorisation (analysis + numerical, what a new pattern costs) and of a
+refactorisation of the same pattern with new values (what ``PardisoSolver.factorize`` does
+inside a Newton or staggered loop), each followed by one solve. The library's default is
+one thread (``gelshell.linsolve`` docstring); run this idle and while the machine is busy.
 """
 
 from __future__ import annotations
@@ -30,8 +32,8 @@ def main() -> None:
     from gelshell.shell.model import Section, ShellModel
 
     solver = make_solver("pardiso")
-    print(f"{'size':>7s} {'DOFs':>7s} {'1 thread s':>10s} {'2 threads s':>11s} "
-          f"{'2 / 1':>6s}")
+    print(f"{'size':>7s} {'DOFs':>7s} {'threads':>7s} {'full s':>7s} {'refactor s':>10s} "
+          f"{'ratio':>6s}")
     for h in args.sizes:
         mesh = capsule("eighth", size=h)
         bcs = [Symmetry("sym_x", (1, 0, 0)), Symmetry("sym_y", (0, 1, 0)),
@@ -41,18 +43,21 @@ def main() -> None:
         u = amap.expand(1e-3 * np.random.default_rng(0).normal(size=amap.n_free), 0.0)
         _, g, K = model.energy_gradient_hessian(u)
         A, b = amap.reduce_matrix(K), amap.reduce_vector(g)
-        med = {}
         for n in (1, 2):
             set_pardiso_threads(solver._handle, n)  # noqa: SLF001 - the benchmark's subject
-            times = []
-            for _ in range(args.repeat):
+            full, refac = [], []
+            for k in range(args.repeat):
+                solver._pattern = None  # noqa: SLF001 - force the analysis
                 t0 = time.perf_counter()
                 solver.factorize(A).solve(b)
-                times.append(time.perf_counter() - t0)
-            med[n] = statistics.median(times)
-        print(f"{h:7.4f} {A.shape[0]:7d} {med[1]:10.3f} {med[2]:11.3f} "
-              f"{med[2] / med[1]:6.2f}")
-
+                full.append(time.perf_counter() - t0)
+                A2 = A.copy()
+                A2.data *= 1.0 + 1e-3 * (k + 1)
+                t0 = time.perf_counter()
+                solver.factorize(A2).solve(b)
+                refac.append(time.perf_counter() - t0)
+            f, r = statistics.median(full), statistics.median(refac)
+            print(f"{h:7.4f} {A.shape[0]:7d} {n:7d} {f:7.3f} {r:10.3f} {r / f:6.2f}")
 
 if __name__ == "__main__":
     main()

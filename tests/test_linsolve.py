@@ -65,3 +65,28 @@ def test_pardiso_solver_applies_its_thread_count(monkeypatch):
         pytest.skip("pypardiso not available on this platform")
     monkeypatch.setenv("GELSHELL_PARDISO_THREADS", "1")
     assert make_solver("pardiso").threads == 1
+
+
+def test_pardiso_refactorises_a_same_pattern_matrix_correctly():
+    """The symbolic analysis is reused while the pattern stays: each new matrix (same
+    pattern, new values, changed inertia) and a matrix of another pattern solve to
+    round-off and report their own inertia."""
+    if "pardiso" not in available_solvers():
+        pytest.skip("pypardiso not available on this platform")
+    solver = make_solver("pardiso")
+    rng = np.random.default_rng(3)
+    base = _indefinite(200)
+    for shift in (0.0, 1.0, -1.5, 2.5):
+        A = (base + shift * sp.identity(200)).tocsr()
+        x = rng.normal(size=200)
+        fac = solver.factorize(A)
+        np.testing.assert_allclose(fac.solve(A @ x), x, rtol=1e-9, atol=1e-9)
+        ev = np.linalg.eigvalsh(A.toarray())
+        assert fac.inertia == (int((ev > 0).sum()), int((ev < 0).sum()))
+    other = _indefinite(150, seed=5)
+    x = rng.normal(size=150)
+    np.testing.assert_allclose(solver.factorize(other).solve(other @ x), x, rtol=1e-9,
+                               atol=1e-9)
+    A = (base + 0.5 * sp.identity(200)).tocsr()  # back to the first pattern
+    x = rng.normal(size=200)
+    np.testing.assert_allclose(solver.factorize(A).solve(A @ x), x, rtol=1e-9, atol=1e-9)

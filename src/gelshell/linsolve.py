@@ -116,17 +116,37 @@ class PardisoSolver:
         self._handle = pypardiso.PyPardisoSolver(mtype=-2)
         self._handle.set_statistical_info_off()
         self._used = False
+        self._pattern: tuple[tuple[int, int], np.ndarray, np.ndarray] | None = None
         self.threads = set_pardiso_threads(self._handle, pardiso_threads())
 
 
     def factorize(self, A: sp.spmatrix) -> _PardisoFactor:
+        """Factorise A (its upper triangle). The symbolic analysis (fill-reducing ordering,
+        PARDISO phase 11) is kept while the sparsity pattern stays the same, and only the
+        numerical factorisation (phase 22) is redone: in a Newton or staggered loop the
+        pattern never changes, and the analysis is about half of a full factorisation of a
+        shell tangent (``benchmarks/pardiso_threads.py``: the refactorisation takes 0.5-0.65
+        of a full factorisation of a 33k-DOF capsule tangent)."""
+        h = self._handle
         upper = sp.triu(sp.csr_matrix(A), format="csr")
         upper.sort_indices()
-        if self._used:
-            self._handle.free_memory(everything=False)
-        self._handle.factorize(upper)
+        pat = self._pattern
+        same = (pat is not None and upper.shape == pat[0] and upper.nnz == len(pat[2])
+                and np.array_equal(upper.indptr, pat[1])
+                and np.array_equal(upper.indices, pat[2]))
+        if same:
+            h.set_phase(22)
+            h._call_pardiso(upper, np.zeros((upper.shape[0], 1)))  # noqa: SLF001
+            # what pypardiso's own factorize records, so that solve() runs phase 33 only
+            h.factorized_A = (h._hash_csr_matrix(upper)  # noqa: SLF001
+                              if upper.nnz > h.size_limit_storage else upper.copy())
+        else:
+            if self._used:
+                h.free_memory(everything=True)
+            h.factorize(upper)  # phase 12: analysis + numerical factorisation
+            self._pattern = (upper.shape, upper.indptr.copy(), upper.indices.copy())
         self._used = True
-        return _PardisoFactor(self._handle, upper)
+        return _PardisoFactor(h, upper)
 
 
 def pardiso_threads() -> int:

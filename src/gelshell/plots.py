@@ -87,8 +87,11 @@ def plot_field(points: np.ndarray, triangles: np.ndarray, values: np.ndarray,
     cm = plt.get_cmap(cmap)
     fig = plt.figure(figsize=(6.0, 5.0))
     ax = fig.add_subplot(projection="3d")
-    coll = Poly3DCollection(points[triangles], facecolors=cm(norm(face)), edgecolors="none",
-                            linewidths=0.0)
+    fc = cm(norm(face))
+    # edges drawn in the face colour: antialiased polygons otherwise leave dark seams that
+    # dominate the picture of a fine mesh
+    coll = Poly3DCollection(points[triangles], facecolors=fc, edgecolors=fc,
+                            linewidths=0.3)
     ax.add_collection3d(coll)
     mins, maxs = points.min(axis=0), points.max(axis=0)
     centre, half = 0.5 * (mins + maxs), 0.5 * float((maxs - mins).max()) or 1.0
