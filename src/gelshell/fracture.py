@@ -82,6 +82,7 @@ class FractureOptions:
     tol_p: float = 1e-4           # max |dp| of one staggered iteration
     tol_r: float = 1e-4           # mechanics residual at the updated p / force level
     max_stagger: int = 30         # per increment before it is cut back
+    early_cut_check: int = 10     # after this many, cut if not contracting (0: never)
     max_stagger_running: int = 400  # at the smallest increment (a running crack)
     max_unconverged: int = 3      # running steps in a row that may end unconverged
     dlam_min: float | None = None  # default 1e-3 |lam_end - lam0|
@@ -567,6 +568,17 @@ def _stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray
                 if model.is_broken(p, model.monitored_force(r), st, lam, opts):
                     out.status, out.reason = "broken", "broken while the crack ran"
                     out.p = p.copy()  # the p of the reported forces and energies
+                    return out
+            if can_cut and k == opts.early_cut_check + 1:
+                # a third of the way to the limit: an iteration that does not contract, or
+                # would need far more than the limit, is cut now rather than after
+                # max_stagger wasted iterations (near a running crack every attempt but the
+                # smallest would otherwise cost the full limit)
+                extra = _iterations_left(hist, opts.tol_p)
+                if extra is None or k + extra > 2 * opts.max_stagger:
+                    out.status = "cut"
+                    out.reason = (f"staggered iteration not contracting after {k - 1} "
+                                  f"iterations (max |dp| = {dp:.3g})")
                     return out
             if k > limit:
                 # still converging steadily? then finishing is cheaper than a cutback
