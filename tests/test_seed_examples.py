@@ -180,3 +180,137 @@ def test_biosensor_cracks_later_for_higher_gc_at_a_corner():
         assert np.linalg.norm(corners - x, axis=1).min() < 0.2  # within h_ele + of a corner
         lams.append(res.initiation.lam)
     assert lams[0] < lams[1] < lams[2]
+
+
+def _elastic_reaction(mesh, bcs, monitor: str, direction, lam: float) -> float:
+    """Reaction on ``monitor`` along ``direction`` of the intact shell (no phase field) of
+    the capsule configs' section at load factor ``lam`` (static Newton path)."""
+    from gelshell.materials import Hydrogel
+    from gelshell.problem import solve_static
+    from gelshell.shell.model import Section
+
+    sol = solve_static(mesh, Section(0.03, Hydrogel(1.0, 2.17, 1e-3)), bcs, lam_end=lam,
+                       n_steps=2)
+    return float(sol.reaction(monitor) @ np.asarray(direction, float))
+
+
+def test_capsule_eighth_reaction_matches_the_full_sphere():
+    """Issue 5: the reduced model's reaction matches a full-sphere coarse run (within 2 %;
+    the meshes are exact mirror copies, so the match is to the solver tolerance). Intact
+    shell, the compression set-up at 1/4 of the travel (beyond the linear range)."""
+    from gelshell.bcs import Displacement, Symmetry
+    from gelshell.geometry import generate
+
+    size, u = 0.1, 0.02
+    eighth = generate("capsule-eighth", size=size, load_cap=0.45)
+    bcs8 = [Symmetry("sym_x", (1, 0, 0)), Symmetry("sym_y", (0, 1, 0)),
+            Symmetry("sym_z", (0, 0, 1)), Displacement.prescribed("top", z=-u)]
+    r8 = _elastic_reaction(eighth, bcs8, "top", (0, 0, -1), 1.0)
+    full = generate("capsule-full", size=size, load_cap=0.45)
+    on_x = np.nonzero(np.all(np.isclose(full.points, [1.0, 0.0, 0.0], atol=1e-12), axis=1))[0]
+    vs = dict(full.vertex_sets)
+    vs["x_axis"] = on_x
+    full = full.replace(vertex_sets=vs)
+    bcs = [Displacement.prescribed("top", z=-u), Displacement.prescribed("bottom", z=u),
+           Displacement.fixed("pole_top", "xy"), Displacement.fixed("pole_bottom", "xy"),
+           Displacement.fixed("x_axis", "y")]  # rigid motions only
+    r_full = _elastic_reaction(full, bcs, "top", (0, 0, -1), 1.0)
+    assert r8 > 0
+    assert 4 * r8 == pytest.approx(r_full, rel=0.02)
+
+
+def _run(name: str, overrides: list[str]):
+    """(FractureResult, mesh, cfg) of a run of a built-in config (no results folder)."""
+    from gelshell.fracture import run_fracture
+    from gelshell.run import _options
+
+    cfg = load_config(example_path(name), overrides)
+    mesh = build_mesh(cfg)
+    model = build_model(cfg, mesh)
+    return run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg)), mesh, cfg
+
+
+def _rim_distance(mesh, x) -> float:
+    rim = mesh.points[mesh.vertex_sets["holes"]]
+    return float(np.linalg.norm(rim - np.asarray(x, float), axis=1).min())
+
+
+def test_capsule_compression_damages_first_at_a_hole_and_softens():
+    """Fast version of the capsule check (h = 0.05 R ~ l, up to the force peak, ~20 s):
+    once damage is noticeable (min p < 0.95) the least intact vertex lies next to a hole
+    and moves towards it: within 3 l of a rim throughout and within 2.5 l at the last step
+    (measured 2.6 l -> 2.0 l; the hole radius 0.05 R is below l, so the smoothed damage
+    centres on the meridian below the hole, not on the rim; the whole run's crack starts
+    1.05 l from it, see the slow test). The load curve softens (secant stiffness falls by
+    > 20 % before the peak)."""
+    res, mesh, cfg = _run("capsule-compression", ["geometry.params.size=0.05",
+                                                  "solver.lam_end=0.45", "solver.steps=6"])
+    l = cfg.parts[0].l
+    f = res.column("force")
+    d = res.column("displacement_monitor")
+    assert np.all(np.diff(f) > 0)  # still rising up to u/R = 0.036
+    secant = f[1:] / d[1:]
+    assert secant[-1] < 0.8 * secant[0]
+    damaged = [r for r in res.history if r.min_p < 0.95]
+    assert len(damaged) >= 2
+    dist = [_rim_distance(mesh, r.min_p_point) for r in damaged]
+    assert max(dist) < 3 * l
+    assert dist[-1] < 2.5 * l and dist[-1] < dist[0]
+
+
+@pytest.mark.slow
+def test_capsule_compression_cracks_suddenly_at_a_hole_coarse():
+    """The whole coarse run (h = 0.05 R, ~3 min): the force peaks, then drops by > 40 % in
+    one step (the crack runs at a fixed load), and the crack starts within 1.5 l of a
+    hole rim (measured: 1.05 l, below the hole nearest the pole)."""
+    res, mesh, cfg = _run("capsule-compression", ["geometry.params.size=0.05"])
+    l = cfg.parts[0].l
+    assert res.initiation is not None
+    assert _rim_distance(mesh, res.initiation.point) < 1.5 * l
+    f = res.column("force")
+    k = res.initiation.step
+    assert f[k] < 0.6 * f[k - 1]
+    assert f.max() > f[k - 1]  # softening before the drop: the peak came earlier
+
+
+def test_matrix_damages_central_fibres_first_and_less_for_higher_gc():
+    """Fast version of the matrix check (coarse h = 0.08, up to a third of the travel,
+    before any crack): the least intact vertex is on a central longitudinal fibre (1 or 2
+    of 0..3) next to the loaded middle line, and at every load the damage is smaller for
+    the higher Gc (so it initiates later): min p(Gc 0.1e-3) < min p(Gc 0.3e-3)."""
+    ov = ["geometry.params.size=0.08", "solver.lam_end=0.35", "solver.steps=4"]
+    minp = {}
+    for name in ("matrix-gc0.1", "matrix-gc0.3"):
+        res, mesh, _ = _run(name, ov)
+        fibres = {k: set(np.unique(mesh.triangles[mesh.triangle_sets[f"fibre_x_{k}"]])
+                         .tolist()) for k in range(4)}
+        last = res.history[-1]
+        v = int(np.argmin(np.linalg.norm(mesh.points - last.min_p_point, axis=1)))
+        assert {k for k, vs in fibres.items() if v in vs} <= {1, 2}
+        assert abs(last.min_p_point[0] - 2.0) < 0.2
+        minp[name] = dict(zip(np.round(res.column("lam"), 9), res.column("min_p")))
+    common = sorted(set(minp["matrix-gc0.1"]) & set(minp["matrix-gc0.3"]) - {0.0})
+    assert common and common[-1] == pytest.approx(0.35)
+    for lam in common:
+        assert minp["matrix-gc0.1"][lam] < minp["matrix-gc0.3"][lam] < 1.0
+    assert minp["matrix-gc0.1"][common[-1]] < 0.97
+
+
+def test_capsule_half_shear_reaction_matches_the_full_sphere():
+    """Issue 5 for the shear model: the half sphere with its y = 0 mirror condition gives
+    the full sphere's shear reaction (within 2 %; intact shell, 1/4 of the travel)."""
+    from gelshell.bcs import Displacement, Symmetry
+    from gelshell.geometry import generate
+
+    size, u = 0.14, 0.03
+    half = generate("capsule-half", size=size, load_cap=0.45)
+    bcs_h = [Symmetry("sym_y", (0, 1, 0)), Displacement.prescribed("top", x=u, z=0.0),
+             Displacement.prescribed("bottom", x=-u, z=0.0)]
+    r_h = _elastic_reaction(half, bcs_h, "top", (1, 0, 0), 1.0)
+    full = generate("capsule-full", size=size, load_cap=0.45)
+    bcs_f = [Displacement.prescribed("top", x=u, z=0.0),
+             Displacement.prescribed("bottom", x=-u, z=0.0),
+             Displacement.fixed("pole_top", "y")]  # the rigid motion along y only
+    r_f = _elastic_reaction(full, bcs_f, "top", (1, 0, 0), 1.0)
+    assert r_h > 0
+    assert 2 * r_h == pytest.approx(r_f, rel=0.02)
