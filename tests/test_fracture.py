@@ -127,3 +127,39 @@ def test_options_are_checked() -> None:
         FractureOptions(newton=NewtonOptions(rtol=1e-6), tol_r=1e-8)
     with pytest.raises(ValueError, match="crack_threshold"):
         FractureOptions(crack_threshold=1.5)
+
+
+def test_radial_displacement_monitor_is_the_lame_radial_reaction():
+    """A radial displacement condition is monitored by its total radial reaction
+    sum_v r_v . e_r(v) against the mean radial displacement. Quarter annulus 1 <= r <= 2
+    (plane, symmetry on both cuts), inner rim moved out by delta, outer rim free, no
+    damage (huge Gc): (a) 4 x the force matches the Lame plane-stress solution for small
+    delta (E, nu of the hydrogel at small strain) within 2 %; (b) conservation: the work
+    of the monitored force, integral F d(delta), equals the strain energy."""
+    from gelshell.bcs import RadialDisplacement, Symmetry
+
+    flat = rectangle(16, 24, 1.0, 0.5 * np.pi)
+    r, th = 1.0 + flat.points[:, 0], flat.points[:, 1]
+    mesh = flat.replace(points=np.column_stack([r * np.cos(th), r * np.sin(th),
+                                                np.zeros_like(r)]))
+    mu, chi, t, delta = 1.0, 2.17, 0.01, 2e-3
+    bcs = [RadialDisplacement("left", delta), Symmetry("bottom", (0, 1, 0)),
+           Symmetry("top", (1, 0, 0)), Displacement.fixed("all", "z")]
+    model = FractureModel(mesh, Section(t, Hydrogel(mu, chi, 1e-3)),
+                          PhaseFieldParams(1e6, 0.1), bcs)
+    assert model.monitor == "left"
+    res = run_fracture(model, lam_end=1.0, n_steps=8,
+                       options=FractureOptions(dlam_max=0.125, tol_r=1e-10, tol_p=1e-10,
+                                               newton=NewtonOptions(rtol=1e-11)))
+    f, d = res.column("force"), res.column("displacement_monitor")
+    np.testing.assert_allclose(d, res.column("lam") * delta, rtol=1e-12, atol=1e-15)
+    # Lame: u = A r + B / r, sigma_rr(b) = 0, u(a) = delta (plane stress, lambda = chi)
+    a, b = 1.0, 2.0
+    E = mu * (3 * chi + 2 * mu) / (chi + mu)
+    nu = chi / (2 * (chi + mu))
+    B = delta / (a * (1 - nu) / ((1 + nu) * b ** 2) + 1 / a)
+    srr_a = E / (1 - nu ** 2) * B * (1 - nu) * (1 / b ** 2 - 1 / a ** 2)
+    f_lame = -srr_a * 2 * np.pi * a * t
+    assert 4 * f[1] / d[1] == pytest.approx(f_lame / delta, rel=0.02)
+    work = float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(d)))
+    assert work == pytest.approx(res.history[-1].strain_energy, rel=1e-3)

@@ -59,7 +59,8 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from .bcs import BC, Displacement, build_constraints, vertex_set
+from .bcs import (BC, Displacement, RadialDisplacement, build_constraints,
+                  radial_directions, vertex_set)
 from .loads import Load
 from .mesh import SurfaceMesh
 from .newton import NewtonOptions, newton
@@ -218,7 +219,9 @@ class FractureModel:
     report : sets whose mean displacement and total reaction each step records (default:
         the sets of the displacement conditions).
     monitor : the set whose reaction along its prescribed direction is "the force" (default:
-        the first displacement-controlled set).
+        the first displacement-controlled set, else the first radial-displacement set).
+        For a radial displacement the direction is each vertex's own e_r: the force is the
+        total radial reaction sum_v r_v . e_r(v), the displacement the mean radial one.
     separate : optional pair of sets; the structure is broken when the crack separates them.
     """
 
@@ -239,18 +242,31 @@ class FractureModel:
         disp = [bc for bc in bcs if isinstance(bc, Displacement)]
         names = list(dict.fromkeys(bc.set for bc in disp)) if report is None else list(report)
         controlled = [bc for bc in disp if any(v not in (None, 0.0) for v in bc.scaled)]
+        radial = [bc for bc in bcs if isinstance(bc, RadialDisplacement)
+                  and bc.amplitude != 0.0]
         if monitor is None and controlled:
             monitor = controlled[0].set
+        elif monitor is None and radial:
+            monitor = radial[0].set
         self.monitor = monitor
         self.direction = np.zeros(3)
+        self._monitor_dirs: np.ndarray | None = None  # (k, 3) per monitor vertex
         if monitor is not None:
             for bc in controlled:
                 if bc.set == monitor:
                     self.direction = np.array([v or 0.0 for v in bc.scaled], float)
             n = np.linalg.norm(self.direction)
-            if n == 0:
+            rad = [bc for bc in radial if bc.set == monitor]
+            if n == 0 and rad:
+                verts = vertex_set(mesh, monitor)
+                self._monitor_dirs = np.sign(rad[0].amplitude) * radial_directions(
+                    mesh.points[verts], rad[0].axis, rad[0].point)
+            elif n == 0:
                 raise ValueError(f"monitor set {monitor!r} has no prescribed displacement")
-            self.direction /= n
+            else:
+                self.direction /= n
+                self._monitor_dirs = np.tile(self.direction, (len(vertex_set(mesh, monitor)),
+                                                              1))
             if monitor not in names:
                 names.append(monitor)
         self.report = names
@@ -331,7 +347,7 @@ class FractureModel:
             return float("nan")
         nv = self.mesh.n_vertices
         rr = self.amap.reactions(r)[:3 * nv].reshape(-1, 3)
-        return float(rr[self._report_vertices[self.monitor]].sum(axis=0) @ self.direction)
+        return float(np.sum(rr[self._report_vertices[self.monitor]] * self._monitor_dirs))
 
     def _record(self, step: int, state: FractureState, r: np.ndarray, E: float,
                 rn: float, info: dict, opts: FractureOptions) -> StepRecord:
@@ -347,8 +363,9 @@ class FractureModel:
         k = int(np.argmin(pm))
         cracked = (state.p < opts.crack_threshold) & self._can_crack(opts)
         if self.monitor is not None:
-            force = float(reac[self.monitor] @ self.direction)
-            dmon = float(dmean[self.monitor] @ self.direction)
+            mv = self._report_vertices[self.monitor]
+            force = float(np.sum(rr[mv] * self._monitor_dirs))
+            dmon = float(np.mean(np.sum(disp[mv] * self._monitor_dirs, axis=1)))
         else:
             force, dmon = float("nan"), float("nan")
         return StepRecord(step=step, lam=state.lam, displacement=dmean, reaction=reac,

@@ -353,9 +353,10 @@ def _pictures(cfg: SimulationConfig, model: Any, rf: Any, initiation: Any) -> No
     ``output.contour_levels`` (``stress_at_<level>.png``, ``phase_at_<level>.png``), at crack
     initiation (``*_initiation.png``) and at the last state (``*_final.png``).
 
-    The curve is the monitored force against the monitored displacement; a run without a
-    monitored force (e.g. the heart, loaded by a radial displacement) plots the strain
-    energy against the prescribed radial displacement lam * amplitude (or lam). The contour
+    The curve is the monitored force against the monitored displacement (for a radial
+    displacement, e.g. the heart's vessel wall: the total radial reaction against the mean
+    radial displacement); a run without a monitored force plots the strain energy against
+    the load factor. The contour
     levels are values of that abscissa: each picture shows the first recorded step at or
     beyond the level, read back from the ParaView series (levels beyond the run, or steps
     not written because of ``output.every``, are skipped with a log message). Stress is
@@ -417,10 +418,13 @@ def _curve(cfg: SimulationConfig, rows: list[dict[str, Any]]
         return np.array([float(r.get(name, np.nan)) for r in rows], float)
 
     f, d = col("force"), col("displacement")
+    radial = [b for b in cfg.bcs if b.type == "radial"]
     if np.isfinite(f).any() and np.isfinite(d).any():
+        if radial and not any(b.type == "displacement" for b in cfg.bcs):
+            # the monitor is the radial condition (gelshell.fracture.FractureModel)
+            return d, f, f"radial displacement of {radial[0].set}", "radial reaction"
         return d, f, "displacement", "force"
     lam = col("lam")
-    radial = [b for b in cfg.bcs if b.type == "radial"]
     if radial:
         b = radial[0]
         return lam * float(b.amplitude), col("strain_energy"), \
