@@ -96,6 +96,7 @@ class FractureOptions:
     tangent_contraction: float = 0.25  # re-assemble the tangent when |r| drops less
     anderson: int = 3             # depth of the Anderson acceleration of p (0: plain)
     relax_running: float = 1.5    # over-relaxation of p while a crack runs (>= 1)
+    running_reduction: float = 0.1  # inexact mechanics while a crack runs (0: exact)
     crack_threshold: float = 0.05
     broken_fraction: float = 0.05
     stop_when_broken: bool = True
@@ -397,7 +398,8 @@ class _Mech:
 
 def _mechanics(problem: ShellProblem, amap: object, y0: np.ndarray, lam: float,
                opts: FractureOptions, tan: _Tangent, fscale: float,
-               start: tuple[float, np.ndarray] | None = None) -> _Mech:
+               start: tuple[float, np.ndarray] | None = None,
+               reduction: float = 0.0) -> _Mech:
     """Minimise the total energy at frozen p from y0 by Newton with a lazily updated
     tangent and an energy line search.
 
@@ -409,7 +411,10 @@ def _mechanics(problem: ShellProblem, amap: object, y0: np.ndarray, lam: float,
     is the residual test of :func:`gelshell.newton.newton` (|r| <= atol + rtol *
     max(|r_0|, fscale)) with rtol = max(newton.rtol, tol_r / 10) (the staggered scheme
     needs no more); if this iteration fails, that full Newton is the fallback.
-    ``start`` = (E, r) at y0 if already known.
+    ``start`` = (E, r) at y0 if already known. ``reduction`` > 0 also accepts a residual
+    below ``reduction`` times the starting one (an inexact solve: while a crack runs the
+    staggered loop re-solves after every p update anyway, and its own test still asks for
+    the full tolerance at the end).
     """
     nopt = opts.newton
     y = np.array(y0, float)
@@ -424,6 +429,8 @@ def _mechanics(problem: ShellProblem, amap: object, y0: np.ndarray, lam: float,
     # of one staggered iteration needs no more than a tenth of it
     rtol = max(nopt.rtol, 0.1 * opts.tol_r)
     tol = nopt.atol + rtol * max(rn, fscale)
+    if reduction > 0:
+        tol = max(tol, reduction * rn)
     its, tangents = 0, 0
     fresh = False  # the cached tangent was assembled at the current y
     while rn > tol and its < nopt.max_iter:
@@ -612,7 +619,10 @@ def _stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray
         # bending-dominated shell, can be 1e2-1e4 times the equilibrium force level and
         # would let every later mechanics solve stop at once: a deadlock)
         scale = fscale if k == 1 else level
-        mech = _mechanics(problem, amap, y, lam, opts, tan, scale, start=(Ew, rr))
+        inexact = opts.running_reduction if (not can_cut and k > 1 and
+                                             dp > 10 * opts.tol_p) else 0.0
+        mech = _mechanics(problem, amap, y, lam, opts, tan, scale, start=(Ew, rr),
+                          reduction=inexact)
         if not mech.converged and k == 1 and y_fallback is not None:
             out.newton += mech.iterations
             out.tangents += mech.tangents
