@@ -83,11 +83,14 @@ def test_config_builds_its_model_coarse(name):
         for side in ("left", "right"):
             np.testing.assert_array_equal(u1[mesh.vertex_sets[side]], 0.0)
     else:
-        # radial dilation of the vessel wall: lam * 0.5 * e_r, no axial motion
+        # radial dilation of the vessel wall: lam * amplitude * e_r, no axial motion
+        # (amplitude 0.5, 1.0 for the highest Gc, which does not crack by 0.5)
+        amp = 1.0 if name == "biosensor-gc1.2" else 0.5
+        assert model.monitor == "heart/vessel_wall"
         wall = mesh.vertex_sets["heart/vessel_wall"]
         r = mesh.points[wall, :2]
         er = r / np.linalg.norm(r, axis=1, keepdims=True)
-        np.testing.assert_allclose(u1[wall, :2], 0.5 * er, atol=1e-12)
+        np.testing.assert_allclose(u1[wall, :2], amp * er, atol=1e-12)
         np.testing.assert_array_equal(u1[wall, 2], 0.0)
         np.testing.assert_array_equal(u1[mesh.vertex_sets["heart/fixed"]], 0.0)
         # every sensor vertex is tied (no unknowns of its own), the heart's are free
