@@ -18,30 +18,36 @@ import time
 import numpy as np
 
 
+def capsule_model(h: float):
+    """(mesh, affine map, ShellModel, u (n_dof,)) of the benchmark: the capsule eighth at
+    element size h, symmetry planes on its cuts, at a small random displacement."""
+    from gelshell.bcs import Symmetry, build_constraints
+    from gelshell.geometry.capsule import capsule
+    from gelshell.materials import Hydrogel
+    from gelshell.shell.model import Section, ShellModel
+
+    mesh = capsule("eighth", size=h)
+    bcs = [Symmetry("sym_x", (1, 0, 0)), Symmetry("sym_y", (0, 1, 0)),
+           Symmetry("sym_z", (0, 0, 1))]
+    mirror, amap = build_constraints(mesh, bcs)
+    model = ShellModel(mesh, Section(0.02, Hydrogel()), mirror_edges=mirror)
+    u = amap.expand(1e-3 * np.random.default_rng(0).normal(size=amap.n_free), 0.0)
+    return mesh, amap, model, u
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--sizes", type=float, nargs="*", default=[0.06, 0.035, 0.0208])
     args = ap.parse_args()
-    from gelshell.bcs import Symmetry
-    from gelshell.bcs import build_constraints
-    from gelshell.geometry.capsule import capsule
     from gelshell.linsolve import make_solver
-    from gelshell.materials import Hydrogel
-    from gelshell.shell.model import Section, ShellModel
 
     solver = make_solver("auto")
     print(f"linear solver: {solver.name}")
     print(f"{'size':>7s} {'triangles':>9s} {'DOFs':>7s} {'compile s':>9s} {'assembly s':>10s} "
           f"{'reduce s':>8s} {'factor+solve s':>14s}")
     for h in args.sizes:
-        mesh = capsule("eighth", size=h)
-        bcs = [Symmetry("sym_x", (1, 0, 0)), Symmetry("sym_y", (0, 1, 0)),
-               Symmetry("sym_z", (0, 0, 1))]
-        mirror, amap = build_constraints(mesh, bcs)
-        model = ShellModel(mesh, Section(0.02, Hydrogel()), mirror_edges=mirror)
-        rng = np.random.default_rng(0)
-        u = amap.expand(1e-3 * rng.normal(size=amap.n_free), 0.0)
+        mesh, amap, model, u = capsule_model(h)
         t0 = time.perf_counter()
         model.energy_gradient_hessian(u)
         compile_t = time.perf_counter() - t0

@@ -17,7 +17,6 @@ import argparse
 import statistics
 import time
 
-import numpy as np
 
 
 def main() -> None:
@@ -25,22 +24,14 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--sizes", type=float, nargs="*", default=[0.06, 0.0208])
     args = ap.parse_args()
-    from gelshell.bcs import Symmetry, build_constraints
-    from gelshell.geometry.capsule import capsule
+    from assembly_solve import capsule_model  # the same model (this folder is on sys.path)
     from gelshell.linsolve import make_solver, set_pardiso_threads
-    from gelshell.materials import Hydrogel
-    from gelshell.shell.model import Section, ShellModel
 
     solver = make_solver("pardiso")
     print(f"{'size':>7s} {'DOFs':>7s} {'threads':>7s} {'full s':>7s} {'refactor s':>10s} "
           f"{'ratio':>6s}")
     for h in args.sizes:
-        mesh = capsule("eighth", size=h)
-        bcs = [Symmetry("sym_x", (1, 0, 0)), Symmetry("sym_y", (0, 1, 0)),
-               Symmetry("sym_z", (0, 0, 1))]
-        mirror, amap = build_constraints(mesh, bcs)
-        model = ShellModel(mesh, Section(0.02, Hydrogel()), mirror_edges=mirror)
-        u = amap.expand(1e-3 * np.random.default_rng(0).normal(size=amap.n_free), 0.0)
+        _, amap, model, u = capsule_model(h)
         _, g, K = model.energy_gradient_hessian(u)
         A, b = amap.reduce_matrix(K), amap.reduce_vector(g)
         for n in (1, 2):
