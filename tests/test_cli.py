@@ -46,3 +46,12 @@ def test_verify_case_passes_and_lists(capsys):
     out = capsys.readouterr().out
     assert "uniaxial-strip" in out and "FAIL" not in out and "2 passed, 0 failed" in out
     assert main(["verify", "no-such-case"]) == 2
+
+
+def test_default_jax_cache_location(monkeypatch, tmp_path):
+    from gelshell.cli import default_jax_cache
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert default_jax_cache() == str(tmp_path / "gelshell" / "jax")
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    assert default_jax_cache().endswith(".cache/gelshell/jax")

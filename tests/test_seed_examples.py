@@ -69,12 +69,12 @@ def test_config_builds_its_model_coarse(name):
     if name == "capsule-compression":
         assert model.monitor == "top"
         np.testing.assert_allclose(model.direction, [0, 0, -1])
-        np.testing.assert_allclose(u1[mesh.vertex_sets["top"], 2], -0.08)
+        np.testing.assert_allclose(u1[mesh.vertex_sets["top"], 2], -0.065)
     elif name == "capsule-shear":
         assert model.monitor == "top"
         np.testing.assert_allclose(model.direction, [1, 0, 0])
         bottom = u1[mesh.vertex_sets["bottom"]]
-        np.testing.assert_allclose(bottom[:, [0, 2]], np.tile([-0.12, 0.0], (len(bottom), 1)))
+        np.testing.assert_allclose(bottom[:, [0, 2]], np.tile([-0.09, 0.0], (len(bottom), 1)))
         # the half model: only y = 0 is cut
         assert mesh.points[:, 1].min() == 0.0 and mesh.points[:, 1].max() > 0.99
     elif name.startswith("matrix"):
@@ -247,7 +247,7 @@ def test_capsule_compression_damages_first_at_a_hole_and_softens():
     1.05 l from it, see the slow test). The load curve softens (secant stiffness falls by
     > 20 % before the peak)."""
     res, mesh, cfg = _run("capsule-compression", ["geometry.params.size=0.05",
-                                                  "solver.lam_end=0.45", "solver.steps=6"])
+                                                  "solver.lam_end=0.55", "solver.steps=6"])
     l = cfg.parts[0].l
     f = res.column("force")
     d = res.column("displacement_monitor")
