@@ -691,6 +691,19 @@ def run_fracture(model: FractureModel, lam_end: float = 1.0, n_steps: int = 20,
     pf, amap = model.phasefield, model.amap
     tan = _Tangent(make_solver(opts.newton.linear_solver))
     st = model.initial_state() if state is None else state.copy()
+    # Until the first step is accepted there is no secant predictor. Newton from the state
+    # with only the prescribed vertices moved starts from kinks whose second-order membrane
+    # forces meet only the bending stiffness of a flat shell (the coarse matrix's first
+    # linear step moved vertices by 34 for a prescribed 0.008 and its first increment was
+    # cut twice). So the first increments start from the consistent linear predictor
+    # y0 + lam_step * dy1, K0 dy1 = -T^T K0 g1 with the starting state's tangent K0.
+    model.problem.p_elem = pf.element_field(st.p)
+    _, _, K0 = model.problem.energy_gradient_hessian(st.u, st.lam)
+    tan.fac = tan.solver.factorize(amap.reduce_matrix(K0))  # type: ignore[attr-defined]
+    tan.count += 1
+    y_start = amap.reduce(st.u)
+    g1 = amap.expand(y_start, st.lam + 1.0) - amap.expand(y_start, st.lam)
+    dy1 = -tan.fac.solve(amap.reduce_vector(K0 @ g1)) if np.any(g1) else None  # type: ignore[attr-defined]
     lam0 = st.lam
     span = lam_end - lam0
     sign = 1.0 if span >= 0 else -1.0
@@ -726,6 +739,8 @@ def run_fracture(model: FractureModel, lam_end: float = 1.0, n_steps: int = 20,
             if prev is not None and prev_smooth and prev[0] != st.lam:
                 guess = y + (y - prev[1]) * ((lam_try - st.lam) / (st.lam - prev[0]))
                 fallback: np.ndarray | None = y
+            elif prev is None and dy1 is not None and st.lam == lam0:
+                guess, fallback = y + (lam_try - lam0) * dy1, y
             else:
                 guess, fallback = y, None
             att = _stagger(model, st, lam_try, guess, fallback, opts, tan, fnorm, can_cut,
