@@ -70,3 +70,58 @@ def annulus(n_theta: int = 24, n_r: int = 4, r0: float = 0.5,
     c, d = nxt[1:].ravel(), nxt[:-1].ravel()
     tri = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
     return pts, tri
+
+
+def strip_config(Gc: float, x: float, steps: int, tail: str = "") -> str:
+    """TOML of the tests' strip run: the 4 x 1 element strip 2.0 x 0.5 (``strip.vtu``, see
+    :func:`write_strip`), t = 0.05, l = 0.1, pulled in x by ``x`` at its right edge, tight
+    staggered and Newton tolerances (resumed and uninterrupted runs agree to them);
+    ``tail`` adds sections ([phasefield], [output], ...)."""
+    return f"""
+name = "strip"
+[geometry]
+file = "strip.vtu"
+
+[[parts]]
+thickness = 0.05
+mu = 1.0
+chi = 2.17
+K = 1e-3
+Gc = {Gc}
+l = 0.1
+
+[[bc]]
+type = "fixed"
+set = "left"
+components = "x"
+[[bc]]
+type = "fixed"
+set = "corner"
+components = "y"
+[[bc]]
+type = "fixed"
+set = "all"
+components = "z"
+[[bc]]
+type = "displacement"
+set = "right"
+x = {x}
+
+[solver]
+steps = {steps}
+staggered_tol = 1e-9
+newton_rtol = 1e-10
+
+{tail}"""
+
+
+def write_strip(folder, text: str):
+    """Write ``strip.vtu`` (the 4 x 1 element strip) and ``strip.toml`` = text into folder;
+    returns the TOML path."""
+    from gelshell.io import write_mesh
+    from gelshell.verify.cases import rectangle
+
+    write_mesh(folder / "strip.vtu", rectangle(4, 1, 2.0, 0.5))
+    p = folder / "strip.toml"
+    p.write_text(text)
+    return p

@@ -61,10 +61,17 @@ def test_pardiso_threads_from_the_environment(monkeypatch):
 
 
 def test_pardiso_solver_applies_its_thread_count(monkeypatch):
+    """The count reaches MKL itself (read back from the library, not from our return)."""
     if "pardiso" not in available_solvers():
         pytest.skip("pypardiso not available on this platform")
-    monkeypatch.setenv("GELSHELL_PARDISO_THREADS", "1")
-    assert make_solver("pardiso").threads == 1
+    for n in (2, 1):
+        monkeypatch.setenv("GELSHELL_PARDISO_THREADS", str(n))
+        solver = make_solver("pardiso")
+        lib = getattr(solver._handle, "libmkl", None)  # noqa: SLF001
+        if lib is None or not hasattr(lib, "MKL_Get_Max_Threads"):
+            pytest.skip("this MKL does not expose its thread count")
+        assert int(lib.MKL_Get_Max_Threads()) == n
+        assert solver.threads == n
 
 
 def test_pardiso_refactorises_a_same_pattern_matrix_correctly():

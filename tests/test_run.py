@@ -13,56 +13,18 @@ from gelshell.results import read_history
 from gelshell.run import run_config
 from gelshell.verify.cases import rectangle
 
-CONFIG = """
-name = "strip"
-[geometry]
-file = "strip.vtu"
+from meshes import strip_config, write_strip
 
-[[parts]]
-thickness = 0.05
-mu = 1.0
-chi = 2.17
-K = 1e-3
-Gc = 0.15
-l = 0.1
-
-[[bc]]
-type = "fixed"
-set = "left"
-components = "x"
-[[bc]]
-type = "fixed"
-set = "corner"
-components = "y"
-[[bc]]
-type = "fixed"
-set = "all"
-components = "z"
-[[bc]]
-type = "displacement"
-set = "right"
-x = 0.8
-
-[solver]
-steps = 6
-staggered_tol = 1e-9    # tight: resumed and uninterrupted runs agree to the tolerance
-newton_rtol = 1e-10
-
-[output]
-pictures = false
-"""
+CONFIG = strip_config(Gc=0.15, x=0.8, steps=6, tail="[output]\npictures = false\n")
 
 
 @pytest.fixture()
-def strip_config(tmp_path):
-    write_mesh(tmp_path / "strip.vtu", rectangle(4, 1, 2.0, 0.5))
-    p = tmp_path / "strip.toml"
-    p.write_text(CONFIG)
-    return p
+def strip_config_file(tmp_path):
+    return write_strip(tmp_path, CONFIG)
 
 
-def test_run_writes_results_and_resume_matches_uninterrupted(strip_config, tmp_path):
-    cfg = load_config(strip_config)
+def test_run_writes_results_and_resume_matches_uninterrupted(strip_config_file, tmp_path):
+    cfg = load_config(strip_config_file)
     full = run_config(cfg, tmp_path / "full", quiet=True)
     assert full.status in ("completed", "broken"), full.reason
     rows = read_history(tmp_path / "full" / "history.csv")
@@ -91,19 +53,19 @@ def test_run_writes_results_and_resume_matches_uninterrupted(strip_config, tmp_p
                                    atol=1e-10, err_msg=key)
 
 
-def test_bad_config_part_id(strip_config, tmp_path):
-    text = strip_config.read_text().replace("[[parts]]\n", "[[parts]]\nid = 3\n")
-    strip_config.write_text(text)
-    cfg = load_config(strip_config)
+def test_bad_config_part_id(strip_config_file, tmp_path):
+    text = strip_config_file.read_text().replace("[[parts]]\n", "[[parts]]\nid = 3\n")
+    strip_config_file.write_text(text)
+    cfg = load_config(strip_config_file)
     with pytest.raises(ConfigError, match="parts\\[0\\].id = 3: the mesh has no part 3"):
         run_config(cfg, tmp_path / "x", quiet=True)
 
 
-def test_interrupted_run_keeps_its_crack_initiation(strip_config, tmp_path):
+def test_interrupted_run_keeps_its_crack_initiation(strip_config_file, tmp_path):
     """The initiation goes into the manifest at the step it happens: a run stopped by
     Ctrl-C after it reports the same initiation as the uninterrupted run."""
-    strip_config.write_text(strip_config.read_text().replace("Gc = 0.15", "Gc = 0.003"))
-    cfg = load_config(strip_config)
+    strip_config_file.write_text(strip_config_file.read_text().replace("Gc = 0.15", "Gc = 0.003"))
+    cfg = load_config(strip_config_file)
     full = run_config(cfg, tmp_path / "full", quiet=True)
     assert full.initiation is not None, "the strip must crack for this test"
     k = int(full.initiation["step"])

@@ -12,12 +12,11 @@ import sys
 import pytest
 
 from gelshell.cli import main
-from gelshell.io import write_mesh
 from gelshell.recipe import read_recipe
 from gelshell.sweep import (SerialExecutor, parse_sweep, require_dask, run_sweep,
                             split_values)
-from gelshell.verify.cases import rectangle
 
+from meshes import write_strip
 from test_tune import CONFIG
 
 NUMBERS = ("steps", "initiation_step", "initiation_lam", "initiation_displacement",
@@ -26,10 +25,7 @@ NUMBERS = ("steps", "initiation_step", "initiation_lam", "initiation_displacemen
 
 @pytest.fixture()
 def strip(tmp_path):
-    write_mesh(tmp_path / "strip.vtu", rectangle(4, 1, 2.0, 0.5))
-    p = tmp_path / "strip.toml"
-    p.write_text(CONFIG)
-    return p
+    return write_strip(tmp_path, CONFIG)
 
 
 SWEEP = ["parts[0].Gc=0.006,0.02,-1", "solver.lam_end=0.1"]

@@ -30,45 +30,13 @@ from gelshell.recipe import read_recipe
 from gelshell.tune import Target, tune
 from gelshell.verify.cases import rectangle
 
+from meshes import strip_config
+
 THR, L_PF, K, LENGTH = 0.9, 0.1, 1e-3, 2.0
 
-CONFIG = """
-name = "strip"
-[geometry]
-file = "strip.vtu"
-[[parts]]
-thickness = 0.05
-mu = 1.0
-chi = 2.17
-K = 1e-3
-Gc = 0.03
-l = 0.1
-[[bc]]
-type = "fixed"
-set = "left"
-components = "x"
-[[bc]]
-type = "fixed"
-set = "corner"
-components = "y"
-[[bc]]
-type = "fixed"
-set = "all"
-components = "z"
-[[bc]]
-type = "displacement"
-set = "right"
-x = 1.0
-[solver]
-steps = 4
-staggered_tol = 1e-9
-newton_rtol = 1e-10
-[phasefield]
-initiation_threshold = 0.9
-[output]
-pictures = false
-vtu = false
-"""
+CONFIG = strip_config(Gc=0.03, x=1.0, steps=4,
+                      tail="[phasefield]\ninitiation_threshold = 0.9\n"
+                           "[output]\npictures = false\nvtu = false\n")
 
 
 def gc_star(stretch: float, mu: float = 1.0, chi: float = 2.17) -> float:

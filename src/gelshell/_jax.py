@@ -18,6 +18,19 @@ from types import ModuleType
 _CONFIGURED = False
 
 
+def default_jax_cache() -> str:
+    """The persistent compilation cache that the command line and local Dask workers use
+    unless ``GELSHELL_JAX_CACHE`` says otherwise (empty: no cache): ``$XDG_CACHE_HOME/
+    gelshell/jax`` or ``~/.cache/gelshell/jax``. Compiling the element kernels of a
+    seed-size mesh takes about a minute on the 2-core machine; with the cache a second run
+    of the same mesh does not compile again. (Only a path: :func:`jax_x64` reads the
+    variable, nothing here sets it.)"""
+    from pathlib import Path
+
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return str(Path(base) / "gelshell" / "jax")
+
+
 def jax_x64() -> ModuleType:
     """Return the ``jax`` module configured for CPU and float64 (idempotent)."""
     global _CONFIGURED

@@ -54,7 +54,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
@@ -251,23 +251,22 @@ class FractureModel:
             monitor = radial[0].set
         self.monitor = monitor
         self.direction = np.zeros(3)
-        self._monitor_dirs: np.ndarray | None = None  # (k, 3) per monitor vertex
+        self._monitor_dirs: np.ndarray | None = None  # (k, 3) unit direction per vertex
         if monitor is not None:
             for bc in controlled:
                 if bc.set == monitor:
                     self.direction = np.array([v or 0.0 for v in bc.scaled], float)
             n = np.linalg.norm(self.direction)
             rad = [bc for bc in radial if bc.set == monitor]
-            if n == 0 and rad:
-                verts = vertex_set(mesh, monitor)
-                self._monitor_dirs = np.sign(rad[0].amplitude) * radial_directions(
-                    mesh.points[verts], rad[0].axis, rad[0].point)
-            elif n == 0:
-                raise ValueError(f"monitor set {monitor!r} has no prescribed displacement")
-            else:
+            pts = mesh.points[vertex_set(mesh, monitor)]
+            if n > 0:
                 self.direction /= n
-                self._monitor_dirs = np.tile(self.direction, (len(vertex_set(mesh, monitor)),
-                                                              1))
+                self._monitor_dirs = np.broadcast_to(self.direction, pts.shape)
+            elif rad:
+                self._monitor_dirs = np.sign(rad[0].amplitude) * radial_directions(
+                    pts, rad[0].axis, rad[0].point)
+            else:
+                raise ValueError(f"monitor set {monitor!r} has no prescribed displacement")
             if monitor not in names:
                 names.append(monitor)
         self.report = names
@@ -347,8 +346,12 @@ class FractureModel:
         if self.monitor is None:
             return float("nan")
         nv = self.mesh.n_vertices
-        rr = self.amap.reactions(r)[:3 * nv].reshape(-1, 3)
-        return float(np.sum(rr[self._report_vertices[self.monitor]] * self._monitor_dirs))
+        return float(self._along_monitor(self.amap.reactions(r)[:3 * nv].reshape(-1, 3)).sum())
+
+    def _along_monitor(self, vectors: np.ndarray) -> np.ndarray:
+        """(k,) components of a vertex field (n, 3) on the monitor set along its direction."""
+        v = self._report_vertices[self.monitor]  # type: ignore[index]
+        return np.einsum("ij,ij->i", vectors[v], self._monitor_dirs)
 
     def _record(self, step: int, state: FractureState, r: np.ndarray, E: float,
                 rn: float, info: dict, opts: FractureOptions) -> StepRecord:
@@ -364,9 +367,8 @@ class FractureModel:
         k = int(np.argmin(pm))
         cracked = (state.p < opts.crack_threshold) & self._can_crack(opts)
         if self.monitor is not None:
-            mv = self._report_vertices[self.monitor]
-            force = float(np.sum(rr[mv] * self._monitor_dirs))
-            dmon = float(np.mean(np.sum(disp[mv] * self._monitor_dirs, axis=1)))
+            force = float(self._along_monitor(rr).sum())
+            dmon = float(self._along_monitor(disp).mean())
         else:
             force, dmon = float("nan"), float("nan")
         return StepRecord(step=step, lam=state.lam, displacement=dmean, reaction=reac,
@@ -701,8 +703,8 @@ def run_fracture(model: FractureModel, lam_end: float = 1.0, n_steps: int = 20,
     _, _, K0 = model.problem.energy_gradient_hessian(st.u, st.lam)
     tan.fac = tan.solver.factorize(amap.reduce_matrix(K0))  # type: ignore[attr-defined]
     tan.count += 1
-    y_start = amap.reduce(st.u)
-    g1 = amap.expand(y_start, st.lam + 1.0) - amap.expand(y_start, st.lam)
+    y = amap.reduce(st.u)
+    g1 = amap.expand(y, st.lam + 1.0) - amap.expand(y, st.lam)
     dy1 = -tan.fac.solve(amap.reduce_vector(K0 @ g1)) if np.any(g1) else None  # type: ignore[attr-defined]
     lam0 = st.lam
     span = lam_end - lam0
@@ -726,7 +728,6 @@ def run_fracture(model: FractureModel, lam_end: float = 1.0, n_steps: int = 20,
     prev_smooth = False
     cuts = stalls = 0
     reason, completed, broken = "completed", True, False
-    y = amap.reduce(st.u)
     while sign * (lam_end - st.lam) > 1e-12 * max(abs(span), 1.0):
         t0 = time.perf_counter()
         n_cut = 0

@@ -115,10 +115,9 @@ class PardisoSolver:
 
         self._handle = pypardiso.PyPardisoSolver(mtype=-2)
         self._handle.set_statistical_info_off()
-        self._used = False
+        # (shape, indptr, indices) of the analysed pattern; None before the first factorize
         self._pattern: tuple[tuple[int, int], np.ndarray, np.ndarray] | None = None
         self.threads = set_pardiso_threads(self._handle, pardiso_threads())
-
 
     def factorize(self, A: sp.spmatrix) -> _PardisoFactor:
         """Factorise A (its upper triangle). The symbolic analysis (fill-reducing ordering,
@@ -141,11 +140,10 @@ class PardisoSolver:
             h.factorized_A = (h._hash_csr_matrix(upper)  # noqa: SLF001
                               if upper.nnz > h.size_limit_storage else upper.copy())
         else:
-            if self._used:
+            if pat is not None:
                 h.free_memory(everything=True)
             h.factorize(upper)  # phase 12: analysis + numerical factorisation
             self._pattern = (upper.shape, upper.indptr.copy(), upper.indices.copy())
-        self._used = True
         return _PardisoFactor(h, upper)
 
 

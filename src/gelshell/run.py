@@ -424,12 +424,7 @@ def _curve(cfg: SimulationConfig, rows: list[dict[str, Any]]
             # the monitor is the radial condition (gelshell.fracture.FractureModel)
             return d, f, f"radial displacement of {radial[0].set}", "radial reaction"
         return d, f, "displacement", "force"
-    lam = col("lam")
-    if radial:
-        b = radial[0]
-        return lam * float(b.amplitude), col("strain_energy"), \
-            f"radial displacement of {b.set}", "strain energy"
-    return lam, col("strain_energy"), "load factor", "strain energy"
+    return col("lam"), col("strain_energy"), "load factor", "strain energy"
 
 
 def _picture_triangles(model: Any) -> np.ndarray:

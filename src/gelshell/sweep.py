@@ -36,12 +36,13 @@ import math
 import os
 import re
 import shutil
-import tempfile
 import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence
+
+from ._jax import default_jax_cache
 
 log = logging.getLogger(__name__)
 
@@ -197,7 +198,7 @@ def _worker_env(threads: int) -> dict[str, str]:
     pools (XLA, MKL/PARDISO, OpenMP, OpenBLAS) limited to the worker's threads so that
     the workers do not oversubscribe the cores (values the user set are kept)."""
     n = str(max(int(threads), 1))
-    env = {"GELSHELL_JAX_CACHE": str(Path(tempfile.gettempdir()) / "gelshell-jax-cache"),
+    env = {"GELSHELL_JAX_CACHE": default_jax_cache(),
            "JAX_PLATFORMS": "cpu", "OMP_NUM_THREADS": n, "MKL_NUM_THREADS": n,
            "OPENBLAS_NUM_THREADS": n}
     if n == "1":
@@ -211,8 +212,9 @@ def dask_executor(scheduler: str | None = None, n_workers: int = 2,
     """A :class:`DaskExecutor` on the scheduler at ``scheduler`` (``tcp://host:port``) or,
     by default, on a new LocalCluster of ``n_workers`` processes x ``threads_per_worker``
     threads (2 x 1 fits a 2-core machine: one run per process, no shared kernels). Local
-    workers get ``GELSHELL_JAX_CACHE`` (default ``<tmp>/gelshell-jax-cache``) so that they
-    reuse compiled kernels, and thread pools of their size (:func:`_worker_env`)."""
+    workers get ``GELSHELL_JAX_CACHE`` (default: :func:`gelshell._jax.default_jax_cache`)
+    so that they reuse compiled kernels, and thread pools of their size
+    (:func:`_worker_env`)."""
     distributed = require_dask()
     cluster = None
     if scheduler:

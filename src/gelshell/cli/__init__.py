@@ -15,6 +15,7 @@ import sys
 from typing import Sequence
 
 from .. import __version__
+from .._jax import default_jax_cache
 
 SUBCOMMANDS = ["mesh", "info", "verify", "examples", "run", "calibrate", "tune", "sweep"]
 
@@ -33,23 +34,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def default_jax_cache() -> str:
-    """Where the command line keeps JAX's persistent compilation cache unless
-    ``GELSHELL_JAX_CACHE`` says otherwise (set it empty to switch the cache off):
-    ``$XDG_CACHE_HOME/gelshell/jax`` or ``~/.cache/gelshell/jax``. Compiling the element
-    kernels of a seed-size mesh takes about a minute on the 2-core machine; with the cache
-    a second run of the same mesh starts at once."""
-    from pathlib import Path
-
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return str(Path(base) / "gelshell" / "jax")
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     # the library never chooses a cache location (no side effects); the command line does
-    os.environ.setdefault("GELSHELL_JAX_CACHE", default_jax_cache())
+    os.environ.setdefault("GELSHELL_JAX_CACHE", default_jax_cache())  # see gelshell._jax
     level = [logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)]
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     if args.command is None:
