@@ -17,7 +17,8 @@ ended, and per device:
 * matrix: the longitudinal fibres broken at the end (a fibre is broken when no path of
   uncracked vertices, p >= 0.05, joins its two fixed ends inside the fibre), and at
   initiation;
-* biosensor: distance of the initiation point from the nearest sensor corner / l.
+* biosensor: distance of the initiation point (smallest p) and of the driving-energy peak
+  (largest H) at initiation from the nearest sensor corner / l.
 
 Run one heavy job at a time on a shared machine; wall times are noisy, read ratios.
 """
@@ -111,6 +112,9 @@ def describe(name: str, cfg: Any, folder: Path, summary: Any) -> dict[str, Any]:
         x = np.asarray(ini["point"], float)
         c = mesh.points[mesh.vertex_sets["sensor/corners"]]
         out["from corner / l"] = float(np.linalg.norm(c - x, axis=1).min()) / l_frac
+        if ini.get("driving_point") is not None:
+            xh = np.asarray(ini["driving_point"], float)
+            out["H peak from corner / l"] = float(np.linalg.norm(c - xh, axis=1).min()) / l_frac
     return out
 
 

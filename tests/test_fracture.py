@@ -103,6 +103,14 @@ def test_crack_initiates_in_weak_band_runs_and_breaks() -> None:
     ini = res.initiation
     assert ini is not None
     assert abs(ini.point[0] - 1.0) < 0.03 + 1e-12  # in the weak band
+    # the driving-energy peak of the initiation step: the largest H of that step's state,
+    # also in the weak band (lower Gc there, the same strain: the H peak is where p drops)
+    k = [r.step for r in res.history].index(ini.step)
+    H = res.states[k].H
+    assert ini.driving_H == pytest.approx(H.max(), rel=1e-12)
+    assert ini.driving_vertex == int(np.argmax(H))
+    np.testing.assert_allclose(ini.driving_point, mesh.points[ini.driving_vertex])
+    assert abs(ini.driving_point[0] - 1.0) < 0.03 + 1e-12
     last = res.history[-1]
     assert last.broken and last.running
     # the run stops in the staggered iteration where the separation is detected: the

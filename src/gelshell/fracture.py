@@ -40,7 +40,11 @@ Definitions (documented in docs/phasefield.md):
 * crack initiation: the first step at which a vertex that was not cracked in the unloaded
   state (pre-crack profile at H = 0) is cracked; its location is the first such vertex
   within the staggered iterations of that step (the one with the smallest p when it
-  happens), so a crack that runs through in one step is located where it started;
+  happens), so a crack that runs through in one step is located where it started. The
+  initiation also records where the driving energy H peaks at that step (``driving_*``):
+  where p is nearly flat over a region (damage that is diffuse on the scale of l, e.g. a
+  glued sensor whose strain is imposed by its substrate) the smallest p can sit anywhere
+  in it, and the peak of H says where the driving force concentrates;
 * broken: (a) the monitored force has dropped below ``broken_fraction`` (default 5 %) of its
   peak after the peak, or (b) when ``separate=(A, B)`` is given, no path of uncracked
   vertices joins the sets A and B (the crack separates them).
@@ -167,6 +171,9 @@ class Initiation:
     vertex: int
     point: np.ndarray  # (3,) reference coordinates
     p: float
+    driving_vertex: int = -1  # vertex of the largest H (pre-cracked excluded) at this step
+    driving_point: np.ndarray | None = None  # (3,) its reference coordinates
+    driving_H: float = float("nan")
 
 
 @dataclass
@@ -782,7 +789,9 @@ def run_fracture(model: FractureModel, lam_end: float = 1.0, n_steps: int = 20,
                                                                opts)
         if initiation is None and not st.initiated and att.first_crack is not None:
             v, pv, _ = att.first_crack
-            initiation = Initiation(st.step, st.lam, v, model.mesh.points[v].copy(), pv)
+            hv = int(np.argmax(np.where(model._can_crack(opts), st.H, -np.inf)))
+            initiation = Initiation(st.step, st.lam, v, model.mesh.points[v].copy(), pv,
+                                    hv, model.mesh.points[hv].copy(), float(st.H[hv]))
             st.initiated = True
             rec.initiation = initiation
             log.info("crack initiation at step %d, lam = %.6g, vertex %d at %s",

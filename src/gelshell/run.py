@@ -185,7 +185,11 @@ def _row(rec: Any) -> dict[str, Any]:
 
 def _initiation_dict(ini: Any) -> dict[str, Any]:
     return {"step": int(ini.step), "lam": float(ini.lam), "vertex": int(ini.vertex),
-            "point": [float(c) for c in ini.point], "p": float(ini.p)}
+            "point": [float(c) for c in ini.point], "p": float(ini.p),
+            "driving_vertex": int(ini.driving_vertex),
+            "driving_point": (None if ini.driving_point is None
+                              else [float(c) for c in ini.driving_point]),
+            "driving_H": float(ini.driving_H)}
 
 
 def _state_arrays(st: Any, n_rows: int) -> dict[str, Any]:
