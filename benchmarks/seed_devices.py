@@ -115,7 +115,31 @@ def describe(name: str, cfg: Any, folder: Path, summary: Any) -> dict[str, Any]:
         if ini.get("driving_point") is not None:
             xh = np.asarray(ini["driving_point"], float)
             out["H peak from corner / l"] = float(np.linalg.norm(c - xh, axis=1).min()) / l_frac
+        out.update(_sensor_damage(mesh, cfg, folder, int(ini["step"])))
     return out
+
+
+def _sensor_damage(mesh: Any, cfg: Any, folder: Path, step: int) -> dict[str, Any]:
+    """How local the sensor's damage is at a step: p along its base-side edge (the edge
+    vertices within 0.15 of the sensor's highest z; the heart's base is up) as (min, max),
+    and the median over the sensor of p / p_hom, p_hom = 1 / (1 + 4 l (1 - K) H / Gc) the
+    homogeneous AT2 value of each vertex's own H (1 = purely local damage)."""
+    from gelshell.io import read_mesh_with_data
+    from gelshell.run import _series_files
+
+    f = _series_files(folder / "fields.pvd").get(step)
+    if f is None:
+        return {}
+    _, d, _ = read_mesh_with_data(f)
+    part = next(pt for pt in cfg.parts if pt.Gc is not None)
+    sv = mesh.vertex_sets["sensor"]
+    edge = mesh.vertex_sets["sensor/edge"]
+    z = mesh.points[:, 2]
+    base = edge[z[edge] > z[sv].max() - 0.15]
+    p, H = d["p"], d["H"]
+    p_hom = 1.0 / (1.0 + 4.0 * part.l * (1.0 - part.K) * H[sv] / part.Gc)
+    return {"base-edge p": [round(float(p[base].min()), 4), round(float(p[base].max()), 4)],
+            "median p/p_hom": round(float(np.median(p[sv] / p_hom)), 3)}
 
 
 def run(name: str, overrides: list[str], out: Path) -> dict[str, Any]:
