@@ -15,8 +15,8 @@ ended, and per device:
 
 * capsule: distance of the initiation point from the nearest hole rim / l, its polar angle;
 * matrix: the longitudinal fibres broken at the end (a fibre is broken when no path of
-  uncracked vertices, p >= 0.05, joins its two fixed ends inside the fibre), and at
-  initiation;
+  uncracked vertices, p >= 0.05, joins its two fixed ends inside the fibre), at
+  initiation, and the imposed u/h at which each fibre first shows as broken;
 * biosensor: distance of the initiation point (smallest p) and of the driving-energy peak
   (largest H) at initiation from the nearest sensor corner / l.
 
@@ -78,6 +78,26 @@ def broken_fibres(mesh: Any, p: np.ndarray, threshold: float = 0.05) -> list[int
     return out
 
 
+def fibre_breaks(mesh: Any, folder: Path, h: float) -> dict[float, list[int]]:
+    """{u/h of the first recorded step at which fibres are broken: those fibres} over the
+    run's ParaView series (so the broken-fibre count at any imposed displacement can be
+    read off; u is the monitored displacement of history.csv)."""
+    from gelshell.results import read_history
+    from gelshell.run import _series_files
+
+    u = {int(float(r["step"])): float(r["displacement"])
+         for r in read_history(folder / "history.csv")}
+    seen: set[int] = set()
+    out: dict[float, list[int]] = {}
+    for step in sorted(_series_files(folder / "fields.pvd")):
+        pk = _series_p(folder, step)
+        new = sorted(set(broken_fibres(mesh, pk)) - seen) if pk is not None else []
+        if new and step in u:
+            out[round(u[step] / h, 3)] = new
+            seen.update(new)
+    return out
+
+
 def _series_p(folder: Path, step: int) -> np.ndarray | None:
     """Nodal p of one recorded step from the run's ParaView series (None if absent)."""
     from gelshell.io import read_mesh_with_data
@@ -104,6 +124,7 @@ def describe(name: str, cfg: Any, folder: Path, summary: Any) -> dict[str, Any]:
                                                                -1, 1))))
     if name.startswith("matrix"):
         out["broken fibres (end)"] = broken_fibres(mesh, p)
+        out["fibre breaks (u/h: fibres)"] = fibre_breaks(mesh, folder, cfg.parts[0].thickness)
         if ini:
             pi = _series_p(folder, int(ini["step"]))
             if pi is not None:

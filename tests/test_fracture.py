@@ -87,9 +87,10 @@ def test_unloading_does_not_heal_and_restart_continues() -> None:
     assert re.state.p.max() < p_max.min() - 1e-3
 
 
-def test_crack_initiates_in_weak_band_runs_and_breaks() -> None:
+def test_crack_initiates_in_weak_band_runs_and_breaks(caplog) -> None:
     """A strip with a weaker band at x = 1: the damage localises there, the crack runs
     across at a fixed load and separates left from right (broken)."""
+    caplog.set_level("INFO", logger="gelshell.fracture")
     mesh = rectangle(40, 2, L, W)
     xc = mesh.points[mesh.triangles].mean(axis=1)[:, 0]
     mesh = mesh.replace(part=(np.abs(xc - 1.0) < 0.03).astype(np.int64))
@@ -128,6 +129,14 @@ def test_crack_initiates_in_weak_band_runs_and_breaks() -> None:
     assert sum(r.stagger_iterations for r in res.history) == res.stagger_iterations
     assert all(r.newton_iterations >= r.stagger_iterations - 1 for r in res.history[1:])
     assert res.dissipated > 0
+    # cutbacks: this strip's are all non-contracting staggered iterations near the peak;
+    # after the second one of an increment (stuck_jump = 2) it is retried at dlam_min
+    cuts = [m for m in caplog.messages if m.startswith("cutback")]
+    assert cuts and all("not contracting" in m or "not converged" in m for m in cuts)
+    multi = [(a, b) for a, b in zip(res.history, res.history[1:]) if b.cutbacks >= 2]
+    assert multi
+    for a, b in multi:
+        assert b.lam - a.lam == pytest.approx(1e-3, rel=1e-9)
 
 
 def test_options_are_checked() -> None:

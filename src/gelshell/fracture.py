@@ -88,6 +88,7 @@ class FractureOptions:
     tol_r: float = 1e-4           # mechanics residual at the updated p / force level
     max_stagger: int = 30         # per increment before it is cut back
     early_cut_check: int = 10     # after this many, cut if not contracting (0: never)
+    stuck_jump: int = 2           # after this many such cuts in one increment: dlam_min
     max_stagger_running: int = 400  # at the smallest increment (a running crack)
     max_unconverged: int = 3      # running steps in a row that may end unconverged
     dlam_min: float | None = None  # default 1e-3 |lam_end - lam0|
@@ -557,6 +558,7 @@ class _Attempt:
     newton: int = 0
     tangents: int = 0
     stagger: int = 0
+    stuck: int = 0  # 1: cut because the staggered iteration did not converge / contract
     dp: float = 0.0
     running: bool = False
     E: float = 0.0
@@ -609,7 +611,7 @@ def _stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray
                 # smallest would otherwise cost the full limit)
                 extra = _iterations_left(hist, opts.tol_p)
                 if extra is None or k + extra > 2 * opts.max_stagger:
-                    out.status = "cut"
+                    out.status, out.stuck = "cut", 1
                     out.reason = (f"staggered iteration not contracting after {k - 1} "
                                   f"iterations (max |dp| = {dp:.3g})")
                     return out
@@ -675,7 +677,7 @@ def _stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray
         log.debug("stagger %d at lam = %.6g: dp = %.3e, |r| = %.3e, %d Newton, %d tangents",
                   k, lam, dp, rn, mech.iterations, mech.tangents)
     if can_cut:
-        out.status = "cut"
+        out.status, out.stuck = "cut", 1
         out.reason = f"staggered iteration not converged in {limit} iterations"
     else:
         out.status = "stalled"
@@ -737,7 +739,7 @@ def run_fracture(model: FractureModel, lam_end: float = 1.0, n_steps: int = 20,
     reason, completed, broken = "completed", True, False
     while sign * (lam_end - st.lam) > 1e-12 * max(abs(span), 1.0):
         t0 = time.perf_counter()
-        n_cut = 0
+        n_cut = stuck = 0
         while True:
             remaining = sign * (lam_end - st.lam)
             step = min(dlam, remaining)
@@ -763,7 +765,14 @@ def run_fracture(model: FractureModel, lam_end: float = 1.0, n_steps: int = 20,
                     break
                 dlam = 0.5 * step
             else:
-                dlam = max(0.5 * step, dmin)
+                stuck += att.stuck
+                # A staggered iteration that does not contract at two increment sizes in a
+                # row is an unstable crack ahead (the equilibrium branch ends within the
+                # increment): halving on costs 10-30 iterations per level (measured on the
+                # seed-size matrix: 5 levels, 330 of a 960 s run) and ends at the smallest
+                # increment anyway, so go there at once; also when half would be < 2 dmin.
+                jump = stuck >= opts.stuck_jump > 0 or 0.5 * step < 2.0 * dmin
+                dlam = dmin if jump else max(0.5 * step, dmin)
         if att.status == "failed":
             reason = f"stopped at lam = {st.lam:.6g}: {att.reason} " \
                      f"(after {opts.max_cutbacks} cutbacks)"
