@@ -487,8 +487,8 @@ def _mechanics(problem: ShellProblem, amap: object, y0: np.ndarray, lam: float,
     # fallback: the project's full Newton from the best state reached
     nr = newton(problem, amap, y, lam, nopt, tan.solver, force_scale=max(fscale, r0))
     tan.fac = None  # newton re-used the solver handle: the cached factors are gone
-    tangents += nr.iterations + 1
-    tan.count += nr.iterations + 1
+    tangents += nr.tangents
+    tan.count += nr.tangents
     return _Mech(nr.y, nr.converged, its + nr.iterations, tangents, nr.reason, r0)
 
 

@@ -81,17 +81,24 @@ class NewtonResult:
     inertia: tuple[int, int] | None = None
     time_assembly: float = 0.0
     time_solve: float = 0.0
+    tangents: int = 0  # Hessian assemblies
 
 
 def newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam: float,
            options: NewtonOptions = NewtonOptions(), solver: LinearSolver | None = None,
            force_scale: float = 0.0) -> NewtonResult:
-    """Minimise ``problem.energy(amap.expand(y, lam))`` over y, starting at ``y0``."""
+    """Minimise ``problem.energy(amap.expand(y, lam))`` over y, starting at ``y0``.
+
+    The tangent is assembled only where a Newton direction is needed: line-search trials
+    and the final, converged state evaluate energy and gradient only (a shell Hessian costs
+    ~15 gradients: measured 3.7 s against 0.24 s on the 11k-triangle capsule, shared
+    machine), so a backtrack or the convergence test costs no Hessian.
+    """
     solver = solver or make_solver(options.linear_solver)
     y = np.array(y0, float)
     res = NewtonResult(y=y, converged=False, iterations=0, reason="")
     t0 = time.perf_counter()
-    E, g, K = problem.energy_gradient_hessian(amap.expand(y, lam), lam)
+    E, g = problem.energy_gradient(amap.expand(y, lam), lam)
     res.time_assembly += time.perf_counter() - t0
     r = amap.reduce_vector(g)
     rn = float(np.linalg.norm(r))
@@ -107,6 +114,10 @@ def newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam: float,
             res.converged, res.reason = True, "residual"
             break
         t1 = time.perf_counter()
+        _, _, K = problem.energy_gradient_hessian(amap.expand(y, lam), lam)
+        res.tangents += 1
+        t2 = time.perf_counter()
+        res.time_assembly += t2 - t1
         Kr = amap.reduce_matrix(K)
         try:
             fac = solver.factorize(Kr)
@@ -114,7 +125,7 @@ def newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam: float,
         except Exception as exc:  # noqa: BLE001 - singular tangent, solver failure
             res.reason = f"linear solve failed: {exc}"
             break
-        res.time_solve += time.perf_counter() - t1
+        res.time_solve += time.perf_counter() - t2
         res.inertia = fac.inertia
         if not np.all(np.isfinite(dy)):
             res.reason = "linear solve returned non-finite values (singular tangent?)"
@@ -123,14 +134,14 @@ def newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam: float,
         e_norm = abs(slope)
         if e0 is None:
             e0 = e_norm
-        alpha, y_new, E_new, g_new, K_new = _line_search(problem, amap, y, lam, dy, E, slope,
-                                                        rn, options, res)
+        alpha, y_new, E_new, g_new = _line_search(problem, amap, y, lam, dy, E, slope, rn,
+                                                  options, res)
         res.iterations = it
         if y_new is None:
             res.reason = "line search failed: no step along the Newton direction reduces " \
                          "the energy or the residual"
             break
-        y, E, g, K = y_new, E_new, g_new, K_new
+        y, E, g = y_new, E_new, g_new
         r = amap.reduce_vector(g)
         rn = float(np.linalg.norm(r))
         res.residuals.append(rn)
@@ -157,17 +168,18 @@ def newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam: float,
 def _line_search(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, lam: float,
                  dy: np.ndarray, E0: float, slope: float, rn0: float, options: NewtonOptions,
                  res: NewtonResult):  # noqa: ANN202
-    """Backtracking along dy; returns (alpha, y, E, g, K) or (alpha, None, ...) on failure."""
+    """Backtracking along dy; returns (alpha, y, E, g) or (alpha, None, ...) on failure.
+    Trials evaluate energy and gradient only (no tangent)."""
     alpha = 1.0
     descent = slope < 0
     for _ in range(options.max_backtracks + 1):
         y_try = y + alpha * dy
         t0 = time.perf_counter()
-        E, g, K = problem.energy_gradient_hessian(amap.expand(y_try, lam), lam)
+        E, g = problem.energy_gradient(amap.expand(y_try, lam), lam)
         res.time_assembly += time.perf_counter() - t0
         if np.isfinite(E) and np.all(np.isfinite(g)):
             if not options.line_search:
-                return alpha, y_try, E, g, K
+                return alpha, y_try, E, g
             round_off = 1e-13 * (abs(E0) + abs(E)) + 1e-300
             rn = float(np.linalg.norm(amap.reduce_vector(g)))
             if descent:
@@ -176,16 +188,16 @@ def _line_search(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, lam: fl
                 if E <= E0 + options.armijo * alpha * slope or \
                         (abs(E - E0) <= round_off and rn < rn0) or \
                         (-slope <= 1e-10 * abs(E0) and rn < rn0):
-                    return alpha, y_try, E, g, K
+                    return alpha, y_try, E, g
                 # quadratic interpolation of Pi(alpha), safeguarded
                 denom = 2.0 * (E - E0 - slope * alpha)
                 a_new = -slope * alpha * alpha / denom if denom > 0 else 0.5 * alpha
                 alpha = float(min(max(a_new, 0.1 * alpha), 0.5 * alpha))
                 continue
             if rn < rn0:
-                return alpha, y_try, E, g, K
+                return alpha, y_try, E, g
         alpha *= 0.5
-    return alpha, None, None, None, None
+    return alpha, None, None, None
 
 
 # ----------------------------------------------------------------------------- load path
