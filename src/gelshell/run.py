@@ -133,18 +133,25 @@ def _options(cfg: SimulationConfig) -> Any:
 # ----------------------------------------------------------------------------- progress
 @dataclass
 class Progress:
-    """One terminal line per step: step, load, force, min p, iterations, elapsed, time left."""
+    """One terminal line per step: step, load, force, min p, iterations, elapsed, time left.
+
+    "left" extrapolates the load rate so far. Until a crack has started it is a lower bound,
+    shown as ``>h:mm:ss``: the increments in which a crack starts and runs cost 10-100
+    elastic ones (the seed-size capsule: 312 of 821 s in the one increment of the running
+    crack), and nothing before them predicts that.
+    """
 
     lam_end: float
     quiet: bool = False
     stream: TextIO = sys.stderr
     t0: float = dataclasses.field(default_factory=time.perf_counter)
     lam0: float = 0.0
+    cracked: bool = False
 
     def header(self) -> None:
         if not self.quiet:
             print(f"{'step':>5s} {'load':>9s} {'disp':>11s} {'force':>11s} {'min p':>7s} "
-                  f"{'newton':>6s} {'stagger':>7s} {'elapsed':>8s} {'left':>8s}",
+                  f"{'newton':>6s} {'stagger':>7s} {'elapsed':>8s} {'left':>9s}",
                   file=self.stream, flush=True)
 
     def step(self, rec: Any) -> None:
@@ -154,10 +161,12 @@ class Progress:
         done = (rec.lam - self.lam0) / (self.lam_end - self.lam0) if self.lam_end != self.lam0 \
             else 1.0
         left = el * (1 - done) / done if done > 1e-9 else float("nan")
+        self.cracked = self.cracked or rec.cracked_vertices > 0
+        left_s = _hms(left) if self.cracked or not np.isfinite(left) else ">" + _hms(left)
         flag = " running" if rec.running else ""
         print(f"{rec.step:5d} {rec.lam:9.4g} {rec.displacement_monitor:11.4e} "
               f"{rec.force:11.4e} {rec.min_p:7.4f} {rec.newton_iterations:6d} "
-              f"{rec.stagger_iterations:7d} {_hms(el):>8s} {_hms(left):>8s}{flag}",
+              f"{rec.stagger_iterations:7d} {_hms(el):>8s} {left_s:>9s}{flag}",
               file=self.stream, flush=True)
 
 
