@@ -34,6 +34,8 @@ from typing import Any
 
 import numpy as np
 
+from gelshell.geometry.matrix import broken_fibres
+
 SEEDS = ["capsule-compression", "capsule-shear", "matrix-gc0.1", "matrix-gc0.2",
          "matrix-gc0.3", "biosensor-gc0.3", "biosensor-gc0.6", "biosensor-gc1.2"]
 
@@ -48,34 +50,6 @@ COARSE = {
 
 def coarse_overrides(name: str) -> list[str]:
     return COARSE[name.split("-")[0]]
-
-
-def broken_fibres(mesh: Any, p: np.ndarray, threshold: float = 0.05) -> list[int]:
-    """Indices k of the longitudinal fibres ``fibre_x_k`` whose fixed ends (vertices of
-    ``left`` / ``right`` in the fibre) are not joined by a path of uncracked vertices
-    (p >= threshold) along edges of the fibre's triangles."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    out = []
-    left, right = mesh.vertex_sets["left"], mesh.vertex_sets["right"]
-    k = 0
-    while f"fibre_x_{k}" in mesh.triangle_sets:
-        tri = mesh.triangles[mesh.triangle_sets[f"fibre_x_{k}"]]
-        e = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
-        ok = p >= threshold
-        e = e[ok[e[:, 0]] & ok[e[:, 1]]]
-        n = mesh.n_vertices
-        g = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
-        _, lab = connected_components(g, directed=False)
-        verts = np.unique(tri)
-        a = np.intersect1d(left, verts)
-        b = np.intersect1d(right, verts)
-        a, b = a[ok[a]], b[ok[b]]
-        if not (set(lab[a].tolist()) & set(lab[b].tolist())):
-            out.append(k)
-        k += 1
-    return out
 
 
 def fibre_breaks(mesh: Any, folder: Path, h: float) -> dict[float, list[int]]:

@@ -303,6 +303,33 @@ def test_matrix_damages_central_fibres_first_and_less_for_higher_gc():
     assert minp["matrix-gc0.1"][common[-1]] < 0.97
 
 
+@pytest.mark.slow
+def test_matrix_breaks_central_fibres_first_and_fewer_for_higher_gc():
+    """Issue 5's matrix claims, whole runs on the coarse mesh (h = 0.05, ~3 min each):
+    for both Gc the first crack cuts exactly the two central fibres (1, 2) and the outer
+    ones break later, each event at a larger displacement for the higher Gc; so at the
+    displacement where Gc 0.1e-3 has all four fibres cut, Gc 0.3e-3 has only the central
+    two (measured u/h: 1.64 / 2.02 / 2.08 against 2.22 / 2.97 / 3.15)."""
+    from gelshell.geometry.matrix import broken_fibres
+
+    breaks = {}
+    for name in ("matrix-gc0.1", "matrix-gc0.3"):
+        res, mesh, cfg = _run(name, ["geometry.params.size=0.05"])
+        seen: dict[int, float] = {}
+        for rec, st in zip(res.history, res.states):
+            for k in broken_fibres(mesh, st.p):
+                seen.setdefault(k, rec.displacement_monitor)
+        breaks[name] = seen
+        first = min(seen.values())
+        assert {k for k, u in seen.items() if u == first} == {1, 2}, seen
+        assert sorted(seen) == [0, 1, 2, 3], seen  # the run goes on until all are cut
+        assert min(seen[0], seen[3]) > first
+    lo, hi = breaks["matrix-gc0.1"], breaks["matrix-gc0.3"]
+    assert all(hi[k] > lo[k] for k in range(4))
+    u_all = max(lo.values())
+    assert {k for k, u in hi.items() if u <= u_all} == {1, 2}
+
+
 def test_capsule_half_shear_reaction_matches_the_full_sphere():
     """Issue 5 for the shear model: the half sphere with its y = 0 mirror condition gives
     the full sphere's shear reaction (within 2 %; intact shell, 1/4 of the travel)."""

@@ -69,7 +69,7 @@ from .loads import Load
 from .mesh import SurfaceMesh
 from .newton import NewtonOptions, newton
 from .linsolve import make_solver
-from .phasefield import PhaseField, PhaseFieldParams
+from .phasefield import PhaseField, PhaseFieldParams, cracked_apart
 from .problem import ShellProblem
 from .shell.model import Section, ShellModel
 
@@ -316,17 +316,8 @@ class FractureModel:
         ``separate`` sets (False when no such pair was given)."""
         if self.separate is None:
             return False
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
-
-        ok = p >= threshold
-        e = self.mesh.edges
-        e = e[ok[e[:, 0]] & ok[e[:, 1]]]
-        n = self.mesh.n_vertices
-        g = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
-        _, lab = connected_components(g, directed=False)
         A, B = self._separate_vertices
-        return not (set(lab[A[ok[A]]].tolist()) & set(lab[B[ok[B]]].tolist()))
+        return cracked_apart(self.mesh.edges, p, threshold, A, B)
 
     def is_broken(self, p: np.ndarray, force: float, state: "FractureState", lam: float,
                   opts: "FractureOptions") -> bool:

@@ -385,6 +385,23 @@ class PhaseField:
 
 
 # ----------------------------------------------------------------------------- closed forms
+def cracked_apart(edges: np.ndarray, p: np.ndarray, threshold: float, a: np.ndarray,
+                  b: np.ndarray) -> bool:
+    """True when no path of uncracked vertices (p >= threshold) along ``edges`` (k, 2)
+    joins a vertex of ``a`` to one of ``b`` (index arrays): the crack separates them."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    ok = np.asarray(p) >= threshold
+    e = np.asarray(edges)
+    e = e[ok[e[:, 0]] & ok[e[:, 1]]]
+    n = len(ok)
+    g = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    _, lab = connected_components(g, directed=False)
+    a, b = np.asarray(a), np.asarray(b)
+    return not (set(lab[a[ok[a]]].tolist()) & set(lab[b[ok[b]]].tolist()))
+
+
 def homogeneous_phase_field(H: float | np.ndarray, Gc: float, l: float, K: float
                             ) -> float | np.ndarray:
     """p = 1 / (1 + 4 l (1 - K) H / Gc): the solution of seed eq. 4 for uniform H (the

@@ -69,7 +69,7 @@ import numpy as np
 from ..mesh import MeshError, SurfaceMesh
 from ._gmsh import extract_surface_mesh, gmsh_session
 
-__all__ = ["MatrixLayout", "matrix_layout", "fibred_matrix", "DEFAULT_SIZE"]
+__all__ = ["MatrixLayout", "matrix_layout", "fibred_matrix", "broken_fibres", "DEFAULT_SIZE"]
 
 log = logging.getLogger(__name__)
 
@@ -227,6 +227,27 @@ def fibred_matrix(length: float = 4.0, width: float = 1.0, n_fibres_x: int = 4,
     log.info("fibred matrix: %d vertices, %d triangles, %d openings in %.2f s",
              mesh.n_vertices, mesh.n_triangles, lay.n_openings, t_mesh)
     return mesh
+
+
+def broken_fibres(mesh: SurfaceMesh, p: np.ndarray, threshold: float = 0.05) -> list[int]:
+    """Indices k of the longitudinal fibres ``fibre_x_k`` that a crack cuts: no path of
+    uncracked vertices (p >= threshold, p (n,) nodal) along the edges of the fibre's own
+    triangles joins its vertices on ``left`` to those on ``right``. (A fibre is judged on
+    its own: a detour through cross fibres and neighbours does not count.)"""
+    from ..phasefield import cracked_apart
+
+    out = []
+    left, right = mesh.vertex_sets["left"], mesh.vertex_sets["right"]
+    k = 0
+    while f"fibre_x_{k}" in mesh.triangle_sets:
+        tri = mesh.triangles[mesh.triangle_sets[f"fibre_x_{k}"]]
+        edges = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+        verts = np.unique(tri)
+        if cracked_apart(edges, p, threshold, np.intersect1d(left, verts),
+                         np.intersect1d(right, verts)):
+            out.append(k)
+        k += 1
+    return out
 
 
 # ---------------------------------------------------------------------------- internals
