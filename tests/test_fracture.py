@@ -140,6 +140,8 @@ def test_crack_initiates_in_weak_band_runs_and_breaks(caplog) -> None:
 
 
 def test_options_are_checked() -> None:
+    with pytest.raises(ValueError, match="stuck_jump"):
+        FractureOptions(stuck_jump=-1)
     with pytest.raises(ValueError, match="tol_r"):
         FractureOptions(newton=NewtonOptions(rtol=1e-6), tol_r=1e-8)
     with pytest.raises(ValueError, match="crack_threshold"):

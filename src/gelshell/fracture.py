@@ -114,6 +114,8 @@ class FractureOptions:
                              f"residual test could never pass")
         if not 1.0 <= self.relax_running < 2.0:
             raise ValueError("FractureOptions: relax_running must lie in [1, 2)")
+        if self.stuck_jump < 0:
+            raise ValueError("FractureOptions: stuck_jump must be >= 0 (0: never jump)")
         if not 0 < self.crack_threshold < 1:
             raise ValueError("FractureOptions: crack_threshold must lie in (0, 1)")
 
@@ -757,8 +759,8 @@ def run_fracture(model: FractureModel, lam_end: float = 1.0, n_steps: int = 20,
                 dlam = 0.5 * step
             else:
                 stuck += att.stuck
-                # A staggered iteration that does not contract at two increment sizes in a
-                # row is an unstable crack ahead (the equilibrium branch ends within the
+                # A staggered iteration that does not contract at two increment sizes
+                # within one increment is an unstable crack ahead (the equilibrium branch ends within the
                 # increment): halving on costs 10-30 iterations per level (measured on the
                 # seed-size matrix: 5 levels, 330 of a 960 s run) and ends at the smallest
                 # increment anyway, so go there at once; also when half would be < 2 dmin.
