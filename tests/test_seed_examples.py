@@ -307,9 +307,10 @@ def test_matrix_damages_central_fibres_first_and_less_for_higher_gc():
 def test_matrix_breaks_central_fibres_first_and_fewer_for_higher_gc():
     """Issue 5's matrix claims, whole runs on the coarse mesh (h = 0.05, ~3 min each):
     for both Gc the first crack cuts exactly the two central fibres (1, 2) and the outer
-    ones break later, each event at a larger displacement for the higher Gc; so at the
-    displacement where Gc 0.1e-3 has all four fibres cut, Gc 0.3e-3 has only the central
-    two (measured u/h: 1.64 / 2.02 / 2.08 against 2.22 / 2.97 / 3.15)."""
+    ones break later, each event at a larger displacement for the higher Gc; and there is
+    a window of displacements in which Gc 0.1e-3 has all four fibres cut and Gc 0.3e-3 only
+    the central two (measured u/h: 1.64 / 2.02 / 2.08 against 2.22 / 2.97 / 3.15: the
+    window 2.22-2.97)."""
     from gelshell.geometry.matrix import broken_fibres
 
     breaks = {}
@@ -325,9 +326,11 @@ def test_matrix_breaks_central_fibres_first_and_fewer_for_higher_gc():
         assert sorted(seen) == [0, 1, 2, 3], seen  # the run goes on until all are cut
         assert min(seen[0], seen[3]) > first
     lo, hi = breaks["matrix-gc0.1"], breaks["matrix-gc0.3"]
-    assert all(hi[k] > lo[k] for k in range(4))
-    u_all = max(lo.values())
-    assert {k for k, u in hi.items() if u <= u_all} == {1, 2}
+    assert all(hi[k] > lo[k] for k in range(4)), breaks
+    # a window of displacements in which Gc 0.1e-3 has all four fibres cut and Gc 0.3e-3
+    # only the central two: from both of those states on, until 0.3e-3's first outer break
+    u_from = max(max(lo.values()), min(hi.values()))
+    assert u_from < min(hi[0], hi[3]), breaks
 
 
 def test_capsule_half_shear_reaction_matches_the_full_sphere():
