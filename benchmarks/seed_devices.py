@@ -120,6 +120,7 @@ def _sensor_damage(mesh: Any, cfg: Any, folder: Path, step: int) -> dict[str, An
     and the median over the sensor of p / p_hom, p_hom = 1 / (1 + 4 l (1 - K) H / Gc) the
     homogeneous AT2 value of each vertex's own H (1 = purely local damage)."""
     from gelshell.io import read_mesh_with_data
+    from gelshell.phasefield import homogeneous_phase_field
     from gelshell.run import _series_files
 
     f = _series_files(folder / "fields.pvd").get(step)
@@ -132,7 +133,7 @@ def _sensor_damage(mesh: Any, cfg: Any, folder: Path, step: int) -> dict[str, An
     z = mesh.points[:, 2]
     base = edge[z[edge] > z[sv].max() - 0.15]
     p, H = d["p"], d["H"]
-    p_hom = 1.0 / (1.0 + 4.0 * part.l * (1.0 - part.K) * H[sv] / part.Gc)
+    p_hom = homogeneous_phase_field(H[sv], part.Gc, part.l, part.K)
     return {"base-edge p": [round(float(p[base].min()), 4), round(float(p[base].max()), 4)],
             "median p/p_hom": round(float(np.median(p[sv] / p_hom)), 3)}
 

@@ -551,7 +551,7 @@ class _Attempt:
     newton: int = 0
     tangents: int = 0
     stagger: int = 0
-    stuck: int = 0  # 1: cut because the staggered iteration did not converge / contract
+    stuck: bool = False  # cut because the staggered iteration did not converge/contract
     dp: float = 0.0
     running: bool = False
     E: float = 0.0
@@ -604,7 +604,7 @@ def _stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray
                 # smallest would otherwise cost the full limit)
                 extra = _iterations_left(hist, opts.tol_p)
                 if extra is None or k + extra > 2 * opts.max_stagger:
-                    out.status, out.stuck = "cut", 1
+                    out.status, out.stuck = "cut", True
                     out.reason = (f"staggered iteration not contracting after {k - 1} "
                                   f"iterations (max |dp| = {dp:.3g})")
                     return out
@@ -670,7 +670,7 @@ def _stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray
         log.debug("stagger %d at lam = %.6g: dp = %.3e, |r| = %.3e, %d Newton, %d tangents",
                   k, lam, dp, rn, mech.iterations, mech.tangents)
     if can_cut:
-        out.status, out.stuck = "cut", 1
+        out.status, out.stuck = "cut", True
         out.reason = f"staggered iteration not converged in {limit} iterations"
     else:
         out.status = "stalled"
@@ -760,10 +760,11 @@ def run_fracture(model: FractureModel, lam_end: float = 1.0, n_steps: int = 20,
             else:
                 stuck += att.stuck
                 # A staggered iteration that does not contract at two increment sizes
-                # within one increment is an unstable crack ahead (the equilibrium branch ends within the
-                # increment): halving on costs 10-30 iterations per level (measured on the
-                # seed-size matrix: 5 levels, 330 of a 960 s run) and ends at the smallest
-                # increment anyway, so go there at once; also when half would be < 2 dmin.
+                # within one increment is an unstable crack ahead (the equilibrium branch
+                # ends within the increment): halving on costs 10-30 iterations per level
+                # (measured on the seed-size matrix: 5 levels, 330 of a 960 s run) and ends
+                # at the smallest increment anyway, so go there at once; also when half
+                # would be < 2 dmin.
                 jump = stuck >= opts.stuck_jump > 0 or 0.5 * step < 2.0 * dmin
                 dlam = dmin if jump else max(0.5 * step, dmin)
         if att.status == "failed":
@@ -791,7 +792,7 @@ def run_fracture(model: FractureModel, lam_end: float = 1.0, n_steps: int = 20,
                                                                opts)
         if initiation is None and not st.initiated and att.first_crack is not None:
             v, pv, _ = att.first_crack
-            hv = int(np.argmax(np.where(model._can_crack(opts), st.H, -np.inf)))
+            hv = int(np.argmax(np.where(new_ok, st.H, -np.inf)))
             initiation = Initiation(st.step, st.lam, v, model.mesh.points[v].copy(), pv,
                                     hv, model.mesh.points[hv].copy(), float(st.H[hv]))
             st.initiated = True

@@ -384,7 +384,6 @@ class PhaseField:
         return int(np.sum(w < -rel_tol * (np.abs(w).max(initial=0.0))))
 
 
-# ----------------------------------------------------------------------------- closed forms
 def cracked_apart(edges: np.ndarray, p: np.ndarray, threshold: float, a: np.ndarray,
                   b: np.ndarray) -> bool:
     """True when no path of uncracked vertices (p >= threshold) along ``edges`` (k, 2)
@@ -402,6 +401,8 @@ def cracked_apart(edges: np.ndarray, p: np.ndarray, threshold: float, a: np.ndar
     return not (set(lab[a[ok[a]]].tolist()) & set(lab[b[ok[b]]].tolist()))
 
 
+
+# ----------------------------------------------------------------------------- closed forms
 def homogeneous_phase_field(H: float | np.ndarray, Gc: float, l: float, K: float
                             ) -> float | np.ndarray:
     """p = 1 / (1 + 4 l (1 - K) H / Gc): the solution of seed eq. 4 for uniform H (the
