@@ -241,7 +241,7 @@ def test_shear_pairs_detects_asymmetric_mesh(default_meshes):
     pts = np.array(q.points)
     v = q.vertex_sets["sym_z"][5]
     pts[v] = pts[v] + [1e-4, 0.0, 0.0]
-    with pytest.raises(MeshError, match="no mirror partner"):
+    with pytest.raises(MeshError, match="no partner at its half-turn image"):
         shear_pairs(q.replace(points=pts))
 
 

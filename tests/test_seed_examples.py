@@ -73,10 +73,11 @@ def test_config_builds_its_model_coarse(name):
     elif name == "capsule-shear":
         assert model.monitor == "top"
         np.testing.assert_allclose(model.direction, [1, 0, 0])
-        bottom = u1[mesh.vertex_sets["bottom"]]
-        np.testing.assert_allclose(bottom[:, [0, 2]], np.tile([-0.09, 0.0], (len(bottom), 1)))
-        # the half model: only y = 0 is cut
-        assert mesh.points[:, 1].min() == 0.0 and mesh.points[:, 1].max() > 0.99
+        top = u1[mesh.vertex_sets["top"]]
+        np.testing.assert_allclose(top[:, [0, 2]], np.tile([0.09, 0.0], (len(top), 1)))
+        # the quarter model: cut at y = 0 (mirror) and z = 0 (half-turn about y)
+        assert mesh.points[:, 1].min() == 0.0 and mesh.points[:, 2].min() == 0.0
+        assert len(model.phasefield.tied) == (len(mesh.vertex_sets["sym_z"]) - 1) // 2
     elif name.startswith("matrix"):
         assert model.monitor == "middle"
         np.testing.assert_allclose(model.direction, [0, 0, 1])

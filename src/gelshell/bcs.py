@@ -14,13 +14,22 @@ A boundary condition names a set of the mesh and says what it holds:
   in-plane displacement components zero; the director is left free (free slot).
 * :class:`Tie` — a slave surface glued to a master surface: each slave vertex moves with
   the master's interpolated displacement at its reference foot point (:mod:`gelshell.tie`).
+* :class:`HalfTurn` — an edge set on a cut where the structure is symmetric under the
+  180-degree rotation Q about an axis, phi(Q X) = Q phi(X) (the capsule's shear quarter,
+  cut at z = 0, with Q about the y axis): each vertex pair (v, w = Q v) of the cut has
+  u_w = R u_v (R = 2 a a^T - I), a vertex on the axis keeps only its axial component, the
+  edge angles of partner edges are tied, and the element sees the half-turn image of the
+  partner edge's triangle across the cut (ROTATION slots of :mod:`gelshell.shell.stencil`).
+  The phase field gets the same pairs (:func:`tied_vertices`): p_v = p_w.
 * :class:`RadialDisplacement` — every vertex of a set moved by ``lam * amplitude`` along its
   own radial unit vector from an axis (a vessel wall dilated uniformly), all three
   components prescribed.
 
-:func:`build_constraints` returns the mirror-edge data the :class:`ShellModel` needs and the
-:class:`~gelshell.constraints.AffineMap`; both come from the same BC list so they can never
-disagree.
+:func:`build_constraints` returns the mirror- and rotation-edge data the :class:`ShellModel`
+needs and the :class:`~gelshell.constraints.AffineMap`; both come from the same BC list so
+they can never disagree. Half-turn conditions are applied after all others, so a cut vertex
+that another condition already holds (the capsule's (+-1, 0, 0) on both cuts) keeps that
+condition where the two agree.
 """
 
 from __future__ import annotations
@@ -34,7 +43,8 @@ from .constraints import AffineMap, ConstraintBuilder
 from .mesh import MeshError, SurfaceMesh
 
 __all__ = ["Displacement", "Symmetry", "Clamp", "Antisymmetry", "Tie", "RadialDisplacement",
-           "BC", "build_constraints", "vertex_set", "radial_directions"]
+           "HalfTurn", "BC", "build_constraints", "vertex_set", "radial_directions",
+           "tied_vertices"]
 
 
 @dataclass(frozen=True)
@@ -102,7 +112,19 @@ class RadialDisplacement:
     point: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
-BC = Displacement | Symmetry | Clamp | Antisymmetry | Tie | RadialDisplacement
+@dataclass(frozen=True)
+class HalfTurn:
+    """An edge set on a cut of 180-degree rotational symmetry about the axis through
+    ``point`` along ``axis`` (see the module docstring). ``tol`` (relative to the mesh
+    size) bounds the distance between a vertex's half-turn image and its partner."""
+
+    set: str
+    axis: tuple[float, float, float]
+    point: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    tol: float = 1e-8
+
+
+BC = Displacement | Symmetry | Clamp | Antisymmetry | Tie | RadialDisplacement | HalfTurn
 
 
 def vertex_set(mesh: SurfaceMesh, name: str) -> np.ndarray:
@@ -163,9 +185,82 @@ def radial_directions(points: np.ndarray, axis: Sequence[float],
     return d / r[:, None]
 
 
+@dataclass(frozen=True)
+class _Cut:
+    """A half-turn cut resolved on the mesh (all arrays over the cut's k edges)."""
+
+    edges: np.ndarray         # (k,) edge indices
+    vertex_pairs: np.ndarray  # (kp, 2) vertex pairs (v, w = Q v), v <= w, each once
+    partner_edge: np.ndarray  # (k,) the edge (Q a, Q b)
+    opposite: np.ndarray      # (k,) far vertex of the partner edge's triangle
+    coeff: np.ndarray         # (k,) phi_partner = coeff * phi_e
+    R: np.ndarray             # (3, 3) the rotation's linear part 2 a a^T - I
+    axis: np.ndarray          # (3,) unit
+    point: np.ndarray         # (3,)
+
+
+def _half_turn_cut(mesh: SurfaceMesh, bc: HalfTurn) -> _Cut:
+    from .shell.stencil import build_stencils, rotation_partners
+
+    e = _edge_set(mesh, bc.set, "half-turn")
+    a = _unit(bc.axis, f"half-turn on {bc.set!r}")
+    c = np.asarray(bc.point, float)
+    scale = float(np.ptp(mesh.points, axis=0).max()) or 1.0
+    st = build_stencils(mesh.triangles, mesh.n_vertices)
+    try:
+        ends_to, partner, opp, coeff = rotation_partners(st, mesh.points, e, a, c,
+                                                         bc.tol * scale)
+    except ValueError as exc:
+        raise MeshError(f"half-turn on {bc.set!r}: {exc}") from None
+    pairs = np.unique(np.sort(np.column_stack([mesh.edges[e].ravel(), ends_to.ravel()]),
+                              axis=1), axis=0)
+    return _Cut(e, pairs, partner, opp, coeff, 2.0 * np.outer(a, a) - np.eye(3), a, c)
+
+
+def tied_vertices(mesh: SurfaceMesh, bcs: Sequence[BC]) -> np.ndarray:
+    """(k, 2) vertex pairs (v, w), v < w, whose scalar fields are equal by a half-turn
+    symmetry (the phase field and its history take one value on both)."""
+    cuts = [_half_turn_cut(mesh, bc) for bc in bcs if isinstance(bc, HalfTurn)]
+    pairs = [c.vertex_pairs for c in cuts]
+    out = np.concatenate(pairs) if pairs else np.zeros((0, 2), np.int64)
+    return np.unique(out[out[:, 0] != out[:, 1]], axis=0).astype(np.int64)
+
+
+def _apply_half_turn(b: ConstraintBuilder, mesh: SurfaceMesh, cut: _Cut, what: str) -> None:
+    """u_w = R u_v on the cut's vertex pairs, (I - R) u_v = 0 on its axis vertices, and the
+    edge-angle ties phi_partner = coeff phi_e (an edge that is its own partner with
+    coeff = -1 has phi = 0). A relation whose DOF another condition already fixes is
+    dropped when the fixed values satisfy it, and is an error otherwise."""
+    nv = mesh.n_vertices
+    for v, w in cut.vertex_pairs.tolist():
+        if v == w:  # on the axis: the components normal to it vanish
+            basis = np.linalg.svd(cut.axis[None, :])[2][1:]
+            for t in basis:
+                t = np.where(np.abs(t) < 1e-14, 0.0, t)
+                _plane_constraint(b, np.array([v]), t, what)
+            continue
+        for comp in range(3):
+            ks = [k for k in range(3) if abs(cut.R[comp, k]) > 1e-14]
+            dof, masters, coeffs = 3 * w + comp, [3 * v + k for k in ks], cut.R[comp, ks]
+            if b.holds(dof):
+                if not b.satisfied(dof, masters, coeffs):
+                    raise MeshError(f"{what}: vertex {w} is also held by "
+                                    f"{b.origin(dof)}, which contradicts u_{w} = Q u_{v}")
+                continue
+            b.relate(dof, masters, coeffs, what)
+    for e, pe, cf in zip(cut.edges.tolist(), cut.partner_edge.tolist(), cut.coeff.tolist()):
+        if e == pe:
+            if cf < 0:
+                b.fix(3 * nv + e, 0.0, what=what)
+        elif e < pe:
+            b.relate(3 * nv + pe, [3 * nv + e], [cf], what)
+
+
 def build_constraints(mesh: SurfaceMesh, bcs: Sequence[BC], tol: float = 1e-8
-                      ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], AffineMap]:
-    """Mirror-edge data ``(edges, points, normals)`` for the ShellModel and the affine map.
+                      ) -> tuple[tuple[np.ndarray, ...], AffineMap]:
+    """Edge-slot data ``(edges, points, normals, partners)`` for the ShellModel and the
+    affine map. partners is -1 for mirror slots (symmetry, clamp) and the ghost's vertex
+    for half-turn slots (whose "normals" are the axis).
 
     ``tol`` (relative to the mesh size) checks that symmetry-set vertices lie on their plane.
     """
@@ -174,6 +269,8 @@ def build_constraints(mesh: SurfaceMesh, bcs: Sequence[BC], tol: float = 1e-8
     m_edges, m_pts, m_nrm = [], [], []
     scale = float(np.ptp(mesh.points, axis=0).max()) or 1.0
     for bc in bcs:
+        if isinstance(bc, HalfTurn):
+            continue  # after all others (module docstring)
         if isinstance(bc, Displacement):
             verts = vertex_set(mesh, bc.set)
             for c in range(3):
@@ -230,12 +327,22 @@ def build_constraints(mesh: SurfaceMesh, bcs: Sequence[BC], tol: float = 1e-8
                 b.relate(r.dof, r.masters, r.coeffs, what=r.what)
         else:
             raise TypeError(f"unknown boundary condition {bc!r}")
+    m_partner = [np.full(len(e), -1, np.int64) for e in m_edges]
+    for bc in bcs:
+        if isinstance(bc, HalfTurn):
+            cut = _half_turn_cut(mesh, bc)
+            _apply_half_turn(b, mesh, cut, f"half-turn on {bc.set!r}")
+            m_edges.append(cut.edges)
+            m_pts.append(np.broadcast_to(cut.point, (len(cut.edges), 3)))
+            m_nrm.append(np.broadcast_to(cut.axis, (len(cut.edges), 3)))
+            m_partner.append(cut.opposite)
     if m_edges:
         edges = np.concatenate(m_edges)
         if len(np.unique(edges)) != len(edges):
             dup = edges[np.argmax(np.bincount(edges) > 1)] if len(edges) else -1
-            raise MeshError(f"edge {dup} is in two symmetry/clamp sets")
-        mirror = (edges, np.concatenate(m_pts), np.concatenate(m_nrm))
+            raise MeshError(f"edge {dup} is in two symmetry/clamp/half-turn sets")
+        slots = (edges, np.concatenate(m_pts), np.concatenate(m_nrm), np.concatenate(m_partner))
     else:
-        mirror = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)))
-    return mirror, b.build()
+        slots = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)),
+                 np.zeros(0, np.int64))
+    return slots, b.build()

@@ -37,7 +37,7 @@ Schema (all sections but ``geometry`` and ``parts`` optional)::
     n_gauss = 4
 
     [[bc]]                                # type = fixed | displacement | symmetry | clamp |
-    type = "symmetry"                     #        antisymmetry | tie | radial
+    type = "symmetry"                     #        antisymmetry | tie | radial | halfturn
     set = "sym_x"
     normal = [1, 0, 0]
 
@@ -160,7 +160,7 @@ class BCConfig:
     master: str | None = None
     tol: float | None = None
     amplitude: float | None = None                     # radial: lam * amplitude along e_r
-    axis: tuple[float, float, float] = (0.0, 0.0, 1.0)  # radial: the axis through point
+    axis: tuple[float, float, float] = (0.0, 0.0, 1.0)  # radial, halfturn: axis through point
 
 
 @dataclass(frozen=True)
@@ -223,6 +223,7 @@ _BC_KEYS = {
     "clamp": ({"type", "set"}, {"set"}),
     "tie": ({"type", "slave", "master", "tol"}, {"slave", "master"}),
     "radial": ({"type", "set", "amplitude", "axis", "point"}, {"set", "amplitude"}),
+    "halfturn": ({"type", "set", "axis", "point"}, {"set", "axis"}),
 }
 _LOAD_KEYS = {
     "point": ({"type", "set", "force", "total"}, {"set", "force"}),

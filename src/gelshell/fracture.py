@@ -63,7 +63,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from .bcs import (BC, Displacement, RadialDisplacement, build_constraints,
+from .bcs import (BC, Displacement, RadialDisplacement, build_constraints, tied_vertices,
                   radial_directions, vertex_set)
 from .loads import Load
 from .mesh import SurfaceMesh
@@ -249,7 +249,8 @@ class FractureModel:
         self.problem = ShellProblem(self.shell, loads)
         self.phasefield = PhaseField.for_parts(mesh, self.shell.sections, fracture,
                                                laplacian=laplacian, area=area,
-                                               precrack=precrack)
+                                               precrack=precrack,
+                                               tied=tied_vertices(mesh, bcs))
         disp = [bc for bc in bcs if isinstance(bc, Displacement)]
         names = list(dict.fromkeys(bc.set for bc in disp)) if report is None else list(report)
         controlled = [bc for bc in disp if any(v not in (None, 0.0) for v in bc.scaled)]

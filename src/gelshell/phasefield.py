@@ -204,13 +204,18 @@ class PhaseField:
     laplacian : "intrinsic" (default) or "cotangent".
     area : "barycentric" (default) or "mixed" vertex areas.
     precrack : (k,) vertex indices with p = 0 prescribed.
+    tied : (k, 2) disjoint vertex pairs that take one value of p and of the history H (the
+        two sides of a half-turn symmetry cut). The system is reduced by P (free vertices to
+        unknowns, a pair one column): P^T S P. With H spread as the pair's area-weighted
+        mean, Psi of the reduced model is exactly half that of the model it stands for.
 
     Use :meth:`for_parts` to build it from sections and per-part :class:`PhaseFieldParams`.
     """
 
     def __init__(self, mesh: SurfaceMesh, Gc: np.ndarray, l: np.ndarray, K: np.ndarray,
                  thickness: np.ndarray, laplacian: str = "intrinsic",
-                 area: str = "barycentric", precrack: np.ndarray | None = None) -> None:
+                 area: str = "barycentric", precrack: np.ndarray | None = None,
+                 tied: np.ndarray | None = None) -> None:
         if laplacian not in LAPLACIANS:
             raise ValueError(f"laplacian must be one of {LAPLACIANS}, got {laplacian!r}")
         m, n = mesh.n_triangles, mesh.n_vertices
@@ -252,6 +257,13 @@ class PhaseField:
         with np.errstate(invalid="ignore", divide="ignore"):
             wts = share.ravel() / self.a[rows]
         self._spread = sp.csr_matrix((wts, (rows, cols)), shape=(n, m))  # (n, m)
+        self.tied = self._check_tied(tied)
+        if len(self.tied):  # a tied pair's history is the area-weighted mean of both
+            i, j = self.tied[:, 0], self.tied[:, 1]
+            wi = self.a[i] / (self.a[i] + self.a[j])
+            A = sp.identity(n, format="lil")
+            A[i, i], A[i, j], A[j, i], A[j, j] = wi, 1.0 - wi, wi, 1.0 - wi
+            self._spread = (A.tocsr() @ self._spread).tocsr()
         self._mean = sp.csr_matrix((np.full(3 * m, 1.0 / 3.0),
                                     (np.repeat(np.arange(m), 3), mesh.triangles.ravel())),
                                    shape=(m, n))  # (m, n)
@@ -276,10 +288,12 @@ class PhaseField:
     def for_parts(cls, mesh: SurfaceMesh, sections: Mapping[int, Any],
                   fracture: PhaseFieldParams | Mapping[int, PhaseFieldParams | None],
                   laplacian: str = "intrinsic", area: str = "barycentric",
-                  precrack: Sequence[str] = ()) -> "PhaseField":
+                  precrack: Sequence[str] = (), tied: np.ndarray | None = None
+                  ) -> "PhaseField":
         """From shell sections (part id -> Section) and fracture parameters (one
         :class:`PhaseFieldParams` for every hydrogel part, or part id -> params or None).
-        ``precrack`` names vertex or edge sets where p = 0."""
+        ``precrack`` names vertex or edge sets where p = 0; ``tied`` (k, 2) vertex pairs
+        share one p and one history (a half-turn cut, :func:`gelshell.bcs.tied_vertices`)."""
         from .materials import Hydrogel
         from .bcs import vertex_set
 
@@ -301,7 +315,19 @@ class PhaseField:
         pre = [vertex_set(mesh, name) for name in precrack]
         verts = np.unique(np.concatenate(pre)) if pre else None
         return cls(mesh, Gc, ll, np.nan_to_num(K), t, laplacian=laplacian, area=area,
-                   precrack=verts)
+                   precrack=verts, tied=tied)
+
+    def _check_tied(self, tied: np.ndarray | None) -> np.ndarray:
+        if tied is None or not len(tied):
+            return np.zeros((0, 2), np.int64)
+        t = np.sort(np.asarray(tied, np.int64).reshape(-1, 2), axis=1)
+        if t.min() < 0 or t.max() >= self.mesh.n_vertices:
+            raise MeshError("tied vertex index out of range")
+        if np.any(t[:, 0] == t[:, 1]) or len(np.unique(t.ravel())) != t.size:
+            raise ValueError("tied vertex pairs must be disjoint pairs of distinct vertices")
+        if not self.active[t].all():
+            raise ValueError("tied vertices must belong to fracturing parts")
+        return t
 
     def set_precrack(self, vertices: np.ndarray | None) -> None:
         """Prescribe p = 0 on ``vertices`` (k,) (replaces any previous pre-crack)."""
@@ -314,9 +340,21 @@ class PhaseField:
             if not self.active[v].all():
                 raise ValueError("pre-crack vertices must belong to fracturing parts")
             zero[v] = True
+        zero[self.tied[zero[self.tied].any(axis=1)].ravel()] = True  # a pre-crack ties over
         self.precrack = np.nonzero(zero)[0]
         self.free = np.nonzero(self.active & ~zero)[0]  # the unknowns of the solve
-        self._Lff = self.Lc[self.free][:, self.free].tocsc()
+        # P (n_free, n_red): a tied pair is one unknown (the column of its first vertex)
+        col = np.full(self.n, -1, np.int64)
+        col[self.free] = np.arange(len(self.free))
+        keep = np.ones(len(self.free), bool)
+        pairs = self.tied[~zero[self.tied].any(axis=1)]
+        keep[col[pairs[:, 1]]] = False
+        red = np.cumsum(keep) - 1
+        target = red.copy()
+        target[col[pairs[:, 1]]] = red[col[pairs[:, 0]]]
+        self._P = sp.csr_matrix((np.ones(len(self.free)), (np.arange(len(self.free)), target)),
+                                shape=(len(self.free), int(keep.sum())))
+        self._Lff = (self._P.T @ self.Lc[self.free][:, self.free] @ self._P).tocsc()
 
     # ------------------------------------------------------------------ fields
     @property
@@ -351,14 +389,14 @@ class PhaseField:
         H = np.asarray(H, float)
         if H.shape != (self.n,):
             raise ValueError(f"H must have shape ({self.n},), got {H.shape}")
-        f = self.free
+        f, P = self.free, self._P
         diag = self.d[f] + self.a[f] * self.t[f] * (1.0 - self.K[f]) * H[f]
-        S = (self._Lff + sp.diags(diag, format="csc")).tocsc()
+        S = (self._Lff + sp.diags(P.T @ diag, format="csc")).tocsc()
         lu = splu(S, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                   options={"SymmetricMode": True})
         p = np.ones(self.n)
         p[self.precrack] = 0.0
-        p[f] = lu.solve(self.d[f])  # the pre-crack's p = 0 adds nothing to the rhs
+        p[f] = P @ lu.solve(P.T @ self.d[f])  # the pre-crack's p = 0 adds nothing to the rhs
         return p
 
     def crack_energy(self, p: np.ndarray) -> float:

@@ -71,6 +71,8 @@ def _bc(b: BCConfig, mesh: SurfaceMesh) -> Any:
         return bcs.Tie(b.slave, b.master, **kw)  # type: ignore[arg-type]
     if b.type == "radial":
         return bcs.RadialDisplacement(b.set, b.amplitude, b.axis, b.point)  # type: ignore[arg-type]
+    if b.type == "halfturn":
+        return bcs.HalfTurn(b.set, b.axis, b.point)  # type: ignore[arg-type]
     raise ConfigError(f"unknown boundary condition type {b.type!r}")
 
 

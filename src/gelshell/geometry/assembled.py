@@ -7,12 +7,10 @@ and the half capsule of the shear run.
   (:func:`gelshell.tie.snap_to_master`) so that a tie with a tight tolerance holds and the
   tied sensor follows a rigid motion of the heart exactly.
 * :func:`capsule_half` -- the capsule's half y >= 0 for shear: plates moving by (+-u, 0, 0)
-  keep the mirror symmetry y -> -y, so ``sym_y`` is an exact symmetry plane. The quarter
-  model's second cut z = 0 is not a mirror plane under shear (it needs the 180-degree
-  rotation condition of :func:`gelshell.geometry.capsule.shear_pairs`, which couples a
-  boundary edge's director to a triangle on the opposite side of the model: a stencil the
-  shell element does not offer), so the half model is the smallest exact reduced model
-  the element supports.
+  keep the mirror symmetry y -> -y, so ``sym_y`` is an exact symmetry plane. It needs only
+  mirror conditions; the shipped shear run uses the quarter (cut at z = 0 with the
+  half-turn condition :class:`gelshell.bcs.HalfTurn`), which it reproduces node for node
+  (tests/test_half_turn.py), so the half serves as its check.
 """
 
 from __future__ import annotations

@@ -49,8 +49,10 @@ Models, cut planes and boundary conditions
       condition is the 180-degree rotation Q = diag(-1, 1, -1) about the y axis, which
       maps the model onto the lower quarter; it couples the vertex at (x, y, 0) with the
       one at (-x, y, 0), phi(Q X) = Q phi(X). :func:`shear_pairs` returns these vertex pairs
-      (the mesh is built so that they exist exactly). In linear theory this reduces to the
-      antisymmetry condition u_x = u_y = 0 on z = 0.
+      (the mesh is built so that they exist exactly); the boundary condition
+      :class:`gelshell.bcs.HalfTurn` on ``sym_z`` applies it (vertex pairs, edge angles and
+      the element across the cut). Only the top cap is in the model: the bottom cap is
+      its image under Q.
     * ``"full"`` -- the whole sphere; ``top`` / ``bottom`` are the two polar load regions.
 
 Named sets (vertex sets for every edge set of the same name)
@@ -338,18 +340,16 @@ def shear_pairs(mesh: SurfaceMesh, tol: float = 1e-9) -> np.ndarray:
     phi(p_j) = Q phi(p_i). Each pair appears once with i <= j; the vertex at x = 0 pairs
     with itself. ``tol`` is relative to the largest coordinate.
     """
+    from ..shell.stencil import half_turn_partners
+
     if "sym_z" not in mesh.vertex_sets:
         raise MeshError("shear_pairs needs a mesh with the vertex set 'sym_z'")
     v = mesh.vertex_sets["sym_z"]
-    p = mesh.points[v]  # (k, 3)
-    q = p * np.array([-1.0, 1.0, -1.0])
     scale = float(np.abs(mesh.points).max())
-    d = np.linalg.norm(p[None, :, :] - q[:, None, :], axis=2)  # (k, k) |p_b - Q p_a|
-    partner = np.argmin(d, axis=1)
-    bad = d[np.arange(len(v)), partner] > tol * scale
-    if bad.any():
-        a = int(v[np.argmax(bad)])
-        raise MeshError(f"vertex {a} at {mesh.points[a].tolist()} on z = 0 has no mirror "
-                        f"partner at x -> -x")
-    pairs = np.sort(np.column_stack([v, v[partner]]), axis=1)
+    try:
+        partner = half_turn_partners(mesh.points, v, np.array([0.0, 1.0, 0.0]), np.zeros(3),
+                                     tol * scale)
+    except ValueError as exc:
+        raise MeshError(str(exc)) from None
+    pairs = np.sort(np.column_stack([v, partner]), axis=1)
     return np.unique(pairs, axis=0)

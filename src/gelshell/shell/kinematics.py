@@ -11,8 +11,9 @@ Element data (one triangle; see :mod:`gelshell.shell.stencil` for the slot kinds
   edge 1 = (q2, q0), edge 2 = (q0, q1)), run by the triangle from q[i+1] to q[i+2]; qo_i is
   the far vertex of the neighbour across edge i.
 * ``phi`` (3,): edge angles; ``sign`` (3,): +-1, the triangle's orientation of each edge;
-  ``kind`` (3,) int: 0 interior, 1 free boundary, 2 mirror; ``plane_point`` (3, 3) and
-  ``plane_normal`` (3, 3, unit): the mirror plane of each slot (ignored unless kind == 2).
+  ``kind`` (3,) int: 0 interior, 1 free boundary, 2 mirror, 3 half-turn; ``plane_point``
+  (3, 3) and ``plane_normal`` (3, 3, unit): the mirror plane of each slot (kind 2) or its
+  rotation axis (kind 3; ignored otherwise).
 
 Sign conventions (derived and tested in tests/test_kinematics.py):
 
@@ -37,7 +38,9 @@ freely about the edge). Kind 2 (mirror) replaces the opposite vertex by the ghos
 reflection of q_i across the slot's plane; with phi held 0 by the solver the director is
 then the projection of n onto the plane: a symmetry plane keeps it in the plane, a clamp
 plane (spanned by the edge and the reference normal) keeps it at the reference normal.
-The replaced (gathered) opposite position gets zero gradient.
+The replaced (gathered) opposite position gets zero gradient. Kind 3 (half-turn) takes
+the Q-image of the gathered far vertex, a real vertex on the other side of the model
+(:mod:`gelshell.shell.stencil`), so that position keeps its gradient.
 """
 
 from __future__ import annotations
@@ -132,7 +135,9 @@ def opposite_positions(q: Any, kind: Any, plane_point: Any, plane_normal: Any) -
 
     kind 0: the gathered q[3 + i]; kind 2: the reflection of q_i across the slot's plane
     (ghost); kind 1: the reflection of q_i across the edge line (coplanar, theta = 0,
-    keeps the unused dihedral finite). jnp.where selects, so unused inputs get zero gradient.
+    keeps the unused dihedral finite); kind 3: the half-turn image Q q[3 + i] about the
+    slot's axis (point ``plane_point``, unit direction ``plane_normal``), Q x = c +
+    2 ((x - c) . a) a - (x - c). jnp.where selects, so unused inputs get zero gradient.
     """
     jnp = _jnp()
     v = q[:3]
@@ -141,8 +146,11 @@ def opposite_positions(q: Any, kind: Any, plane_point: Any, plane_normal: Any) -
     d = end - start
     s = jnp.sum((v - start) * d, -1) / jnp.sum(d * d, -1)
     coplanar = 2.0 * (start + s[:, None] * d) - v
+    r = q[3:] - plane_point
+    turned = plane_point + 2.0 * jnp.sum(r * plane_normal, -1)[:, None] * plane_normal - r
     k = jnp.asarray(kind)[:, None]
-    return jnp.where(k == 0, q[3:], jnp.where(k == 2, ghost, coplanar))
+    return jnp.where(k == 0, q[3:], jnp.where(k == 2, ghost,
+                                              jnp.where(k == 3, turned, coplanar)))
 
 
 def edge_thetas(q: Any, kind: Any, plane_point: Any, plane_normal: Any) -> Any:

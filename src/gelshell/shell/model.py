@@ -210,12 +210,15 @@ class ShellModel:
     mirror_edges : ``(edge indices (k,), plane points (k, 3), plane normals (k, 3))`` of
         boundary edges whose director is held by a plane (symmetry planes and clamps; see
         :mod:`gelshell.shell.kinematics`); their edge angles must be fixed to 0 by the
-        boundary conditions (:func:`gelshell.bcs` does this).
+        boundary conditions (:func:`gelshell.bcs` does this). An optional fourth entry,
+        partners (k,) int, marks half-turn cuts: where it is >= 0 the edge is a ROTATION
+        slot whose ghost is the half-turn image of that vertex about the axis (point,
+        direction in the "normal" column), -1 keeps the mirror slot.
     variant : "sin" (default) or "tan" second-form discretisation.
     """
 
     def __init__(self, mesh: SurfaceMesh, sections: Section | Mapping[int, Section],
-                 mirror_edges: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                 mirror_edges: tuple[np.ndarray, ...] | None = None,
                  variant: str = "sin") -> None:
         if variant not in ("sin", "tan"):
             raise ValueError(f"variant must be 'sin' or 'tan', got {variant!r}")
@@ -231,7 +234,14 @@ class ShellModel:
         self.sections = dict(sections)
         st = build_stencils(mesh.triangles, mesh.n_vertices)
         if mirror_edges is not None and len(mirror_edges[0]):
-            st = st.with_mirror(*mirror_edges)
+            e, pts, nrm = (np.asarray(a) for a in mirror_edges[:3])
+            partners = (np.asarray(mirror_edges[3]) if len(mirror_edges) > 3
+                        else np.full(len(e), -1))
+            pts = np.broadcast_to(pts, (len(e), 3))
+            nrm = np.broadcast_to(nrm, (len(e), 3))
+            mir = partners < 0
+            st = st.with_mirror(e[mir], pts[mir], nrm[mir])
+            st = st.with_rotation(e[~mir], partners[~mir], pts[~mir], nrm[~mir])
         self.stencils: Stencils = st
         if not np.array_equal(st.edges, mesh.edges):
             raise AssertionError("stencil and mesh edge numbering differ")

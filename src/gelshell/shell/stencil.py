@@ -28,6 +28,15 @@ Slot kinds (per triangle and edge slot, ``slot_kind``):
   plane spanned by the edge and the reference surface normal (:func:`clamp_planes`): while the
   edge vertices are held fixed, the director (perpendicular to the edge, in that plane) is
   the reference normal whatever the rest of the triangle does.
+* ``ROTATION`` (3): the edge lies on a cut where the structure is symmetric under a
+  half-turn Q (180-degree rotation about an axis through ``plane_point`` along the unit
+  ``plane_normal``): phi(Q X) = Q phi(X). The neighbour across the edge is then the Q-image
+  of the triangle on the *partner* edge (the Q-image of this edge, also on the cut), so
+  ``opposite`` holds that triangle's far vertex m (a real vertex of the model) and the
+  kernel uses Q x_m. The vertex pairs u_j = Q u_i and the edge-angle pairs are affine
+  relations (:func:`gelshell.bcs.build_constraints`); :func:`rotation_partners` finds them.
+  This is what lets the capsule's shear quarter model cut at z = 0, where the shear is not
+  mirror symmetric.
 """
 
 from __future__ import annotations
@@ -39,8 +48,10 @@ import numpy as np
 INTERIOR = 0
 FREE = 1
 MIRROR = 2
+ROTATION = 3
 
-__all__ = ["INTERIOR", "FREE", "MIRROR", "Stencils", "build_stencils", "clamp_planes"]
+__all__ = ["INTERIOR", "FREE", "MIRROR", "ROTATION", "Stencils", "build_stencils",
+           "clamp_planes", "half_turn", "half_turn_partners", "rotation_partners"]
 
 
 @dataclass(frozen=True)
@@ -53,9 +64,9 @@ class Stencils:
     tri_edges    (m, 3)    edge index of edge i (opposite vertex i)
     edge_sign    (m, 3)    +1 / -1: the triangle runs edge i from lower to higher vertex / not
     opposite     (m, 3)    vertex across edge i; the triangle's own vertex i if none
-    slot_kind    (m, 3)    INTERIOR / FREE / MIRROR
-    plane_point  (m, 3, 3) mirror plane point per slot (zeros where not MIRROR)
-    plane_normal (m, 3, 3) unit mirror plane normal per slot (zeros where not MIRROR)
+    slot_kind    (m, 3)    INTERIOR / FREE / MIRROR / ROTATION
+    plane_point  (m, 3, 3) mirror plane point / rotation axis point per slot (else zeros)
+    plane_normal (m, 3, 3) unit mirror plane normal / rotation axis per slot (else zeros)
     edge_faces   (ne, 2)   triangles on each side of an edge (-1 where none)
     edge_slots   (ne, 2)   slot index of the edge in those triangles (-1 where none)
     """
@@ -123,6 +134,38 @@ class Stencils:
         pp[f, i] = pts
         pn[f, i] = nrm / length[:, None]
         return replace(self, slot_kind=kind, plane_point=pp, plane_normal=pn)
+
+    def with_rotation(self, edge_ids: np.ndarray, partners: np.ndarray, points: np.ndarray,
+                      axes: np.ndarray) -> "Stencils":
+        """Return a copy whose boundary edges ``edge_ids`` (k,) are ROTATION slots.
+
+        partners (k,): the vertex whose half-turn image is the ghost neighbour of each edge
+        (see :func:`rotation_partners`); points (k, 3) or (3,): a point of each axis; axes
+        (k, 3) or (3,): axis directions (normalised here).
+        """
+        edge_ids = np.asarray(edge_ids, dtype=np.int64).reshape(-1)
+        k = edge_ids.size
+        if k == 0:
+            return self
+        partners = np.asarray(partners, dtype=np.int64).reshape(-1)
+        pts = np.broadcast_to(np.asarray(points, dtype=float), (k, 3))
+        ax = np.broadcast_to(np.asarray(axes, dtype=float), (k, 3))
+        if partners.shape != (k,) or partners.min() < 0 or partners.max() >= self.n_vertices:
+            raise ValueError("rotation slots need one partner vertex index per edge")
+        if np.any(self.edge_faces[edge_ids, 1] >= 0):
+            raise ValueError("rotation slots need boundary edges (one triangle)")
+        length = np.linalg.norm(ax, axis=1)
+        if np.any(length <= 0):
+            raise ValueError("rotation axes must be non-zero")
+        f = self.edge_faces[edge_ids, 0]
+        i = self.edge_slots[edge_ids, 0]
+        kind, opp = self.slot_kind.copy(), self.opposite.copy()
+        pp, pn = self.plane_point.copy(), self.plane_normal.copy()
+        kind[f, i] = ROTATION
+        opp[f, i] = partners
+        pp[f, i] = pts
+        pn[f, i] = ax / length[:, None]
+        return replace(self, slot_kind=kind, opposite=opp, plane_point=pp, plane_normal=pn)
 
     def gather(self, positions: np.ndarray, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Element arrays from global ones: positions (n, 3), phi (ne,) ->
@@ -225,3 +268,64 @@ def clamp_planes(stencils: Stencils, positions: np.ndarray, edge_ids: np.ndarray
     if np.any(length <= 0):
         raise ValueError("clamp normal parallel to the edge")
     return 0.5 * (p0 + p1), plane_n / length[:, None]
+
+
+def half_turn(x: np.ndarray, axis: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """Q x (..., 3): the 180-degree rotation about the axis through ``point`` along the unit
+    ``axis``, Q x = c + (2 a a^T - I)(x - c)."""
+    d = np.asarray(x, float) - point
+    return point + 2.0 * (d @ axis)[..., None] * axis - d
+
+
+def half_turn_partners(positions: np.ndarray, verts: np.ndarray, axis: np.ndarray,
+                       point: np.ndarray, tol: float) -> np.ndarray:
+    """(k,) for each of the vertices ``verts`` (k,) the one of them at its half-turn image
+    (within the absolute distance ``tol``; a vertex on the axis is its own partner).
+    positions (n, 3). ValueError naming the first vertex without a partner."""
+    x = np.asarray(positions, float)[verts]
+    img = half_turn(x, axis, point)
+    d = np.linalg.norm(x[None, :, :] - img[:, None, :], axis=2)  # (k, k) |x_b - Q x_a|
+    near = np.argmin(d, axis=1)
+    bad = d[np.arange(len(verts)), near] > tol
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise ValueError(f"vertex {int(verts[k])} at {x[k].tolist()} on the cut has no "
+                         f"partner at its half-turn image {img[k].tolist()}")
+    return np.asarray(verts)[near]
+
+
+def rotation_partners(stencils: Stencils, positions: np.ndarray, edge_ids: np.ndarray,
+                      axis: np.ndarray, point: np.ndarray, tol: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Half-turn partners of the boundary edges ``edge_ids`` (k,) of a cut.
+
+    positions (n, 3) reference positions; ``axis`` a unit vector, ``point`` on the axis;
+    ``tol`` an absolute distance. Each vertex v of the edges must have a vertex w of the
+    edges at Q X_v (else ValueError naming v). Returns
+
+    * vertex_of (k, 2): w for the two (sorted) vertices of each edge;
+    * partner_edge (k,): the edge (Q a, Q b), a boundary edge of the set;
+    * opposite (k,): the far vertex of the partner edge's triangle (the ghost is its image);
+    * coeff (k,): phi_{partner} = coeff * phi_e, coeff = -s_e s_partner (the triangles'
+      edge signs): the two triangles that share the edge in the full model run it in
+      opposite directions and must see one mid-edge director, which Q carries over.
+    """
+    edge_ids = np.asarray(edge_ids, dtype=np.int64).reshape(-1)
+    verts = np.unique(stencils.edges[edge_ids])
+    to = np.full(stencils.n_vertices, -1, np.int64)
+    to[verts] = half_turn_partners(positions, verts, axis, point, tol)
+    ends = stencils.edges[edge_ids]
+    vertex_of = to[ends]  # (k, 2)
+    key = {tuple(e): i for i, e in enumerate(stencils.edges[edge_ids].tolist())}
+    pe = []
+    for a, b in np.sort(vertex_of, axis=1).tolist():
+        if (a, b) not in key:
+            raise ValueError(f"the half-turn image ({a}, {b}) of a cut edge is not an edge "
+                             f"of the cut")
+        pe.append(edge_ids[key[(a, b)]])
+    partner_edge = np.asarray(pe, np.int64)
+    f0, i0 = stencils.edge_faces[edge_ids, 0], stencils.edge_slots[edge_ids, 0]
+    f1, i1 = stencils.edge_faces[partner_edge, 0], stencils.edge_slots[partner_edge, 0]
+    opposite = stencils.triangles[f1, i1]
+    coeff = -(stencils.edge_sign[f0, i0] * stencils.edge_sign[f1, i1]).astype(float)
+    return vertex_of, partner_edge, opposite, coeff
