@@ -173,3 +173,29 @@ def test_rotation_slot_ghost_is_the_half_turn_image():
         # a half-turn: twice is the identity, and it keeps the axis
         np.testing.assert_allclose(np.linalg.norm(opp[i] - c), np.linalg.norm(d), rtol=1e-14)
     np.testing.assert_allclose(opp[1], q[4])
+
+
+def test_rotation_slot_neighbour_is_the_half_models_neighbour(meshes):
+    """Across each cut edge the quarter's element sees Q X_m; in the half model, where the
+    edge is interior, the neighbour's far vertex is at exactly that point."""
+    from gelshell.shell.stencil import ROTATION, build_stencils, half_turn
+
+    q, h, to_half = meshes
+    slots, _ = build_constraints(q, _quarter_bcs())
+    st = build_stencils(q.triangles, q.n_vertices).with_rotation(
+        *(a[slots[3] >= 0] for a in (slots[0], slots[3], slots[1], slots[2])))
+    cut = q.edge_set_indices("sym_z")
+    f, i = st.edge_faces[cut, 0], st.edge_slots[cut, 0]
+    assert (st.slot_kind[f, i] == ROTATION).all()
+    ghost = half_turn(q.points[st.opposite[f, i]], np.array(AXIS), np.zeros(3))
+    sth = build_stencils(h.triangles, h.n_vertices)
+    eh = _edge_index(h)
+    for k, e in enumerate(cut.tolist()):
+        a, b = sorted(to_half[q.edges[e]].tolist())
+        he = eh[(a, b)]
+        far = [sth.triangles[sth.edge_faces[he, s], sth.edge_slots[he, s]] for s in (0, 1)]
+        mine = to_half[q.triangles[f[k], i[k]]]
+        other = far[1] if far[0] == mine else far[0]
+        np.testing.assert_allclose(ghost[k], h.points[other], atol=1e-12)
+    with pytest.raises(ValueError, match="boundary edges"):
+        st.with_rotation(np.nonzero(st.edge_faces[:, 1] >= 0)[0][:1], [0], [0, 0, 0], AXIS)

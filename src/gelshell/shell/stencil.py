@@ -114,26 +114,7 @@ class Stencils:
         points (k, 3) or (3,): a point of each plane; normals (k, 3) or (3,): plane normals
         (normalised here). Raises ValueError for interior edges or zero normals.
         """
-        edge_ids = np.asarray(edge_ids, dtype=np.int64).reshape(-1)
-        k = edge_ids.size
-        pts = np.broadcast_to(np.asarray(points, dtype=float), (k, 3))
-        nrm = np.broadcast_to(np.asarray(normals, dtype=float), (k, 3))
-        if k == 0:
-            return self
-        if np.any(self.edge_faces[edge_ids, 1] >= 0):
-            raise ValueError("mirror slots need boundary edges (one triangle); got interior edges")
-        length = np.linalg.norm(nrm, axis=1)
-        if np.any(length <= 0):
-            raise ValueError("mirror plane normals must be non-zero")
-        f = self.edge_faces[edge_ids, 0]
-        i = self.edge_slots[edge_ids, 0]
-        kind = self.slot_kind.copy()
-        pp = self.plane_point.copy()
-        pn = self.plane_normal.copy()
-        kind[f, i] = MIRROR
-        pp[f, i] = pts
-        pn[f, i] = nrm / length[:, None]
-        return replace(self, slot_kind=kind, plane_point=pp, plane_normal=pn)
+        return self._with_slots(MIRROR, edge_ids, points, normals, None)
 
     def with_rotation(self, edge_ids: np.ndarray, partners: np.ndarray, points: np.ndarray,
                       axes: np.ndarray) -> "Stencils":
@@ -143,28 +124,36 @@ class Stencils:
         (see :func:`rotation_partners`); points (k, 3) or (3,): a point of each axis; axes
         (k, 3) or (3,): axis directions (normalised here).
         """
+        return self._with_slots(ROTATION, edge_ids, points, axes, partners)
+
+    def _with_slots(self, kind_id: int, edge_ids: np.ndarray, points: np.ndarray,
+                    vectors: np.ndarray, partners: np.ndarray | None) -> "Stencils":
+        what = "mirror" if kind_id == MIRROR else "rotation"
         edge_ids = np.asarray(edge_ids, dtype=np.int64).reshape(-1)
         k = edge_ids.size
         if k == 0:
             return self
-        partners = np.asarray(partners, dtype=np.int64).reshape(-1)
         pts = np.broadcast_to(np.asarray(points, dtype=float), (k, 3))
-        ax = np.broadcast_to(np.asarray(axes, dtype=float), (k, 3))
-        if partners.shape != (k,) or partners.min() < 0 or partners.max() >= self.n_vertices:
-            raise ValueError("rotation slots need one partner vertex index per edge")
+        vec = np.broadcast_to(np.asarray(vectors, dtype=float), (k, 3))
         if np.any(self.edge_faces[edge_ids, 1] >= 0):
-            raise ValueError("rotation slots need boundary edges (one triangle)")
-        length = np.linalg.norm(ax, axis=1)
+            raise ValueError(f"{what} slots need boundary edges (one triangle); got interior "
+                             f"edges")
+        length = np.linalg.norm(vec, axis=1)
         if np.any(length <= 0):
-            raise ValueError("rotation axes must be non-zero")
+            raise ValueError(f"{what} plane normals / axes must be non-zero")
         f = self.edge_faces[edge_ids, 0]
         i = self.edge_slots[edge_ids, 0]
         kind, opp = self.slot_kind.copy(), self.opposite.copy()
         pp, pn = self.plane_point.copy(), self.plane_normal.copy()
-        kind[f, i] = ROTATION
-        opp[f, i] = partners
+        kind[f, i] = kind_id
         pp[f, i] = pts
-        pn[f, i] = ax / length[:, None]
+        pn[f, i] = vec / length[:, None]
+        if partners is not None:
+            partners = np.asarray(partners, dtype=np.int64).reshape(-1)
+            if (partners.shape != (k,) or partners.min() < 0
+                    or partners.max() >= self.n_vertices):
+                raise ValueError("rotation slots need one partner vertex index per edge")
+            opp[f, i] = partners
         return replace(self, slot_kind=kind, opposite=opp, plane_point=pp, plane_normal=pn)
 
     def gather(self, positions: np.ndarray, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
