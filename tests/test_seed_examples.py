@@ -281,6 +281,36 @@ def test_capsule_compression_cracks_suddenly_at_a_hole_coarse():
     assert f.max() > f[k - 1]  # softening before the drop: the peak came earlier
 
 
+@pytest.mark.slow
+def test_capsule_shear_quarter_cracks_at_the_cap_edge_and_runs_into_a_hole_coarse():
+    """The whole coarse shear run on the quarter model (h = 0.06 R, ~2-4 min): the force
+    softens, then drops by > 25 % in one step; the crack starts within l of the loaded
+    cap's edge (measured: polar angle 25.0 deg, the cap's edge at 25.8) and by the end
+    a path of cracked vertices (p < 0.05) joins it to a hole rim (measured: the nearest
+    hole, p = 0.045 on its rim)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    res, mesh, cfg = _run("capsule-shear", ["geometry.params.size=0.06"])
+    l = cfg.parts[0].l
+    assert res.initiation is not None
+    x = np.asarray(res.initiation.point)
+    polar = np.arccos(x[2] / np.linalg.norm(x))
+    assert abs(polar - 0.45) < l  # on the unit sphere: arc length = angle
+    f = res.column("force")
+    k = res.initiation.step
+    assert f[k] < 0.75 * f[k - 1]
+    assert f.max() > f[k - 1]
+    p = res.state.p
+    cracked = p < 0.05
+    e = mesh.edges[cracked[mesh.edges].all(axis=1)]
+    g = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(mesh.n_vertices,) * 2)
+    _, comp = connected_components(g, directed=False)
+    rim = mesh.vertex_sets["holes"]
+    reached = comp[rim[cracked[rim]]]
+    assert comp[res.initiation.vertex] in reached
+
+
 def test_matrix_damages_central_fibres_first_and_less_for_higher_gc():
     """Fast version of the matrix check (coarse h = 0.08, up to a third of the travel,
     before any crack): the least intact vertex is on a central longitudinal fibre (1 or 2
