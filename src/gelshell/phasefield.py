@@ -42,6 +42,9 @@ Choices (see docs/phasefield.md for the measurements behind them):
   crack length): a crack along an interface runs in the weaker part, the conservative choice
   for a designer. Edge coefficients are geometric means so S stays symmetric.
 * Pre-cracks: p = 0 prescribed on vertex or edge sets, eliminated from the solve.
+* Tied pairs: the two sides of a half-turn symmetry cut (:class:`gelshell.bcs.HalfTurn`)
+  take one p and one history, so the reduced model is exactly the part of the full one
+  it stands for (the full model's vertex on the cut sees the triangles of both sides).
 
 Shapes: n vertices, m triangles of the mesh; all nodal arrays are (n,), element arrays (m,).
 """
