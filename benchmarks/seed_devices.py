@@ -204,10 +204,16 @@ def main() -> None:
             else:
                 row = run(name, ov, args.out)
             walls.append(row["wall"])
+            if args.repeat > 1:  # each run's row as it ends (iteration counts should agree)
+                _print_row({"run": f"{len(walls)}/{args.repeat}", **row})
         row["wall"] = statistics.median(walls)
         row["walls"] = [round(w, 1) for w in walls]
-        print(" | ".join(f"{k}: {v:.4g}" if isinstance(v, float) else f"{k}: {v}"
-                         for k, v in row.items()), flush=True)
+        _print_row(row)
+
+
+def _print_row(row: dict[str, Any]) -> None:
+    print(" | ".join(f"{k}: {v:.4g}" if isinstance(v, float) else f"{k}: {v}"
+                     for k, v in row.items()), flush=True)
 
 
 if __name__ == "__main__":
