@@ -79,7 +79,7 @@ def test_good_config_parses(tmp_path):
     (("normal = [1, 0, 0]", "normal = [0, 0, 0]"), r"bc\[0\].normal = \[0.0, 0.0, 0.0\]: must be non-zero"),
     (('type = "symmetry"', 'type = "glue"'), r"bc\[0\].type = 'glue': must be one of fixed"),
     (('type = "symmetry"', 'type = "halfturn"'),
-     r"unknown key 'normal' in \[bc\[0\]\]; allowed: axis, point, set, type"),
+     r"unknown key 'normal' in \[bc\[0\]\]; allowed: axis, point, set, tol, type"),
     (("Gc = 3e-4\n", ""), r"parts\[0\]: give both Gc and l"),
     (("chi = 2.17", "chi = 2.17\nalpha = 3"), r"parts\[0\].alpha: not a hydrogel parameter"),
     (("z = -0.05", "z = -0.05\nforce = [0, 0, 1]"), r"unknown key 'force' in \[bc\[1\]\]"),

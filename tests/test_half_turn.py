@@ -199,3 +199,23 @@ def test_rotation_slot_neighbour_is_the_half_models_neighbour(meshes):
         np.testing.assert_allclose(ghost[k], h.points[other], atol=1e-12)
     with pytest.raises(ValueError, match="boundary edges"):
         st.with_rotation(np.nonzero(st.edge_faces[:, 1] >= 0)[0][:1], [0], [0, 0, 0], AXIS)
+
+
+def test_halfturn_config_tolerance_reaches_the_condition(tmp_path):
+    """`tol` of a halfturn table is the pairing tolerance (relative to the mesh size): a
+    cut vertex moved by 1e-4 fails at the default and passes at 1e-3."""
+    from gelshell.config import parse_config
+    from gelshell.run import _bc
+
+    raw = {"geometry": {"device": "capsule-quarter"}, "parts": [{"thickness": 0.03}],
+           "bc": [{"type": "halfturn", "set": "sym_z", "axis": [0, 1, 0], "tol": 1e-3}]}
+    cfg = parse_config(raw)
+    q = generate("capsule-quarter", size=SIZE, load_cap=0.45)
+    pts = q.points.copy()
+    pts[int(q.vertex_sets["sym_z"][3]), 0] += 1e-4
+    moved = q.replace(points=pts)
+    bc = _bc(cfg.bcs[0], moved)
+    assert bc.tol == 1e-3
+    build_constraints(moved, [bc])  # within 1e-3 of the mesh size (2)
+    with pytest.raises(MeshError, match="no partner"):
+        build_constraints(moved, [HalfTurn("sym_z", AXIS)])

@@ -223,7 +223,7 @@ _BC_KEYS = {
     "clamp": ({"type", "set"}, {"set"}),
     "tie": ({"type", "slave", "master", "tol"}, {"slave", "master"}),
     "radial": ({"type", "set", "amplitude", "axis", "point"}, {"set", "amplitude"}),
-    "halfturn": ({"type", "set", "axis", "point"}, {"set", "axis"}),
+    "halfturn": ({"type", "set", "axis", "point", "tol"}, {"set", "axis"}),
 }
 _LOAD_KEYS = {
     "point": ({"type", "set", "force", "total"}, {"set", "force"}),

@@ -72,7 +72,8 @@ def _bc(b: BCConfig, mesh: SurfaceMesh) -> Any:
     if b.type == "radial":
         return bcs.RadialDisplacement(b.set, b.amplitude, b.axis, b.point)  # type: ignore[arg-type]
     if b.type == "halfturn":
-        return bcs.HalfTurn(b.set, b.axis, b.point)  # type: ignore[arg-type]
+        kw = {} if b.tol is None else {"tol": b.tol}
+        return bcs.HalfTurn(b.set, b.axis, b.point, **kw)  # type: ignore[arg-type]
     raise ConfigError(f"unknown boundary condition type {b.type!r}")
 
 
