@@ -59,6 +59,19 @@ def test_conflicts_and_cycles_are_errors():
         ConstraintBuilder(2).fix([5])
 
 
+def test_relation_between_prescribed_dofs_is_kept_only_when_they_satisfy_it():
+    b = ConstraintBuilder(4)
+    b.fix([0, 1], 0.0, scaled=[2.0, -2.0], what="plates")
+    b.relate(1, [0], [-1.0], what="half-turn")  # u1 = -u0 holds at every lam: dropped
+    amap = b.build()
+    np.testing.assert_allclose(amap.expand(np.zeros(amap.n_free), 0.5)[:2], [1.0, -1.0])
+    with pytest.raises(ConstraintError, match="DOF 1 is constrained twice.*plates"):
+        b.relate(1, [0], [1.0], what="half-turn")  # u1 = u0 contradicts them
+    with pytest.raises(ConstraintError, match="DOF 2 is constrained twice"):
+        b.relate(2, [3], [1.0])
+        b.relate(2, [0], [1.0])  # a relation on a DOF with a relation is not merged
+
+
 def test_reactions_pass_dependent_forces_to_fixed_masters():
     # u2 = 0.5 u0 + 0.5 u1 (a tied slave between two masters), u0 fixed, u3 = u2 (chain)
     b = ConstraintBuilder(5)

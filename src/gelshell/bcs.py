@@ -229,25 +229,19 @@ def tied_vertices(mesh: SurfaceMesh, bcs: Sequence[BC]) -> np.ndarray:
 def _apply_half_turn(b: ConstraintBuilder, mesh: SurfaceMesh, cut: _Cut, what: str) -> None:
     """u_w = R u_v on the cut's vertex pairs, (I - R) u_v = 0 on its axis vertices, and the
     edge-angle ties phi_partner = coeff phi_e (an edge that is its own partner with
-    coeff = -1 has phi = 0). A relation whose DOF another condition already fixes is
-    dropped when the fixed values satisfy it, and is an error otherwise."""
+    coeff = -1 has phi = 0). A relation that conditions applied before already satisfy is
+    dropped by the builder; one they contradict is a ConstraintError naming both."""
     nv = mesh.n_vertices
+    normal_to_axis = np.linalg.svd(cut.axis[None, :])[2][1:]  # (2, 3)
+    normal_to_axis = np.where(np.abs(normal_to_axis) < 1e-14, 0.0, normal_to_axis)
     for v, w in cut.vertex_pairs.tolist():
         if v == w:  # on the axis: the components normal to it vanish
-            basis = np.linalg.svd(cut.axis[None, :])[2][1:]
-            for t in basis:
-                t = np.where(np.abs(t) < 1e-14, 0.0, t)
+            for t in normal_to_axis:
                 _plane_constraint(b, np.array([v]), t, what)
             continue
         for comp in range(3):
             ks = [k for k in range(3) if abs(cut.R[comp, k]) > 1e-14]
-            dof, masters, coeffs = 3 * w + comp, [3 * v + k for k in ks], cut.R[comp, ks]
-            if b.holds(dof):
-                if not b.satisfied(dof, masters, coeffs):
-                    raise MeshError(f"{what}: vertex {w} is also held by "
-                                    f"{b.origin(dof)}, which contradicts u_{w} = Q u_{v}")
-                continue
-            b.relate(dof, masters, coeffs, what)
+            b.relate(3 * w + comp, [3 * v + k for k in ks], cut.R[comp, ks], what)
     for e, pe, cf in zip(cut.edges.tolist(), cut.partner_edge.tolist(), cut.coeff.tolist()):
         if e == pe:
             if cf < 0:

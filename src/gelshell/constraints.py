@@ -107,26 +107,6 @@ class ConstraintBuilder:
         self._rel[d] = (masters, coeffs, float(v0), float(v1))
         self._origin[d] = what
 
-    def holds(self, dof: int) -> bool:
-        """True when a relation for ``dof`` has been added."""
-        return int(dof) in self._rel
-
-    def origin(self, dof: int) -> str:
-        """What added the relation of ``dof`` ("" if none)."""
-        return self._origin.get(int(dof), "")
-
-    def satisfied(self, dof: int, masters: list[int], coeffs: np.ndarray) -> bool:
-        """True when ``dof`` and all ``masters`` are prescribed (no masters of their own)
-        with values that satisfy u_dof = sum coeffs[k] u_masters[k] at every load factor,
-        i.e. the relation would be redundant."""
-        rels = [self._rel.get(int(d)) for d in [dof, *masters]]
-        if any(r is None or len(r[0]) for r in rels):
-            return False
-        (_, _, a0, a1), rest = rels[0], rels[1:]  # type: ignore[misc]
-        b0 = sum(c * r[2] for c, r in zip(coeffs, rest))  # type: ignore[index]
-        b1 = sum(c * r[3] for c, r in zip(coeffs, rest))  # type: ignore[index]
-        return bool(np.isclose(a0, b0) and np.isclose(a1, b1))
-
     def fix(self, dofs: np.ndarray, value: float | np.ndarray = 0.0,
             scaled: float | np.ndarray = 0.0, what: str = "a fixed condition") -> None:
         """``u_d = value + lam * scaled`` for each DOF d (prescribed or fixed)."""
@@ -146,7 +126,21 @@ class ConstraintBuilder:
         self._check(np.append(masters, dof))
         if dof in masters.tolist():
             raise ConstraintError(f"DOF {dof} cannot depend on itself ({what})")
+        if self._redundant(int(dof), masters, coeffs):
+            return
         self._add(int(dof), masters, coeffs, 0.0, 0.0, what)
+
+    def _redundant(self, dof: int, masters: np.ndarray, coeffs: np.ndarray) -> bool:
+        """True when ``dof`` and all ``masters`` are already prescribed (no masters of their
+        own) with values that satisfy u_dof = sum coeffs[k] u_masters[k] at every load
+        factor: the relation adds nothing (e.g. a symmetry cut's pair both held at 0)."""
+        rels = [self._rel.get(d) for d in [dof, *masters.tolist()]]
+        if any(r is None or len(r[0]) for r in rels):
+            return False
+        (_, _, a0, a1), rest = rels[0], rels[1:]  # type: ignore[misc]
+        b0 = sum(c * r[2] for c, r in zip(coeffs, rest))  # type: ignore[index]
+        b1 = sum(c * r[3] for c, r in zip(coeffs, rest))  # type: ignore[index]
+        return bool(np.isclose(a0, b0) and np.isclose(a1, b1))
 
     def build(self) -> AffineMap:
         """Resolve chains and return the affine map (ConstraintError on a cycle)."""

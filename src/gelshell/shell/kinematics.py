@@ -142,15 +142,17 @@ def opposite_positions(q: Any, kind: Any, plane_point: Any, plane_normal: Any) -
     jnp = _jnp()
     v = q[:3]
     start, end = _edges(q)
-    ghost = v - 2.0 * jnp.sum((v - plane_point) * plane_normal, -1)[:, None] * plane_normal
+    k = jnp.asarray(kind)[:, None]
+    # one reflection across the slot's plane (c, n) serves both ghosts: the mirror ghost
+    # reflects q_i; the half-turn about the axis (c, a) is the reflection across the plane
+    # normal to a, then the point reflection through c: Q x = 2 c - reflect(x)
+    src = jnp.where(k == 3, q[3:], v)
+    ghost = src - 2.0 * jnp.sum((src - plane_point) * plane_normal, -1)[:, None] * plane_normal
     d = end - start
     s = jnp.sum((v - start) * d, -1) / jnp.sum(d * d, -1)
     coplanar = 2.0 * (start + s[:, None] * d) - v
-    r = q[3:] - plane_point
-    turned = plane_point + 2.0 * jnp.sum(r * plane_normal, -1)[:, None] * plane_normal - r
-    k = jnp.asarray(kind)[:, None]
-    return jnp.where(k == 0, q[3:], jnp.where(k == 2, ghost,
-                                              jnp.where(k == 3, turned, coplanar)))
+    return jnp.where(k == 0, q[3:], jnp.where(k == 2, ghost, jnp.where(
+        k == 3, 2.0 * plane_point - ghost, coplanar)))
 
 
 def edge_thetas(q: Any, kind: Any, plane_point: Any, plane_normal: Any) -> Any:

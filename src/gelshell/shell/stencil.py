@@ -305,7 +305,7 @@ def rotation_partners(stencils: Stencils, positions: np.ndarray, edge_ids: np.nd
     to[verts] = half_turn_partners(positions, verts, axis, point, tol)
     ends = stencils.edges[edge_ids]
     vertex_of = to[ends]  # (k, 2)
-    key = {tuple(e): i for i, e in enumerate(stencils.edges[edge_ids].tolist())}
+    key = {tuple(e): i for i, e in enumerate(ends.tolist())}
     pe = []
     for a, b in np.sort(vertex_of, axis=1).tolist():
         if (a, b) not in key:
