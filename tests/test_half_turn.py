@@ -168,10 +168,19 @@ def test_rotation_slot_ghost_is_the_half_turn_image():
     kind = np.array([3, 0, 3])
     opp = np.asarray(kin.opposite_positions(q, kind, np.tile(c, (3, 1)), np.tile(a, (3, 1))))
     for i in (0, 2):
-        d = q[3 + i] - c
-        np.testing.assert_allclose(opp[i], c + 2 * (d @ a) * a - d, atol=1e-14)
-        # a half-turn: twice is the identity, and it keeps the axis
-        np.testing.assert_allclose(np.linalg.norm(opp[i] - c), np.linalg.norm(d), rtol=1e-14)
+        x, y = q[3 + i], opp[i]
+        # a half-turn about the axis (c, a), checked by its defining properties: the
+        # chord x -> Qx is normal to the axis and bisected by it, lengths from c are kept
+        assert abs((y - x) @ a) < 1e-13
+        mid = 0.5 * (x + y) - c
+        np.testing.assert_allclose(mid, (mid @ a) * a, atol=1e-13)  # midpoint on the axis
+        np.testing.assert_allclose(np.linalg.norm(y - c), np.linalg.norm(x - c), rtol=1e-13)
+        assert np.linalg.norm(y - x) > 1e-3  # not the identity (x is off the axis)
+    # twice is the identity
+    q2 = q.copy()
+    q2[3:] = opp
+    back = np.asarray(kin.opposite_positions(q2, kind, np.tile(c, (3, 1)), np.tile(a, (3, 1))))
+    np.testing.assert_allclose(back[[0, 2]], q[[3, 5]], atol=1e-13)
     np.testing.assert_allclose(opp[1], q[4])
 
 

@@ -285,7 +285,7 @@ def test_capsule_compression_cracks_suddenly_at_a_hole_coarse():
 def test_capsule_shear_quarter_cracks_at_the_cap_edge_and_runs_into_a_hole_coarse():
     """The whole coarse shear run on the quarter model (h = 0.06 R, ~2-4 min): the force
     softens, then drops by > 25 % in one step; the crack starts within l of the loaded
-    cap's edge (measured: polar angle 25.0 deg, the cap's edge at 25.8) and by the end
+    cap's edge (measured: polar angle 24.7 deg, the cap's edge at 25.8) and by the end
     a path of cracked vertices (p < 0.05) joins it to a hole rim (measured: the nearest
     hole, p = 0.045 on its rim)."""
     import scipy.sparse as sp
