@@ -40,6 +40,7 @@ from typing import Sequence
 import numpy as np
 
 from .constraints import AffineMap, ConstraintBuilder
+from .dofs import DofLayout
 from .mesh import MeshError, SurfaceMesh
 
 __all__ = ["Displacement", "Symmetry", "Clamp", "Antisymmetry", "Tie", "RadialDisplacement",
@@ -157,16 +158,17 @@ def _unit(v: Sequence[float], what: str) -> np.ndarray:
     return n / length
 
 
-def _plane_constraint(b: ConstraintBuilder, verts: np.ndarray, n: np.ndarray,
-                      what: str) -> None:
+def _plane_constraint(b: ConstraintBuilder, dofs: DofLayout, verts: np.ndarray,
+                      n: np.ndarray, what: str) -> None:
     """n . u_v = 0 for every vertex v: eliminate the component with the largest |n_c|."""
     c = int(np.argmax(np.abs(n)))
     others = [k for k in range(3) if k != c and abs(n[k]) > 1e-14]
     if not others:
-        b.fix(3 * verts + c, 0.0, what=what)
+        b.fix(dofs.vertex(verts, c), 0.0, what=what)
         return
     for v in verts.tolist():
-        b.relate(3 * v + c, [3 * v + k for k in others], [-n[k] / n[c] for k in others], what)
+        b.relate(dofs.vertex(v, c), [dofs.vertex(v, k) for k in others],
+                 [-n[k] / n[c] for k in others], what)
 
 
 def radial_directions(points: np.ndarray, axis: Sequence[float],
@@ -231,23 +233,24 @@ def _apply_half_turn(b: ConstraintBuilder, mesh: SurfaceMesh, cut: _Cut, what: s
     edge-angle ties phi_partner = coeff phi_e (an edge that is its own partner with
     coeff = -1 has phi = 0). A relation that conditions applied before already satisfy is
     dropped by the builder; one they contradict is a ConstraintError naming both."""
-    nv = mesh.n_vertices
+    dofs = DofLayout.of(mesh)
     normal_to_axis = np.linalg.svd(cut.axis[None, :])[2][1:]  # (2, 3)
     normal_to_axis = np.where(np.abs(normal_to_axis) < 1e-14, 0.0, normal_to_axis)
     for v, w in cut.vertex_pairs.tolist():
         if v == w:  # on the axis: the components normal to it vanish
             for t in normal_to_axis:
-                _plane_constraint(b, np.array([v]), t, what)
+                _plane_constraint(b, dofs, np.array([v]), t, what)
             continue
         for comp in range(3):
             ks = [k for k in range(3) if abs(cut.R[comp, k]) > 1e-14]
-            b.relate(3 * w + comp, [3 * v + k for k in ks], cut.R[comp, ks], what)
+            b.relate(dofs.vertex(w, comp), [dofs.vertex(v, k) for k in ks], cut.R[comp, ks],
+                     what)
     for e, pe, cf in zip(cut.edges.tolist(), cut.partner_edge.tolist(), cut.coeff.tolist()):
         if e == pe:
             if cf < 0:
-                b.fix(3 * nv + e, 0.0, what=what)
+                b.fix(dofs.edge(e), 0.0, what=what)
         elif e < pe:
-            b.relate(3 * nv + pe, [3 * nv + e], [cf], what)
+            b.relate(dofs.edge(pe), [dofs.edge(e)], [cf], what)
 
 
 def build_constraints(mesh: SurfaceMesh, bcs: Sequence[BC], tol: float = 1e-8
@@ -258,8 +261,8 @@ def build_constraints(mesh: SurfaceMesh, bcs: Sequence[BC], tol: float = 1e-8
 
     ``tol`` (relative to the mesh size) checks that symmetry-set vertices lie on their plane.
     """
-    n_dof = 3 * mesh.n_vertices + mesh.n_edges
-    b = ConstraintBuilder(n_dof)
+    dofs = DofLayout.of(mesh)
+    b = ConstraintBuilder(dofs.n_dof)
     m_edges, m_pts, m_nrm = [], [], []
     scale = float(np.ptp(mesh.points, axis=0).max()) or 1.0
     for bc in bcs:
@@ -271,7 +274,7 @@ def build_constraints(mesh: SurfaceMesh, bcs: Sequence[BC], tol: float = 1e-8
                 v0, v1 = bc.value[c], bc.scaled[c]
                 if v0 is None and v1 is None:
                     continue
-                b.fix(3 * verts + c, value=v0 or 0.0, scaled=v1 or 0.0,
+                b.fix(dofs.vertex(verts, c), value=v0 or 0.0, scaled=v1 or 0.0,
                       what=f"displacement on {bc.set!r}")
         elif isinstance(bc, (Symmetry, Antisymmetry)):
             kind = "symmetry" if isinstance(bc, Symmetry) else "antisymmetry"
@@ -285,34 +288,34 @@ def build_constraints(mesh: SurfaceMesh, bcs: Sequence[BC], tol: float = 1e-8
                                 f"{mesh.points[v].tolist()} is {dist.max():.3g} off the plane")
             what = f"{kind} on {bc.set!r}"
             if kind == "symmetry":
-                _plane_constraint(b, verts, n, what)
+                _plane_constraint(b, dofs, verts, n, what)
                 m_edges.append(e)
                 m_pts.append(np.broadcast_to(np.asarray(bc.point, float), (len(e), 3)))
                 m_nrm.append(np.broadcast_to(n, (len(e), 3)))
-                b.fix(3 * mesh.n_vertices + e, 0.0, what=what)
+                b.fix(dofs.edge(e), 0.0, what=what)
             else:
                 # in-plane components zero: keep only the normal component free
                 basis = np.linalg.svd(n[None, :])[2][1:]  # two unit vectors in the plane
                 for t in basis:
-                    _plane_constraint(b, verts, t, what)
+                    _plane_constraint(b, dofs, verts, t, what)
         elif isinstance(bc, Clamp):
             from .shell.stencil import build_stencils, clamp_planes
 
             e = _edge_set(mesh, bc.set, "clamp")
             verts = np.unique(mesh.edges[e])
             what = f"clamp on {bc.set!r}"
-            b.fix((3 * verts[:, None] + np.arange(3)).ravel(), 0.0, what=what)
+            b.fix(dofs.vertex(verts).ravel(), 0.0, what=what)
             st = build_stencils(mesh.triangles, mesh.n_vertices)
             pts, nrm = clamp_planes(st, mesh.points, e)
             m_edges.append(e)
             m_pts.append(pts)
             m_nrm.append(nrm)
-            b.fix(3 * mesh.n_vertices + e, 0.0, what=what)
+            b.fix(dofs.edge(e), 0.0, what=what)
         elif isinstance(bc, RadialDisplacement):
             verts = vertex_set(mesh, bc.set)
             er = radial_directions(mesh.points[verts], bc.axis, bc.point)  # (k, 3)
             for c in range(3):
-                b.fix(3 * verts + c, value=0.0, scaled=float(bc.amplitude) * er[:, c],
+                b.fix(dofs.vertex(verts, c), value=0.0, scaled=float(bc.amplitude) * er[:, c],
                       what=f"radial displacement on {bc.set!r}")
         elif isinstance(bc, Tie):
             from .tie import tie_constraints

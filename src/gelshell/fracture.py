@@ -348,8 +348,8 @@ class FractureModel:
         residual r (n_dof,) (NaN without a monitor)."""
         if self.monitor is None:
             return float("nan")
-        nv = self.mesh.n_vertices
-        return float(self._along_monitor(self.amap.reactions(r)[:3 * nv].reshape(-1, 3)).sum())
+        dofs = self.shell.dofs
+        return float(self._along_monitor(dofs.displacements(self.amap.reactions(r))).sum())
 
     def _along_monitor(self, vectors: np.ndarray) -> np.ndarray:
         """(k,) components of a vertex field (n, 3) on the monitor set along its direction."""
@@ -359,8 +359,8 @@ class FractureModel:
     def _record(self, step: int, state: FractureState, r: np.ndarray, E: float,
                 rn: float, info: dict, opts: FractureOptions) -> StepRecord:
         nv = self.mesh.n_vertices
-        disp = state.u[:3 * nv].reshape(-1, 3)
-        rr = self.amap.reactions(r)[:3 * nv].reshape(-1, 3)
+        disp = self.shell.dofs.displacements(state.u)
+        rr = self.shell.dofs.displacements(self.amap.reactions(r))
         reac = {s: rr[v].sum(axis=0) for s, v in self._report_vertices.items()}
         dmean = {s: disp[v].mean(axis=0) for s, v in self._report_vertices.items()}
         pf = self.phasefield

@@ -26,6 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .bcs import vertex_set
+from .dofs import DofLayout
 from .mesh import SurfaceMesh
 
 __all__ = ["PointForce", "LineForce", "Pressure", "EndMoment", "Load", "enclosed_volume"]
@@ -169,9 +170,9 @@ class _BoundEndMoment:
         self.w = L / L.sum()
         tri = mesh.triangles[f]
         self.X = mesh.points[tri]  # (k, 3, 3)
-        nv = mesh.n_vertices
-        self.dofs = np.concatenate([(3 * tri[:, :, None] + np.arange(3)).reshape(-1, 9),
-                                    (3 * nv + e)[:, None]], axis=1)  # (k, 10)
+        layout = DofLayout.of(mesh)
+        self.dofs = np.concatenate([layout.vertex(tri).reshape(-1, 9),
+                                    layout.edge(e)[:, None]], axis=1)  # (k, 10)
         # reference directors: the face normals (phi = 0, theta = 0 on a free slot)
         n = np.cross(self.X[:, 1] - self.X[:, 0], self.X[:, 2] - self.X[:, 0])
         self.d0 = n / np.linalg.norm(n, axis=1, keepdims=True)
@@ -233,7 +234,7 @@ class _BoundEndMoment:
                 self.axis)
 
     def _unwrap(self, u: np.ndarray, raw: np.ndarray) -> np.ndarray:
-        x = self.mesh.points + np.asarray(u)[:3 * self.mesh.n_vertices].reshape(-1, 3)
+        x = self.mesh.points + DofLayout.of(self.mesh).displacements(u)
         est = self._estimate(x)
         return raw + 2.0 * np.pi * np.round((est - raw) / (2.0 * np.pi))
 
@@ -309,7 +310,7 @@ class ExternalWork:
             else:
                 raise TypeError(f"unknown load {ld!r}")
         self.f = np.zeros(n_dof)
-        self.f[:3 * mesh.n_vertices] = f.ravel()
+        self.f[:DofLayout.of(mesh).n_displacement] = f.ravel()
 
     @property
     def is_linear(self) -> bool:
@@ -325,14 +326,13 @@ class ExternalWork:
         g = self.f.copy()
         if not self.pressures and not self.potentials:
             return W, g, None
-        nv = self.mesh.n_vertices
-        x = self.mesh.points + u[:3 * nv].reshape(-1, 3)
+        x = self.mesh.points + DofLayout.of(self.mesh).displacements(u)
         rows, cols, vals = [], [], []
         for p, tri in self.pressures:
             V, gv, H = volume_derivatives(x, tri)
             W += p * V
-            np.add.at(g, (3 * tri[:, :, None] + np.arange(3)).reshape(-1), p * gv.reshape(-1))
-            d = (3 * tri[:, :, None] + np.arange(3)).reshape(len(tri), 9)
+            np.add.at(g, DofLayout.vertex(tri).reshape(-1), p * gv.reshape(-1))
+            d = DofLayout.vertex(tri).reshape(len(tri), 9)
             rows.append(np.repeat(d, 9, axis=1).ravel())
             cols.append(np.tile(d, (1, 9)).ravel())
             vals.append(p * H.reshape(len(tri), 81).ravel())

@@ -71,16 +71,15 @@ class StaticSolution:
 
     def displacements(self, step: int = -1) -> np.ndarray:
         """(n, 3) vertex displacements."""
-        return self.u(step)[:3 * self.model.n_vertices].reshape(-1, 3)
+        return self.model.dofs.displacements(self.u(step))
 
     def reaction(self, set_name: str, step: int = -1) -> np.ndarray:
         """(3,) total reaction force on a vertex (or edge) set (forces on related DOFs, e.g.
         tied slaves, are passed to their masters first: see AffineMap.reactions)."""
         s = self.path.steps[step]
         r = self.amap.reactions(self.problem.residual(self.u(step), s.lam))
-        r = r[:3 * self.model.n_vertices]
         verts = vertex_set(self.model.mesh, set_name)
-        return r.reshape(-1, 3)[verts].sum(axis=0)
+        return self.model.dofs.displacements(r)[verts].sum(axis=0)
 
     def strain_energy(self, step: int = -1) -> float:
         return self.model.energy(self.u(step), self.problem.p_elem)

@@ -226,11 +226,10 @@ def _fields(model: Any, st: Any) -> tuple[dict[str, np.ndarray], dict[str, np.nd
     of each triangle's own part (a stiff sensor on soft tissue reads in its own units);
     the part ids travel with the mesh."""
     shell = model.shell
-    nv = model.mesh.n_vertices
     pe = model.phasefield.element_field(st.p)
     f = shell.point_fields(st.u, pe)
     mu = _mu_per_triangle(model)
-    point = {"displacement": st.u[:3 * nv].reshape(-1, 3), "p": st.p, "H": st.H}
+    point = {"displacement": shell.dofs.displacements(st.u), "p": st.p, "H": st.H}
     cell = {"von_mises_over_mu": np.nanmax(f["von_mises"], axis=1) / mu,
             "stretch_max": np.nanmax(f["stretch_max"], axis=1), "p_element": pe}
     return point, cell

@@ -70,6 +70,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .dofs import DofLayout
 from .mesh import MeshError, SurfaceMesh
 
 log = logging.getLogger(__name__)
@@ -340,7 +341,7 @@ def relations_from_projection(proj: TieProjection, label: str = "tie",
         who = _describe_vertex(mesh, s, slave) if mesh is not None and slave is not None \
             else f"vertex {s}"
         for c, axis in enumerate("xyz"):
-            out.append(Relation(3 * s + c, 3 * mv + c, wv.copy(),
+            out.append(Relation(DofLayout.vertex(s, c), DofLayout.vertex(mv, c), wv.copy(),
                                 f"{label} at slave {who}, component {axis}"))
     return out
 

@@ -5,9 +5,8 @@ Kirchhoff-Love triangle of :mod:`gelshell.shell.kinematics` with a material dens
 integrated at ``n_gauss`` points through the thickness. Gradient and Hessian are its JAX
 derivatives, vmapped over elements and assembled through a pattern computed once.
 
-DOF layout of the full vector ``u`` (n_dof,) = (3 n_vertices + n_edges,): vertex v's
-displacement at ``3 v + (0, 1, 2)``, the angle of edge e at ``3 n_vertices + e`` (edge
-numbering of :class:`gelshell.mesh.SurfaceMesh`). Reference state: u = 0.
+DOF layout of the full vector ``u`` (n_dof,): :class:`gelshell.dofs.DofLayout`
+(``model.dofs``; vertex displacements, then edge angles). Reference state: u = 0.
 
 Element batches are padded to a few bucket sizes so that meshes of similar size share one
 compiled kernel (JAX compiles once per shape; DESIGN 5); padded elements get weight 0.
@@ -24,6 +23,7 @@ import scipy.sparse as sp
 
 from .._jax import jax_x64
 from ..assembly import SparsePattern, assemble_vector
+from ..dofs import DofLayout
 from ..materials import Hydrogel, Ogden
 from ..mesh import MeshError, SurfaceMesh
 from . import kinematics as kin
@@ -247,7 +247,8 @@ class ShellModel:
             raise AssertionError("stencil and mesh edge numbering differ")
         self.n_vertices = mesh.n_vertices
         self.n_edges = st.n_edges
-        self.n_dof = 3 * self.n_vertices + self.n_edges
+        self.dofs = DofLayout(self.n_vertices, self.n_edges)
+        self.n_dof = self.dofs.n_dof
         self.dof_map = st.dof_map()  # (m, 21)
         self.pattern = SparsePattern.from_dofs(self.dof_map, self.n_dof)
         self._X = np.concatenate([mesh.points[st.triangles], mesh.points[st.opposite]], axis=1)
@@ -299,7 +300,7 @@ class ShellModel:
 
     def positions(self, u: np.ndarray) -> np.ndarray:
         """(n, 3) current vertex positions."""
-        return self.mesh.points + np.asarray(u)[:3 * self.n_vertices].reshape(-1, 3)
+        return self.mesh.points + self.dofs.displacements(u)
 
     def _args(self, grp: _Group, x: np.ndarray, p_elem: np.ndarray | None) -> tuple:
         st = self.stencils

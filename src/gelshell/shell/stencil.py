@@ -45,6 +45,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..dofs import DofLayout
+
 INTERIOR = 0
 FREE = 1
 MIRROR = 2
@@ -93,8 +95,13 @@ class Stencils:
 
     @property
     def n_dofs(self) -> int:
-        """3 per vertex + 1 per edge."""
-        return 3 * self.n_vertices + self.n_edges
+        """3 per vertex + 1 per edge (:class:`gelshell.dofs.DofLayout`)."""
+        return self.layout.n_dof
+
+    @property
+    def layout(self) -> DofLayout:
+        """The DOF layout of the full vector these stencils index."""
+        return DofLayout(self.n_vertices, self.n_edges)
 
     @property
     def boundary_edges(self) -> np.ndarray:
@@ -169,8 +176,9 @@ class Stencils:
         [q0 xyz, q1, q2, qo0, qo1, qo2, phi0, phi1, phi2]; vertex v -> 3v + c,
         edge e -> 3 n_vertices + e."""
         verts = np.concatenate([self.triangles, self.opposite], axis=1)  # (m, 6)
-        pos = (3 * verts[:, :, None] + np.arange(3)[None, None, :]).reshape(-1, 18)
-        return np.concatenate([pos, 3 * self.n_vertices + self.tri_edges], axis=1)
+        dofs = self.layout
+        pos = dofs.vertex(verts).reshape(-1, 18)
+        return np.concatenate([pos, dofs.edge(self.tri_edges)], axis=1)
 
 
 def build_stencils(triangles: np.ndarray, n_vertices: int) -> Stencils:

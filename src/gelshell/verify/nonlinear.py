@@ -217,7 +217,7 @@ def volume_control(model: ShellModel, amap: AffineMap, triangles: np.ndarray,
     """The control ``(V(u) - V_target) / V_scale = 0`` for :func:`newton_controlled`: the
     volume enclosed by ``triangles`` (with the origin) prescribed, the load factor of the
     pressure its Lagrange multiplier."""
-    d = (3 * triangles[:, :, None] + np.arange(3)).reshape(-1)
+    d = model.dofs.vertex(triangles).reshape(-1)
 
     def control(y: np.ndarray, lam: float) -> tuple[float, np.ndarray, float]:
         u = amap.expand(y, lam)
@@ -280,8 +280,8 @@ def balloon_run(n: int = 16, stretches: tuple[float, ...] = BALLOON_STRETCHES,
         # start from the nearest path point, scaled radially towards the target volume
         u0 = amap.expand(y0, lam0)
         x0 = model.positions(u0) * (l / l0)
-        y_start = amap.reduce(np.concatenate([(x0 - mesh.points).ravel(),
-                                              u0[3 * mesh.n_vertices:]]))
+        y_start = amap.reduce(model.dofs.from_displacements(x0 - mesh.points,
+                                                            model.dofs.angles(u0)))
         nr = newton_controlled(problem, amap, y_start, lam0,
                                volume_control(model, amap, tri, l ** 3 * V0, V0),
                                options=options, load_gradient=load_gradient)

@@ -34,6 +34,7 @@ import numpy as np
 
 from ..bcs import BC, Displacement, Symmetry, build_constraints
 from ..constraints import AffineMap
+from ..dofs import DofLayout
 from ..linsolve import make_solver
 from ..loads import ExternalWork, Load, PointForce
 from ..materials import Hydrogel
@@ -93,9 +94,9 @@ def dead_load_vector(mesh: SurfaceMesh, traction: Sequence[float],
     reference area, lumped to the vertices with the barycentric areas (one third of each
     adjacent triangle: the consistent load of a constant traction for linear
     interpolation of u). Angle DOFs get zero."""
-    n_dof = 3 * mesh.n_vertices + mesh.n_edges if n_dof is None else n_dof
-    f = np.zeros(n_dof)
-    f[:3 * mesh.n_vertices] = (mesh.vertex_areas[:, None]
+    dofs = DofLayout.of(mesh)
+    f = np.zeros(dofs.n_dof if n_dof is None else n_dof)
+    f[:dofs.n_displacement] = (mesh.vertex_areas[:, None]
                                * np.asarray(traction, float)[None, :]).ravel()
     return f
 
@@ -302,7 +303,7 @@ def solve_scordelis_lo(n: int = 16, pattern: str = "regular", jitter: float = 0.
                      Displacement.fixed("diaphragm", "xz")]
     model, u = _solve(mesh, Section(0.25, linear_material(4.32e8, 0.0)), bcs, [],
                       traction=(0.0, 0.0, -90.0))
-    d = u[:3 * mesh.n_vertices].reshape(-1, 3)
+    d = model.dofs.displacements(u)
     v = _vertex(mesh, "probe")
     return ObstacleResult("scordelis-lo", f"{n}x{n} {pattern}" + (f" jitter {jitter}"
                           if jitter else ""), mesh.n_vertices, mesh.n_triangles, model.n_dof,
@@ -326,7 +327,7 @@ def solve_pinched_hemisphere(n: int = 16, pattern: str = "regular", jitter: floa
                      Displacement.fixed("pin", "z")]
     loads: list[Load] = [PointForce("A", (1.0, 0.0, 0.0)), PointForce("B", (0.0, -1.0, 0.0))]
     model, u = _solve(mesh, Section(0.04, linear_material(6.825e7, 0.3)), bcs, loads)
-    d = u[:3 * mesh.n_vertices].reshape(-1, 3)
+    d = model.dofs.displacements(u)
     a, b = _vertex(mesh, "A"), _vertex(mesh, "B")
     return ObstacleResult("pinched-hemisphere", f"{n}x{n} {pattern}" + (
         f" jitter {jitter}" if jitter else ""), mesh.n_vertices, mesh.n_triangles,
@@ -349,7 +350,7 @@ def solve_pinched_cylinder(n_theta: int = 16, n_axial: int = 16, pattern: str = 
                      Symmetry("sym_z", (0.0, 0.0, 1.0)), Displacement.fixed("diaphragm", "xz")]
     loads: list[Load] = [PointForce("load", (0.0, 0.0, -0.25))]
     model, u = _solve(mesh, Section(3.0, linear_material(3e6, 0.3)), bcs, loads)
-    d = u[:3 * mesh.n_vertices].reshape(-1, 3)
+    d = model.dofs.displacements(u)
     v = _vertex(mesh, "load")
     g = "" if grade == 1.0 else f" grade {grade:g}"
     return ObstacleResult("pinched-cylinder", f"{n_theta}x{n_axial} {pattern}{g}" + (
