@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+import gelshell._atomic as _atomic
 import gelshell.results as results
 from gelshell.results import ResultsFolder, atomic_write_text, read_history
 
@@ -44,8 +45,53 @@ def test_failed_write_leaves_the_old_file(tmp_path, monkeypatch):
     def boom(*a, **k):
         raise OSError("disk full")
 
-    monkeypatch.setattr(results.os, "replace", boom)
+    monkeypatch.setattr(_atomic.os, "replace", boom)
     with pytest.raises(OSError, match="disk full"):
         atomic_write_text(f, "new")
     assert f.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["a.txt"]  # no temp file left behind
+
+
+def test_json_is_strict_nan_and_inf_as_null_history_keeps_nan(tmp_path):
+    rf = ResultsFolder(tmp_path / "run")
+    rf.update_manifest(peak={"force": float("nan"), "lam": np.float64(np.inf)},
+                       values=np.array([1.0, np.nan]), ok=np.bool_(True))
+    text = (tmp_path / "run" / "manifest.json").read_text()
+    assert "NaN" not in text and "Infinity" not in text and "nan" not in text
+    man = json.loads(text)
+    assert man["peak"] == {"force": None, "lam": None}
+    assert man["values"] == [1.0, None] and man["ok"] is True
+    assert results.to_json({"a": np.float32(0.5), "b": -np.inf}) == \
+        '{\n  "a": 0.5,\n  "b": null\n}\n'
+    rf.add_row({"step": 0, "dp": np.nan, "force": 1.0})
+    assert (tmp_path / "run" / "history.csv").read_text() == "step,dp,force\n0,nan,1.0\n"
+    assert np.isnan(read_history(tmp_path / "run" / "history.csv")[0]["dp"])
+
+
+@pytest.mark.parametrize("form", ["bytes", "text", "callback"])
+def test_atomic_writes_flush_the_file_and_the_folder(tmp_path, monkeypatch, form):
+    import os
+    import stat
+
+    synced = []
+    real_fsync = os.fsync
+
+    def fsync(fd):
+        synced.append(stat.S_ISDIR(os.fstat(fd).st_mode))
+        real_fsync(fd)
+
+    monkeypatch.setattr(_atomic.os, "fsync", fsync)
+    f = tmp_path / "a.npz"
+    if form == "bytes":
+        _atomic.atomic_write_bytes(f, b"data")
+    elif form == "text":
+        _atomic.atomic_write_text(f, "data")
+    else:
+        def write(tmp):
+            assert tmp.parent == tmp_path and tmp.suffix == ".npz" and tmp.name.startswith(".a.")
+            tmp.write_text("data")
+
+        _atomic.atomic_write(f, write)
+    assert f.read_text() == "data"
+    assert synced == [False, True]  # the file before the rename, the folder after it
+    assert [p.name for p in tmp_path.iterdir()] == ["a.npz"]

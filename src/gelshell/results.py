@@ -9,9 +9,11 @@ Layout of a folder::
     *.png              pictures
 
 Every file is written to a temporary file in the same folder and moved over the old one
-with ``os.replace`` (atomic on POSIX): a crash or Ctrl-C at any moment leaves either the
-previous or the new version, never a half-written file. The history is rewritten whole at
-each step (a few hundred rows: cheap), so it always matches the checkpoint that goes with it.
+with ``os.replace`` (:mod:`gelshell._atomic`, which also flushes file and folder to disk): a
+crash or Ctrl-C at any moment leaves either the previous or the new version, never a
+half-written file. The history is rewritten whole at each step (a few hundred rows: cheap),
+so it always matches the checkpoint that goes with it. Every JSON file gelshell writes goes
+through :func:`to_json` (strict JSON: NaN and inf as ``null``); history.csv keeps ``nan``.
 """
 
 from __future__ import annotations
@@ -19,9 +21,8 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
+import math
 import platform
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,29 +30,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "ResultsFolder", "versions"]
+from ._atomic import atomic_write_bytes, atomic_write_text
 
-
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder, then rename)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
-def atomic_write_text(path: str | Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"))
+__all__ = ["atomic_write_bytes", "atomic_write_text", "jsonable", "to_json", "ResultsFolder",
+           "versions"]
 
 
 def versions() -> dict[str, str]:
@@ -68,25 +50,47 @@ def versions() -> dict[str, str]:
     return out
 
 
-def _jsonable(x: Any) -> Any:
+def jsonable(x: Any) -> Any:
+    """``x`` as plain JSON values: dicts (keys as strings), lists, str, int, float, bool, None.
+
+    numpy arrays become lists, numpy scalars Python scalars, paths strings, dataclasses dicts;
+    a non-finite float (NaN, +-inf) becomes None (JSON ``null``): JSON has no NaN, and null is
+    what strict parsers (``json.loads`` elsewhere, JavaScript, jq) accept.
+    """
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
+        return jsonable(x.tolist())
     if isinstance(x, (np.floating, float)):
         v = float(x)
-        return v if np.isfinite(v) else str(v)
+        return v if math.isfinite(v) else None
     if isinstance(x, (np.integer,)):
         return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
     if isinstance(x, Path):
         return str(x)
     if hasattr(x, "__dataclass_fields__"):
         from dataclasses import asdict
 
-        return _jsonable(asdict(x))
+        return jsonable(asdict(x))
     return x
+
+
+def to_json(obj: Any, *, indent: int | None = 2, sort_keys: bool = False) -> str:
+    """Strict JSON text of ``obj`` (through :func:`jsonable`: NaN and inf as ``null``), with
+    a final newline: the one encoder of every JSON file gelshell writes."""
+    return json.dumps(jsonable(obj), indent=indent, sort_keys=sort_keys, allow_nan=False) + "\n"
+
+
+def _cell(x: Any) -> Any:
+    """A history.csv cell: as :func:`jsonable`, but a non-finite float is written as ``nan``
+    / ``inf`` / ``-inf``, which :func:`read_history` (``float``) reads back (CSV has no null)."""
+    if isinstance(x, (np.floating, float)) and not math.isfinite(float(x)):
+        return str(float(x))
+    return jsonable(x)
 
 
 @dataclass
@@ -118,15 +122,14 @@ class ResultsFolder:
     # ------------------------------------------------------------- manifest
     def update_manifest(self, **entries: Any) -> None:
         """Merge entries into the manifest and rewrite it atomically."""
-        self.manifest.update(_jsonable(entries))
+        self.manifest.update(jsonable(entries))
         self.manifest["updated"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-        atomic_write_text(self.path / "manifest.json",
-                          json.dumps(self.manifest, indent=2, sort_keys=True) + "\n")
+        atomic_write_text(self.path / "manifest.json", to_json(self.manifest, sort_keys=True))
 
     # -------------------------------------------------------------- history
     def add_row(self, row: Mapping[str, Any]) -> None:
         """Append one step's record and rewrite history.csv atomically."""
-        self.rows.append({k: _jsonable(v) for k, v in row.items()})
+        self.rows.append({k: _cell(v) for k, v in row.items()})
         self.write_history()
 
     def truncate_history(self, n_rows: int) -> None:

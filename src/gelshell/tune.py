@@ -38,7 +38,6 @@ midpoint (geometric for Gc).
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import time
@@ -271,11 +270,11 @@ def tune(config: str | Path, target: Target, folder: str | Path, parameter: str 
         if not mono:
             log.warning("tune: outcomes are not monotone in %s; the answer is one of "
                         "several boundaries", parameter)
-        from .results import atomic_write_text
+        from .results import atomic_write_text, to_json
 
         d = res.to_dict()
         d["wall"] = time.perf_counter() - t_start
-        atomic_write_text(folder / "tune.json", json.dumps(_plain(d), indent=2) + "\n")
+        atomic_write_text(folder / "tune.json", to_json(d))
         return res
 
     def unknown(v: float) -> TuneResult:
@@ -380,18 +379,6 @@ def _monotone(known: Mapping[float, bool | None]) -> bool:
     """True if the known outcomes change at most once along the parameter."""
     seq = [o for _, o in sorted(known.items()) if o is not None]
     return sum(a != b for a, b in zip(seq[:-1], seq[1:])) <= 1
-
-
-def _plain(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, (np.floating, np.integer)):
-        return _plain(x.item())
-    return x
 
 
 def _write_evaluations(folder: Path, evals: Sequence[Evaluation], parameter: str) -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 
@@ -58,7 +57,9 @@ def run(args: argparse.Namespace) -> int:
     if args.confirm:
         cal = dataclasses.replace(cal, strip=confirm_with_strip(cal))
     if args.json:
-        print(json.dumps(cal.to_dict(), indent=2))
+        from ..results import to_json
+
+        print(to_json(cal.to_dict()), end="")  # strict JSON: NaN and inf as null
         return 0
     print(f"Gc = {cal.Gc:.6g}   (l = {cal.l:g}, by {cal.by}; "
           f"beta = Gc / (4 l (1 - K) mu) = {cal.beta:.6g})")
