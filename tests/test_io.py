@@ -436,6 +436,33 @@ def test_pvd_series_is_readable_and_complete(tmp_path: Path) -> None:
         ["run.pvd"] + [f"run_{k:05d}.vtu" for k in range(4)]
 
 
+def test_read_series_lists_existing_steps_and_tolerates_a_bad_pvd(tmp_path: Path) -> None:
+    mesh = grid_mesh()
+    pvd = tmp_path / "f.pvd"
+    assert io.read_series(pvd) == []  # no series yet
+    with io.TimeSeriesWriter(pvd) as ts:
+        for t in (0.0, 1.0, 2.5):
+            ts.write(t, mesh)
+    assert io.read_series(pvd) == ts.steps == [(0.0, tmp_path / "f_00000.vtu"),
+                                               (1.0, tmp_path / "f_00001.vtu"),
+                                               (2.5, tmp_path / "f_00002.vtu")]
+    (tmp_path / "f_00001.vtu").unlink()  # a step file that is gone is left out
+    assert [t for t, _ in io.read_series(pvd)] == [0.0, 2.5]
+    pvd.write_text("<VTKFile><Collection><DataSet timestep=")  # interrupted by hand
+    assert io.read_series(pvd) == []
+    assert io.read_series(tmp_path) == []  # a folder is not a series
+
+
+def test_register_format_refuses_a_second_owner_of_an_extension() -> None:
+    fmt = io.FORMATS[".vtu"]
+    with pytest.raises(ValueError, match="already registered"):
+        io.register_format(".vtu", fmt)
+    with pytest.raises(ValueError, match="lower case"):
+        io.register_format(".VTU", fmt)
+    io.register_format(".vtu", fmt, replace=True)  # the same record again: no change
+    assert io.FORMATS[".vtu"] is fmt and list(io.FORMATS)[0] == ".vtu"
+
+
 def test_failed_writes_leave_previous_files_intact(tmp_path: Path,
                                                    monkeypatch: pytest.MonkeyPatch) -> None:
     mesh = grid_mesh()
