@@ -4,7 +4,8 @@ Checks: stencil topology; gradient and Hessian of the 21-DOF element energy vs f
 differences (all three slot kinds); rigid-motion invariance; the edge-angle sign convention
 (both triangles of an edge see one director; sphere b -> -a/R); mesh convergence of the
 bending energy of a cylinder on an irregular mesh, with and without the edge DOFs; the
-mirror slot (symmetry plane, clamp); a large vmapped batch (LAPACK-hang guard) and timing.
+mirror slot (symmetry plane, clamp); a large vmapped batch (LAPACK-hang guard; its timing
+is benchmarks/kernels.py).
 
 JAX compiles once per array shape: every phi-only solve is padded to NPAD elements so one
 compiled kernel serves all meshes.
@@ -14,7 +15,6 @@ from __future__ import annotations
 
 import faulthandler
 import functools
-import time
 from typing import Any
 
 import numpy as np
@@ -599,7 +599,9 @@ def _random_batch(m: int, rng: np.random.Generator) -> list[Any]:
     return [jnp.asarray(a) for a in [x, *tile, qbar, np.full(m, 0.1)]]
 
 
-def test_large_vmapped_batch(record_property: Any) -> None:
+def test_large_vmapped_batch() -> None:
+    """No LAPACK call in the batched kernel, and a 3000-element batch finishes (a hang fails
+    instead of blocking). Its time at 11,000 elements: benchmarks/kernels.py."""
     kern = batch_vgh()
     rng = np.random.default_rng(0)
     args = _random_batch(3000, rng)
@@ -610,13 +612,5 @@ def test_large_vmapped_batch(record_property: Any) -> None:
         e, g, h = jax.block_until_ready(kern(*args))
         assert e.shape == (3000,) and g.shape == (3000, 21) and h.shape == (3000, 21, 21)
         assert np.all(np.isfinite(np.asarray(h)))
-        args = _random_batch(11000, rng)
-        jax.block_until_ready(kern(*args))  # compile for this shape
-        times = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            jax.block_until_ready(kern(*args))
-            times.append(time.perf_counter() - t0)
     finally:
         faulthandler.cancel_dump_traceback_later()
-    record_property("vgh_11000_s", min(times))
