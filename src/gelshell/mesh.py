@@ -283,22 +283,17 @@ class SurfaceMesh:
     @cached_property
     def components(self) -> np.ndarray:
         """(m,) connected-component label of each triangle (across shared edges)."""
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
+        from .graph import component_labels
 
         et = self.edge_triangles if self.edge_valence.max(initial=0) <= 2 else None
         m = self.n_triangles
         if et is None:  # non-manifold: connect through shared vertices instead
             rows = np.repeat(np.arange(m), 3)
             cols = self.n_triangles + self.triangles.reshape(-1)
-            g = coo_matrix((np.ones(len(rows)), (rows, cols)),
-                           shape=(m + self.n_vertices,) * 2)
-            _, lab = connected_components(g, directed=False)
+            lab = component_labels(m + self.n_vertices, np.column_stack([rows, cols]))
             return _readonly(lab[:m])
         inner = et[(et >= 0).all(1)]
-        g = coo_matrix((np.ones(len(inner)), (inner[:, 0], inner[:, 1])), shape=(m, m))
-        _, lab = connected_components(g, directed=False)
-        return _readonly(lab.astype(np.int64))
+        return _readonly(component_labels(m, inner).astype(np.int64))
 
     # --------------------------------------------------------------- geometry
     @cached_property
@@ -355,6 +350,16 @@ class SurfaceMesh:
     def edge_set_vertices(self, name: str) -> np.ndarray:
         """Sorted unique vertices of the named edge set."""
         return np.unique(self.edge_sets[name])
+
+    def vertex_set(self, name: str) -> np.ndarray:
+        """(k,) vertices of the named vertex set, or of the edge set of that name (where a
+        boundary condition, a load or a monitor acts); MeshError naming the known sets."""
+        if name in self.vertex_sets:
+            return self.vertex_sets[name]
+        if name in self.edge_sets:
+            return self.edge_set_vertices(name)
+        known = sorted(set(self.vertex_sets) | set(self.edge_sets))
+        raise MeshError(f"no vertex or edge set named {name!r}; the mesh has: {', '.join(known)}")
 
     def set_names(self) -> dict[str, list[str]]:
         return {"vertex": sorted(self.vertex_sets), "edge": sorted(self.edge_sets),

@@ -427,19 +427,11 @@ class PhaseField:
 
 def cracked_apart(edges: np.ndarray, p: np.ndarray, threshold: float, a: np.ndarray,
                   b: np.ndarray) -> bool:
-    """True when no path of uncracked vertices (p >= threshold) along ``edges`` (k, 2)
-    joins a vertex of ``a`` to one of ``b`` (index arrays): the crack separates them."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    """:func:`gelshell.graph.cracked_apart` (moved to gelshell.graph; callers switch at
+    merge)."""
+    from .graph import cracked_apart as _cracked_apart
 
-    ok = np.asarray(p) >= threshold
-    e = np.asarray(edges)
-    e = e[ok[e[:, 0]] & ok[e[:, 1]]]
-    n = len(ok)
-    g = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
-    _, lab = connected_components(g, directed=False)
-    a, b = np.asarray(a), np.asarray(b)
-    return not (set(lab[a[ok[a]]].tolist()) & set(lab[b[ok[b]]].tolist()))
+    return _cracked_apart(edges, p, threshold, a, b)
 
 
 

@@ -234,7 +234,7 @@ def broken_fibres(mesh: SurfaceMesh, p: np.ndarray, threshold: float = 0.05) -> 
     uncracked vertices (p >= threshold, p (n,) nodal) along the edges of the fibre's own
     triangles joins its vertices on ``left`` to those on ``right``. (A fibre is judged on
     its own: a detour through cross fibres and neighbours does not count.)"""
-    from ..phasefield import cracked_apart
+    from ..graph import cracked_apart
 
     out = []
     left, right = mesh.vertex_sets["left"], mesh.vertex_sets["right"]
