@@ -393,7 +393,7 @@ def confirm_with_strip(cal: Calibration, nx: int = 4, ny: int = 1, steps: int = 
     from .newton import NewtonOptions
     from .phasefield import PhaseFieldParams
     from .shell.model import Section
-    from .verify.cases import rectangle
+    from .geometry.simple import rectangle
 
     t0 = time.perf_counter()
     s_end = cal.stretch_at_peak

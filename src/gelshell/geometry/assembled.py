@@ -4,7 +4,7 @@ and the half capsule of the shear run.
 * :func:`heart_sensor` -- the heart (Ogden tissue, parts 0-2) and the hydrogel biosensor
   (part 3) as one :class:`SurfaceMesh` (:func:`gelshell.parts.join_meshes`, sets prefixed
   ``heart/`` and ``sensor/``), the sensor's vertices snapped onto the heart's facets
-  (:func:`gelshell.tie.snap_to_master`) so that a tie with a tight tolerance holds and the
+  (:func:`gelshell.projection.snap_to_master`) so that a tie with a tight tolerance holds and the
   tied sensor follows a rigid motion of the heart exactly.
 * :func:`capsule_half` -- the capsule's half y >= 0 for shear: plates moving by (+-u, 0, 0)
   keep the mirror symmetry y -> -y, so ``sym_y`` is an exact symmetry plane. It needs only
@@ -55,7 +55,7 @@ def heart_sensor(heart_size: float | None = None, sensor_site_size: float | None
     2 vessel wall (the heart's), 3 the sensor.
     """
     from ..parts import join_meshes
-    from ..tie import snap_to_master
+    from ..projection import snap_to_master
     from .heart import heart_with_sensor
 
     h, s = heart_with_sensor(heart_size, sensor_site_size, length, width, corner_radius,

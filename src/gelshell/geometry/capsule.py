@@ -340,7 +340,7 @@ def shear_pairs(mesh: SurfaceMesh, tol: float = 1e-9) -> np.ndarray:
     phi(p_j) = Q phi(p_i). Each pair appears once with i <= j; the vertex at x = 0 pairs
     with itself. ``tol`` is relative to the largest coordinate.
     """
-    from ..shell.stencil import half_turn_partners
+    from ..symmetry import half_turn_partners
 
     if "sym_z" not in mesh.vertex_sets:
         raise MeshError("shear_pairs needs a mesh with the vertex set 'sym_z'")

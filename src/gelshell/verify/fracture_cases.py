@@ -19,7 +19,8 @@ from ..newton import NewtonOptions
 from ..phasefield import (PhaseField, PhaseFieldParams, homogeneous_phase_field,
                           homogeneous_uniaxial_tension)
 from ..shell.model import Section
-from .cases import Check, rectangle
+from ..geometry.simple import rectangle
+from .cases import Check
 
 __all__ = ["phasefield_sphere", "phasefield_profile", "phasefield_bounds",
            "homogeneous_tension", "notched_plate_model", "notched_plate_checks",

@@ -45,7 +45,8 @@ from ..mesh import SurfaceMesh
 from ..newton import Control, NewtonOptions, newton_controlled, solve_arclength, solve_path
 from ..problem import ShellProblem
 from ..shell.model import Section, ShellModel
-from .cases import Check, rectangle
+from ..geometry.simple import rectangle
+from .cases import Check
 
 log = logging.getLogger(__name__)
 
