@@ -356,156 +356,15 @@ def run_config(cfg: SimulationConfig, folder: str | Path | None = None, resume: 
                                     "cutbacks": int(sum(r.get("cutbacks", 0) for r in rows))})
     draw = cfg.output.pictures if pictures is None else pictures
     if draw and rows and last_state[0] is not None:
-        _pictures(cfg, model, rf, initiation)
+        from .pictures import draw_pictures
+
+        draw_pictures(rf.path, cfg.output.contour_levels)
     return RunSummary(folder, status, reason, len(rows), wall, initiation,
                       float(forces[k]) if k >= 0 else float("nan"),
                       float(disps[k]) if k >= 0 else float("nan"))
-
-
-def _pictures(cfg: SimulationConfig, model: Any, rf: Any, initiation: Any) -> None:
-    """The run's PNGs (as the seed's figures): the load curve ``force_displacement.png``;
-    contours of effective stress / mu and of the phase field at each requested
-    ``output.contour_levels`` (``stress_at_<level>.png``, ``phase_at_<level>.png``), at crack
-    initiation (``*_initiation.png``) and at the last state (``*_final.png``).
-
-    The curve is the monitored force against the monitored displacement (for a radial
-    displacement, e.g. the heart's vessel wall: the total radial reaction against the mean
-    radial displacement); a run without a monitored force plots the strain energy against
-    the load factor. The contour
-    levels are values of that abscissa: each picture shows the first recorded step at or
-    beyond the level, read back from the ParaView series (levels beyond the run, or steps
-    not written because of ``output.every``, are skipped with a log message). Stress is
-    divided by each part's own mu. Only the fracturing parts are drawn when the mesh also
-    has parts without a phase field (the sensor, not the heart), seen along their mean
-    outward normal.
-    """
-    from .plots import plot_curves
-
-    rows = rf.rows
-    x, y, xlabel, ylabel = _curve(cfg, rows)
-    steps = np.array([int(float(r["step"])) for r in rows])
-    marks = []
-    k_ini = None
-    if initiation:
-        k_ini = int(initiation["step"])
-        sel = np.nonzero(steps == k_ini)[0]
-        if len(sel):
-            marks.append(("crack initiation", x[sel[0]], y[sel[0]]))
-    plot_curves([(cfg.name, x, y)], rf.path / "force_displacement.png", xlabel=xlabel,
-                ylabel=ylabel, title=cfg.name, marks=marks)
-    sel_tri = _picture_triangles(model)
-    view = _picture_view(model.mesh, sel_tri)
-    series = _series_files(rf.path / "fields.pvd")
-    wanted: list[tuple[str, int, str]] = []
-    for level in cfg.output.contour_levels:
-        hit = np.nonzero(np.abs(x) >= level * (1 - 1e-9))[0]
-        if not len(hit):
-            log.info("pictures: contour level %g not reached (largest %g)", level,
-                     float(np.nanmax(np.abs(x))) if len(x) else float("nan"))
-            continue
-        wanted.append((f"at_{level:g}", int(steps[hit[0]]), f"{xlabel} = {x[hit[0]]:.4g}"))
-    if k_ini is not None:
-        wanted.append(("initiation", k_ini, f"crack initiation, {xlabel} = "
-                       f"{x[steps == k_ini][0]:.4g}" if (steps == k_ini).any() else
-                       "crack initiation"))
-    for tag, step, what in wanted:
-        f = series.get(step)
-        if f is None:
-            log.info("pictures: step %d (%s) is not in the ParaView series", step, tag)
-            continue
-        from .io import read_mesh_with_data
-
-        _, point, cell = read_mesh_with_data(f)
-        _contours(cfg, model, point["displacement"], point["p"],
-                  cell["von_mises_over_mu"], sel_tri, view, rf.path, tag, what)
-    ck = rf.load_checkpoint()
-    st = _state_from(ck)
-    point, cell = _fields(model, st)
-    _contours(cfg, model, point["displacement"], st.p, cell["von_mises_over_mu"],
-              sel_tri, view, rf.path, "final", f"last state, {xlabel} = "
-              f"{x[-1]:.4g}" if len(x) else "last state")
-
-
-def _curve(cfg: SimulationConfig, rows: list[dict[str, Any]]
-           ) -> tuple[np.ndarray, np.ndarray, str, str]:
-    """(x (k,), y (k,), x label, y label) of the run's load curve (see :func:`_pictures`)."""
-    def col(name: str) -> np.ndarray:
-        return np.array([float(r.get(name, np.nan)) for r in rows], float)
-
-    f, d = col("force"), col("displacement")
-    radial = [b for b in cfg.bcs if b.type == "radial"]
-    if np.isfinite(f).any() and np.isfinite(d).any():
-        if radial and not any(b.type == "displacement" for b in cfg.bcs):
-            # the monitor is the radial condition (gelshell.fracture.FractureModel)
-            return d, f, f"radial displacement of {radial[0].set}", "radial reaction"
-        return d, f, "displacement", "force"
-    return col("lam"), col("strain_energy"), "load factor", "strain energy"
-
-
-def _picture_triangles(model: Any) -> np.ndarray:
-    """(m,) bool: the triangles drawn in contour pictures (the fracturing parts, or all)."""
-    sel = np.zeros(model.mesh.n_triangles, bool)
-    sel[model.phasefield.active_triangles] = True
-    return sel if sel.any() else np.ones(model.mesh.n_triangles, bool)
-
-
-def _picture_view(mesh: SurfaceMesh, sel: np.ndarray) -> tuple[float, float]:
-    """(elevation, azimuth) in degrees looking along the area-weighted mean outward normal
-    of the selected triangles; the plot default for closed or symmetric surfaces. The
-    elevation is capped at 60 degrees so that a flat sheet is seen in relief."""
-    av = 0.5 * np.cross(*(mesh.points[mesh.triangles[sel]][:, k] -
-                          mesh.points[mesh.triangles[sel]][:, 0] for k in (1, 2)))
-    n = av.sum(axis=0)
-    total = float(np.linalg.norm(av, axis=1).sum()) or 1.0
-    if np.linalg.norm(n) < 0.2 * total:
-        return (25.0, -60.0)
-    n = n / np.linalg.norm(n)
-    elev = float(np.degrees(np.arcsin(np.clip(n[2], -1.0, 1.0))))
-    horiz = float(np.hypot(n[0], n[1]))
-    azim = float(np.degrees(np.arctan2(n[1], n[0]))) if horiz > 1e-3 else -90.0
-    return (float(np.clip(elev, -60.0, 60.0)), azim)
 
 
 def _mu_per_triangle(model: Any) -> np.ndarray:
     """(m,) mu of each triangle's part (the unit of its stress in the series and pictures)."""
     secs = model.shell.sections
     return np.array([secs[int(p)].material.mu for p in model.mesh.part], float)
-
-
-def _series_files(pvd: Path) -> dict[int, Path]:
-    """step -> .vtu file of a ParaView series written by the run (empty if none)."""
-    import xml.etree.ElementTree as ET
-
-    if not pvd.is_file():
-        return {}
-    try:
-        root = ET.parse(pvd).getroot()
-    except ET.ParseError:
-        return {}
-    out = {}
-    for ds in root.iter("DataSet"):
-        f = pvd.parent / ds.get("file", "")
-        if f.is_file():
-            out[int(round(float(ds.get("timestep", "nan"))))] = f
-    return out
-
-
-def _contours(cfg: SimulationConfig, model: Any, disp: np.ndarray, p: np.ndarray,
-              stress: np.ndarray, sel: np.ndarray, view: tuple[float, float], folder: Path,
-              tag: str, what: str) -> None:
-    """stress_<tag>.png and phase_<tag>.png on the deformed selected triangles: disp
-    (n, 3), p (n,), stress (m,) per triangle."""
-    from .plots import plot_field
-
-    mesh = model.mesh
-    tri = mesh.triangles[sel]
-    used = np.unique(tri)
-    new = np.full(mesh.n_vertices, -1, np.int64)
-    new[used] = np.arange(len(used))
-    x = (mesh.points + np.asarray(disp))[used]
-    plot_field(x, new[tri], np.asarray(stress)[sel], folder / f"stress_{tag}.png",
-               title=f"{cfg.name}: effective stress / mu\n{what}", label="sigma_vm / mu",
-               cmap="viridis", view=view)
-    plot_field(x, new[tri], np.asarray(p)[used], folder / f"phase_{tag}.png",
-               title=f"{cfg.name}: phase field p\n{what}", label="p", clim=(0.0, 1.0),
-               cmap="inferno", view=view)

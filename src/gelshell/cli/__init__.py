@@ -17,7 +17,7 @@ from typing import Sequence
 from .. import __version__
 from .._jax import default_jax_cache
 
-SUBCOMMANDS = ["mesh", "info", "verify", "examples", "run", "calibrate", "tune", "sweep"]
+SUBCOMMANDS = ["mesh", "info", "verify", "examples", "run", "plot", "calibrate", "tune", "sweep"]
 
 
 def build_parser() -> argparse.ArgumentParser:
