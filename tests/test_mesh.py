@@ -128,3 +128,15 @@ def test_components():
     m = SurfaceMesh(p, t)
     assert m.summary()["components"] == 2
     assert m.euler_characteristic == 2 + 1
+
+
+def test_vertex_set_of_a_vertex_set_or_an_edge_set():
+    from gelshell.geometry.simple import rectangle
+
+    m = rectangle(3, 2, 1.5, 1.0)
+    np.testing.assert_array_equal(m.vertex_set("corner"), [0])
+    only_edges = m.replace(vertex_sets={"corner": m.vertex_sets["corner"]})
+    np.testing.assert_array_equal(only_edges.vertex_set("left"), m.vertex_sets["left"])
+    with pytest.raises(MeshError, match="no vertex or edge set named 'nowhere'; the mesh "
+                                        "has: bottom, corner, left, right, top"):
+        only_edges.vertex_set("nowhere")

@@ -1,0 +1,111 @@
+"""Pictures drawn from a results folder alone (gelshell.pictures, ``gelshell plot``)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from gelshell.cli import main
+from gelshell.config import load_config
+from gelshell.geometry.simple import rectangle
+from gelshell.pictures import NotAResultsFolder, _curve, _picture_triangles, draw_pictures
+from gelshell.run import run_config
+
+from meshes import strip_config, write_strip
+
+CONFIG = strip_config(Gc=0.15, x=0.8, steps=3, tail="[output]\ncontour_levels = [0.3, 5.0]\n")
+CONTOURS = ["stress_at_0.3.png", "phase_at_0.3.png", "stress_final.png", "phase_final.png"]
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    """A tiny strip run (3 steps, pictures on): its results folder."""
+    d = tmp_path_factory.mktemp("pictures")
+    run_config(load_config(write_strip(d, CONFIG)), d / "res", quiet=True)
+    return d / "res"
+
+
+def _copy(results, tmp_path, **manifest):
+    """The results folder without its pictures, manifest entries replaced."""
+    out = tmp_path / "res"
+    shutil.copytree(results, out)
+    for f in out.glob("*.png"):
+        f.unlink()
+    man = json.loads((out / "manifest.json").read_text())
+    man.update(manifest)
+    (out / "manifest.json").write_text(json.dumps(man))
+    return out
+
+
+def test_the_run_draws_its_pictures(results):
+    names = sorted(f.name for f in results.glob("*.png"))
+    assert names == sorted(["force_displacement.png"] + CONTOURS)  # level 5.0 not reached
+
+
+def test_pictures_from_the_folder_alone_are_the_runs(results, tmp_path):
+    """Drawn again from the files, the pictures are byte for byte the run's; a crack
+    initiation in the manifest adds its pair."""
+    out = _copy(results, tmp_path)
+    written = draw_pictures(out)
+    assert sorted(f.name for f in written) == sorted(["force_displacement.png"] + CONTOURS)
+    for f in written:
+        assert f.read_bytes() == (results / f.name).read_bytes(), f.name
+    ini = json.loads((out / "manifest.json").read_text())
+    ini["initiation"] = {"step": 2, "lam": 0.6}
+    (out / "manifest.json").write_text(json.dumps(ini))
+    names = {f.name for f in draw_pictures(out, levels=[])}
+    assert names == {"force_displacement.png", "stress_initiation.png",
+                     "phase_initiation.png", "stress_final.png", "phase_final.png"}
+
+
+def test_manifest_monitor_and_fracturing_parts_are_used_when_present(results, tmp_path):
+    out = _copy(results, tmp_path, monitor={"set": "right", "kind": "radial"},
+                fracturing_parts=[0])
+    assert {f.name for f in draw_pictures(out, [0.3])} == \
+        {"force_displacement.png", *CONTOURS}
+    rows = [{"step": 0.0, "displacement": 0.0, "force": 0.0, "lam": 0.0},
+            {"step": 1.0, "displacement": 0.1, "force": 2.0, "lam": 0.5}]
+    assert _curve(rows, {"set": "vessel_wall", "kind": "radial"})[2:] == \
+        ("radial displacement of vessel_wall", "radial reaction")
+    assert _curve(rows, {"set": "right", "kind": "direction", "direction": [1, 0, 0]})[2:] \
+        == ("displacement", "force")
+    # without a monitored force: strain energy against the load factor
+    no_force = [{**r, "force": "nan", "strain_energy": 1.0} for r in rows]
+    x, _, xl, yl = _curve(no_force, None)
+    assert (xl, yl) == ("load factor", "strain energy") and list(x) == [0.0, 0.5]
+
+
+def test_fallback_without_the_new_manifest_entries(results, tmp_path):
+    """Folders written before the manifest had "monitor" and "fracturing_parts": the
+    curve is labelled displacement / force, every triangle is drawn."""
+    out = _copy(results, tmp_path)
+    man = json.loads((out / "manifest.json").read_text())
+    man.pop("monitor", None)
+    man.pop("fracturing_parts", None)
+    (out / "manifest.json").write_text(json.dumps(man))
+    assert len(draw_pictures(out)) == 1 + len(CONTOURS)
+    rows = [{"step": 0.0, "displacement": 0.0, "force": 0.0}]
+    assert _curve(rows)[2:] == ("displacement", "force")
+    mesh = rectangle(2, 1, 1.0, 1.0)
+    mesh = mesh.replace(part=np.array([0, 0, 1, 1]))
+    assert _picture_triangles(mesh).all()
+    assert list(_picture_triangles(mesh, [1])) == [False, False, True, True]
+    assert _picture_triangles(mesh, []).all()  # no fracturing part: draw all
+
+
+def test_plot_command(results, tmp_path, capsys):
+    out = _copy(results, tmp_path)
+    assert main(["plot", str(out), "--levels", "0.3"]) == 0
+    printed = capsys.readouterr().out.split()
+    assert sorted(printed) == sorted(str(out / n) for n in ["force_displacement.png"] + CONTOURS)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["plot", str(empty)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"gelshell plot: error: {empty} is not a results folder (no manifest.json "
+                   f"and history.csv)"]
+    with pytest.raises(NotAResultsFolder, match="no such folder"):
+        draw_pictures(tmp_path / "nowhere")
