@@ -138,7 +138,7 @@ def _sensor_damage(mesh: Any, cfg: Any, folder: Path, step: int) -> dict[str, An
     _, v, _, width = heart_sensor_coordinates(mesh.points[edge], cfg.geometry.params)
     base = edge[v > width / 2 - 0.15]
     p, H = d["p"], d["H"]
-    p_hom = homogeneous_phase_field(H[sv], part.Gc, part.l, part.K)
+    p_hom = homogeneous_phase_field(H[sv], part.Gc, part.l, part.material.K)
     return {"base-edge p": [round(float(p[base].min()), 4), round(float(p[base].max()), 4)],
             "median p/p_hom": round(float(np.median(p[sv] / p_hom)), 3)}
 

@@ -58,7 +58,7 @@ def test_good_config_parses(tmp_path):
     (part,) = cfg.parts
     assert part.id == 0 and part.Gc == 3e-4 and part.l == 0.06 and part.n_gauss == 4
     assert [b.type for b in cfg.bcs] == ["symmetry", "displacement"]
-    assert cfg.bcs[0].normal == (1.0, 0.0, 0.0) and cfg.bcs[1].z == -0.05
+    assert cfg.bcs[0].normal == (1.0, 0.0, 0.0) and cfg.bcs[1].scaled == (None, None, -0.05)
     assert cfg.solver.steps == 40 and cfg.solver.linear_solver == "superlu"
     assert cfg.phasefield.laplacian == "cotangent"
     assert cfg.output.contour_levels == (0.01, 0.02)

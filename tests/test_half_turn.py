@@ -214,7 +214,6 @@ def test_halfturn_config_tolerance_reaches_the_condition(tmp_path):
     """`tol` of a halfturn table is the pairing tolerance (relative to the mesh size): a
     cut vertex moved by 1e-4 fails at the default and passes at 1e-3."""
     from gelshell.config import parse_config
-    from gelshell.run import _bc
 
     raw = {"geometry": {"device": "capsule-quarter"}, "parts": [{"thickness": 0.03}],
            "bc": [{"type": "halfturn", "set": "sym_z", "axis": [0, 1, 0], "tol": 1e-3}]}
@@ -223,7 +222,7 @@ def test_halfturn_config_tolerance_reaches_the_condition(tmp_path):
     pts = q.points.copy()
     pts[int(q.vertex_sets["sym_z"][3]), 0] += 1e-4
     moved = q.replace(points=pts)
-    bc = _bc(cfg.bcs[0], moved)
+    bc = cfg.bcs[0]
     assert bc.tol == 1e-3
     build_constraints(moved, [bc])  # within 1e-3 of the mesh size (2)
     with pytest.raises(MeshError, match="no partner"):

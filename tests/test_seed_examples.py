@@ -37,25 +37,26 @@ def test_config_states_the_seed_parameters(name):
     """Nondimensional groups of DESIGN 2, read from the files as shipped."""
     cfg = load_config(example_path(name))
     assert cfg.name == name and cfg.description
-    gel = [p for p in cfg.parts if p.material == "hydrogel"]
+    gel = [p for p in cfg.parts if p.material.name == "hydrogel"]
     assert len(gel) == 1
     g = gel[0]
-    assert (g.mu, g.chi) == (1.0, 2.17)
+    assert (g.material.mu, g.material.chi) == (1.0, 2.17)
     if name.startswith("capsule"):
         assert g.l == pytest.approx(0.06) and g.Gc == pytest.approx(0.3e-3)  # R = 1, mu = 1
     elif name.startswith("matrix"):
         level = float(name.split("gc")[1])
         assert g.thickness == 0.1
         assert g.l / g.thickness == pytest.approx(0.06)
-        assert g.Gc / (g.mu * g.thickness) == pytest.approx(level * 1e-3)
+        assert g.Gc / (g.material.mu * g.thickness) == pytest.approx(level * 1e-3)
     else:
         level = float(name.split("gc")[1])
-        assert g.l == 1.0 and g.Gc / (g.mu * g.l) == pytest.approx(level * 1e-4)
-        tissue = [p for p in cfg.parts if p.material == "ogden"]
+        assert g.l == 1.0 and g.Gc / (g.material.mu * g.l) == pytest.approx(level * 1e-4)
+        tissue = [p for p in cfg.parts if p.material.name == "ogden"]
         assert len(tissue) == 3
         for p in tissue:
-            assert (p.mu / g.mu, p.kappa / g.mu, p.alpha, p.thickness) == (0.1, 1.0, -20.0,
-                                                                            3.0)
+            m = p.material
+            assert (m.mu / g.material.mu, m.kappa / g.material.mu, m.alpha, p.thickness) == (
+                0.1, 1.0, -20.0, 3.0)
 
 
 @pytest.mark.parametrize("name", SEEDS)

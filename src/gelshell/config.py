@@ -55,71 +55,18 @@ from __future__ import annotations
 import ast
 import copy
 import re
-from dataclasses import dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping
 
-__all__ = ["ConfigError", "SimulationConfig", "GeometryConfig", "PartConfig", "BCConfig",
-           "LoadConfig", "SolverConfig", "PhaseFieldConfig", "OutputConfig", "load_config",
-           "parse_config", "apply_overrides"]
+from .bcs import BoundaryCondition, bc_from_config
+from .loads import ConfigLoad, load_from_config
+from .materials import MATERIALS, Hydrogel, Material
+from .schema import ConfigError, _fmt, _keys, _num, _str, _table
 
-
-class ConfigError(ValueError):
-    """A configuration that cannot be used; the message names the field and the value."""
-
-
-# --------------------------------------------------------------------------- checks
-def _fmt(v: Any) -> str:
-    return repr(v) if isinstance(v, str) else str(v)
-
-
-def _num(path: str, v: Any, *, gt: float | None = None, ge: float | None = None,
-         lt: float | None = None, le: float | None = None, integer: bool = False) -> Any:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        kind = "an integer" if integer else "a number"
-        raise ConfigError(f"{path} = {_fmt(v)}: must be {kind}")
-    if integer and not float(v).is_integer():
-        raise ConfigError(f"{path} = {_fmt(v)}: must be an integer")
-    if v != v or v in (float("inf"), float("-inf")):
-        raise ConfigError(f"{path} = {_fmt(v)}: must be finite")
-    for bound, ok, word in ((gt, lambda b: v > b, ">"), (ge, lambda b: v >= b, ">="),
-                            (lt, lambda b: v < b, "<"), (le, lambda b: v <= b, "<=")):
-        if bound is not None and not ok(bound):
-            raise ConfigError(f"{path} = {_fmt(v)}: must be {word} {bound}")
-    return int(v) if integer else float(v)
-
-
-def _str(path: str, v: Any, choices: tuple[str, ...] | None = None) -> str:
-    if not isinstance(v, str) or not v:
-        raise ConfigError(f"{path} = {_fmt(v)}: must be a non-empty string")
-    if choices is not None and v not in choices:
-        raise ConfigError(f"{path} = {_fmt(v)}: must be one of {', '.join(choices)}")
-    return v
-
-
-def _vec3(path: str, v: Any) -> tuple[float, float, float]:
-    if not isinstance(v, (list, tuple)) or len(v) != 3:
-        raise ConfigError(f"{path} = {_fmt(v)}: must be a list of 3 numbers")
-    return tuple(_num(f"{path}[{i}]", x) for i, x in enumerate(v))  # type: ignore[return-value]
-
-
-def _table(path: str, v: Any) -> Mapping[str, Any]:
-    if not isinstance(v, Mapping):
-        raise ConfigError(f"{path}: must be a table, got {_fmt(v)}")
-    return v
-
-
-def _keys(path: str, table: Mapping[str, Any], allowed: set[str],
-          required: set[str] = frozenset()) -> None:  # type: ignore[assignment]
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        where = f"in [{path}]" if path else "at the top level"
-        raise ConfigError(f"unknown key {unknown[0]!r} {where}; allowed: "
-                          f"{', '.join(sorted(allowed))}")
-    missing = sorted(required - set(table))
-    if missing:
-        where = f"[{path}]" if path else "the configuration"
-        raise ConfigError(f"{where} needs {missing[0]!r}")
+__all__ = ["ConfigError", "SimulationConfig", "GeometryConfig", "PartConfig", "SolverConfig",
+           "PhaseFieldConfig", "OutputConfig", "load_config", "parse_config",
+           "apply_overrides"]
 
 
 # --------------------------------------------------------------------------- schema
@@ -132,44 +79,26 @@ class GeometryConfig:
 
 @dataclass(frozen=True)
 class PartConfig:
+    """One [[parts]] table: the part's section, its material object and, for a material
+    that fractures, Gc and l (both or neither)."""
+
     id: int
     thickness: float
-    material: str = "hydrogel"
+    material: Material = field(default_factory=Hydrogel)
     name: str | None = None
-    mu: float = 1.0
-    chi: float = 2.17
-    K: float = 1e-3
-    kappa: float = 1.0
-    alpha: float = -20.0
     Gc: float | None = None
     l: float | None = None
     n_gauss: int = 4
 
-
-@dataclass(frozen=True)
-class BCConfig:
-    type: str
-    set: str | None = None
-    components: str = "xyz"
-    x: float | None = None
-    y: float | None = None
-    z: float | None = None
-    normal: tuple[float, float, float] | None = None
-    point: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    slave: str | None = None
-    master: str | None = None
-    tol: float | None = None
-    amplitude: float | None = None                     # radial: lam * amplitude along e_r
-    axis: tuple[float, float, float] = (0.0, 0.0, 1.0)  # radial, halfturn: axis through point
-
-
-@dataclass(frozen=True)
-class LoadConfig:
-    type: str
-    set: str | None = None
-    force: tuple[float, float, float] | None = None
-    total: bool = False
-    value: float | None = None
+    def to_config(self) -> dict[str, Any]:
+        """Its [[parts]] table (None entries left out, as in TOML)."""
+        out: dict[str, Any] = {"id": self.id, "thickness": self.thickness}
+        if self.name is not None:
+            out["name"] = self.name
+        out.update(self.material.to_config())
+        out.update({k: v for k, v in (("Gc", self.Gc), ("l", self.l)) if v is not None})
+        out["n_gauss"] = self.n_gauss
+        return out
 
 
 @dataclass(frozen=True)
@@ -206,30 +135,24 @@ class SimulationConfig:
     name: str
     geometry: GeometryConfig
     parts: tuple[PartConfig, ...]
-    bcs: tuple[BCConfig, ...] = ()
-    loads: tuple[LoadConfig, ...] = ()
+    bcs: tuple[BoundaryCondition, ...] = ()  # gelshell.bcs objects
+    loads: tuple[ConfigLoad, ...] = ()       # gelshell.loads objects
     solver: SolverConfig = SolverConfig()
     phasefield: PhaseFieldConfig = PhaseFieldConfig()
     output: OutputConfig = OutputConfig()
     description: str = ""
     source: str | None = None  # the file it was read from
 
-
-_BC_KEYS = {
-    "fixed": ({"type", "set", "components"}, {"set"}),
-    "displacement": ({"type", "set", "x", "y", "z"}, {"set"}),
-    "symmetry": ({"type", "set", "normal", "point"}, {"set", "normal"}),
-    "antisymmetry": ({"type", "set", "normal", "point"}, {"set", "normal"}),
-    "clamp": ({"type", "set"}, {"set"}),
-    "tie": ({"type", "slave", "master", "tol"}, {"slave", "master"}),
-    "radial": ({"type", "set", "amplitude", "axis", "point"}, {"set", "amplitude"}),
-    "halfturn": ({"type", "set", "axis", "point", "tol"}, {"set", "axis"}),
-}
-_LOAD_KEYS = {
-    "point": ({"type", "set", "force", "total"}, {"set", "force"}),
-    "line": ({"type", "set", "force"}, {"set", "force"}),
-    "pressure": ({"type", "set", "value"}, {"value"}),
-}
+    def to_dict(self) -> dict[str, Any]:
+        """Plain nested dicts (the manifest's "config"): the sections as dataclass dicts,
+        parts, BCs and loads as their TOML tables."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        for key in ("geometry", "solver", "phasefield", "output"):
+            out[key] = asdict(out[key])
+        out["parts"] = [p.to_config() for p in self.parts]
+        out["bcs"] = [b.to_config() for b in self.bcs]
+        out["loads"] = [ld.to_config() for ld in self.loads]
+        return out
 
 
 def _geometry(raw: Any) -> GeometryConfig:
@@ -254,102 +177,29 @@ def _geometry(raw: Any) -> GeometryConfig:
     return GeometryConfig(file=_str("geometry.file", t["file"]))
 
 
+_PART_KEYS = {"id", "thickness", "material", "name", "Gc", "l", "n_gauss"}
+
+
 def _part(i: int, raw: Any) -> PartConfig:
     path = f"parts[{i}]"
     t = _table(path, raw)
-    names = {f.name for f in fields(PartConfig)}
+    names = _PART_KEYS | {k for m in MATERIALS.values() for k in m.config_keys}
     _keys(path, t, names, {"thickness"})
-    mat = _str(f"{path}.material", t.get("material", "hydrogel"), ("hydrogel", "ogden"))
+    kind = _str(f"{path}.material", t.get("material", Hydrogel.name), tuple(MATERIALS))
     kw: dict[str, Any] = {"id": _num(f"{path}.id", t.get("id", i), ge=0, integer=True),
-                          "material": mat,
                           "thickness": _num(f"{path}.thickness", t["thickness"], gt=0)}
     if "name" in t:
         kw["name"] = _str(f"{path}.name", t["name"])
-    if mat == "hydrogel":
-        for bad in ("kappa", "alpha"):
-            if bad in t:
-                raise ConfigError(f"{path}.{bad}: not a hydrogel parameter "
-                                  f"(hydrogel takes mu, chi, K, Gc, l)")
-        kw["mu"] = _num(f"{path}.mu", t.get("mu", 1.0), gt=0)
-        kw["chi"] = _num(f"{path}.chi", t.get("chi", 2.17), ge=0)
-        kw["K"] = _num(f"{path}.K", t.get("K", 1e-3), ge=0, lt=1)
+    kw["material"] = MATERIALS[kind].from_config(t, path)
+    if kw["material"].fractures:
         if ("Gc" in t) != ("l" in t):
             raise ConfigError(f"{path}: give both Gc and l for a part that can fracture, "
                               f"or neither")
         if "Gc" in t:
             kw["Gc"] = _num(f"{path}.Gc", t["Gc"], gt=0)
             kw["l"] = _num(f"{path}.l", t["l"], gt=0)
-    else:
-        for bad in ("chi", "K", "Gc", "l"):
-            if bad in t:
-                raise ConfigError(f"{path}.{bad}: not an Ogden parameter (ogden takes mu, "
-                                  f"kappa, alpha; tissue does not fracture)")
-        kw["mu"] = _num(f"{path}.mu", t.get("mu", 0.1), gt=0)
-        kw["kappa"] = _num(f"{path}.kappa", t.get("kappa", 1.0), gt=0)
-        kw["alpha"] = _num(f"{path}.alpha", t.get("alpha", -20.0))
-        if kw["alpha"] == 0:
-            raise ConfigError(f"{path}.alpha = 0: must be non-zero")
     kw["n_gauss"] = _num(f"{path}.n_gauss", t.get("n_gauss", 4), ge=3, le=12, integer=True)
     return PartConfig(**kw)
-
-
-def _bc(i: int, raw: Any) -> BCConfig:
-    path = f"bc[{i}]"
-    t = _table(path, raw)
-    kind = _str(f"{path}.type", t.get("type"), tuple(_BC_KEYS))
-    allowed, required = _BC_KEYS[kind]
-    _keys(path, t, allowed, required)
-    kw: dict[str, Any] = {"type": kind}
-    for key in ("set", "slave", "master"):
-        if key in t:
-            kw[key] = _str(f"{path}.{key}", t[key])
-    if "components" in t:
-        comp = _str(f"{path}.components", t["components"])
-        if not re.fullmatch(r"[xyz]{1,3}", comp) or len(set(comp)) != len(comp):
-            raise ConfigError(f"{path}.components = {comp!r}: must be letters of 'xyz'")
-        kw["components"] = comp
-    for key in ("x", "y", "z"):
-        if key in t:
-            kw[key] = _num(f"{path}.{key}", t[key])
-    if kind == "displacement" and not any(k in t for k in "xyz"):
-        raise ConfigError(f"{path}: a displacement needs at least one of x, y, z")
-    if "normal" in t:
-        n = _vec3(f"{path}.normal", t["normal"])
-        if not any(n):
-            raise ConfigError(f"{path}.normal = {list(n)}: must be non-zero")
-        kw["normal"] = n
-    if "point" in t:
-        kw["point"] = _vec3(f"{path}.point", t["point"])
-    if "tol" in t:
-        kw["tol"] = _num(f"{path}.tol", t["tol"], gt=0)
-    if "amplitude" in t:
-        kw["amplitude"] = _num(f"{path}.amplitude", t["amplitude"])
-    if "axis" in t:
-        a = _vec3(f"{path}.axis", t["axis"])
-        if not any(a):
-            raise ConfigError(f"{path}.axis = {list(a)}: must be non-zero")
-        kw["axis"] = a
-    return BCConfig(**kw)
-
-
-def _load(i: int, raw: Any) -> LoadConfig:
-    path = f"load[{i}]"
-    t = _table(path, raw)
-    kind = _str(f"{path}.type", t.get("type"), tuple(_LOAD_KEYS))
-    allowed, required = _LOAD_KEYS[kind]
-    _keys(path, t, allowed, required)
-    kw: dict[str, Any] = {"type": kind}
-    if "set" in t:
-        kw["set"] = _str(f"{path}.set", t["set"])
-    if "force" in t:
-        kw["force"] = _vec3(f"{path}.force", t["force"])
-    if "total" in t:
-        if not isinstance(t["total"], bool):
-            raise ConfigError(f"{path}.total = {_fmt(t['total'])}: must be true or false")
-        kw["total"] = t["total"]
-    if "value" in t:
-        kw["value"] = _num(f"{path}.value", t["value"])
-    return LoadConfig(**kw)
 
 
 def _section(name: str, raw: Any, cls: type, checks: dict[str, dict[str, Any]]) -> Any:
@@ -420,8 +270,8 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
         description=_str("description", raw["description"]) if "description" in raw else "",
         geometry=_geometry(raw["geometry"]),
         parts=parts,
-        bcs=tuple(_bc(i, b) for i, b in enumerate(raw.get("bc", []))),
-        loads=tuple(_load(i, b) for i, b in enumerate(raw.get("load", []))),
+        bcs=tuple(bc_from_config(i, b) for i, b in enumerate(raw.get("bc", []))),
+        loads=tuple(load_from_config(i, b) for i, b in enumerate(raw.get("load", []))),
         solver=_section("solver", raw.get("solver", {}), SolverConfig, _SOLVER),
         phasefield=_section("phasefield", raw.get("phasefield", {}), PhaseFieldConfig,
                             _PHASE),

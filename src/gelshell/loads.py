@@ -21,6 +21,7 @@ so the Newton solver keeps minimising one functional:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 import scipy.sparse as sp
@@ -28,15 +29,88 @@ import scipy.sparse as sp
 from .bcs import vertex_set
 from .dofs import DofLayout
 from .mesh import SurfaceMesh
+from .schema import ConfigError, _fmt, _keys, _num, _str, _table, _vec3
 
-__all__ = ["PointForce", "LineForce", "Pressure", "EndMoment", "Load", "enclosed_volume"]
+__all__ = ["PointForce", "LineForce", "Pressure", "EndMoment", "Load", "ConfigLoad", "LOAD_TYPES",
+           "load_from_config", "enclosed_volume"]
+
+
+class ConfigLoad:
+    """Protocol of a load that a configuration can name: the class owns its TOML ``type``
+    (``config_type``), its keys (``config_keys``: allowed, required), their validation
+    (:meth:`from_config`), its table (:meth:`to_config`) and its contribution to the
+    external work (:meth:`add_to`). Subclassing registers it in :data:`LOAD_TYPES`."""
+
+    config_type: ClassVar[str] = ""
+    config_keys: ClassVar[tuple[set[str], set[str]]] = (set(), set())
+
+    def __init_subclass__(cls, **kw: Any) -> None:
+        super().__init_subclass__(**kw)
+        if cls.config_type:
+            LOAD_TYPES[cls.config_type] = cls
+
+    @property
+    def type(self) -> str:
+        return self.config_type
+
+    @classmethod
+    def from_config(cls, table: Mapping[str, Any], path: str) -> "ConfigLoad":
+        """The load of a [[load]] table whose keys are checked against ``config_keys``."""
+        raise NotImplementedError
+
+    def to_config(self) -> dict[str, Any]:
+        """Its [[load]] table (inverse of :meth:`from_config`)."""
+        raise NotImplementedError
+
+    def add_to(self, work: "ExternalWork") -> None:
+        """Add this load to the external work of ``work.mesh``."""
+        raise NotImplementedError
+
+
+#: TOML ``type`` -> load class, in registration order
+LOAD_TYPES: dict[str, type[ConfigLoad]] = {}
+
+
+def load_from_config(i: int, raw: Any) -> ConfigLoad:
+    """The i-th [[load]] table: its type picks the class, the class reads it (ConfigError,
+    one line, path ``load[i]``)."""
+    path = f"load[{i}]"
+    t = _table(path, raw)
+    kind = _str(f"{path}.type", t.get("type"), tuple(LOAD_TYPES))
+    cls = LOAD_TYPES[kind]
+    _keys(path, t, *cls.config_keys)
+    return cls.from_config(t, path)
 
 
 @dataclass(frozen=True)
-class PointForce:
+class PointForce(ConfigLoad):
+    """A force vector at every vertex of a set, or (``total``) shared equally by them."""
+
+    config_type: ClassVar[str] = "point"
+    config_keys: ClassVar[tuple[set[str], set[str]]] = (
+        {"type", "set", "force", "total"}, {"set", "force"})
+
     set: str
     force: tuple[float, float, float]
     total: bool = False  # True: ``force`` is shared equally by the set's vertices
+
+    @classmethod
+    def from_config(cls, table: Mapping[str, Any], path: str) -> "PointForce":
+        kw: dict[str, Any] = {"set": _str(f"{path}.set", table["set"]),
+                              "force": _vec3(f"{path}.force", table["force"])}
+        if "total" in table:
+            if not isinstance(table["total"], bool):
+                raise ConfigError(f"{path}.total = {_fmt(table['total'])}: must be true or "
+                                  f"false")
+            kw["total"] = table["total"]
+        return cls(**kw)
+
+    def to_config(self) -> dict[str, Any]:
+        return {"type": self.type, "set": self.set, "force": list(self.force),
+                "total": self.total}
+
+    def add_to(self, work: "ExternalWork") -> None:
+        work.nodal += self.nodal(work.mesh)
 
     def nodal(self, mesh: SurfaceMesh) -> np.ndarray:
         verts = vertex_set(mesh, self.set)
@@ -47,9 +121,25 @@ class PointForce:
 
 
 @dataclass(frozen=True)
-class LineForce:
+class LineForce(ConfigLoad):
+    """A force per unit reference length along an edge set, lumped to the vertices."""
+
+    config_type: ClassVar[str] = "line"
+    config_keys: ClassVar[tuple[set[str], set[str]]] = (
+        {"type", "set", "force"}, {"set", "force"})
+
     set: str
     force_per_length: tuple[float, float, float]
+
+    @classmethod
+    def from_config(cls, table: Mapping[str, Any], path: str) -> "LineForce":
+        return cls(_str(f"{path}.set", table["set"]), _vec3(f"{path}.force", table["force"]))
+
+    def to_config(self) -> dict[str, Any]:
+        return {"type": self.type, "set": self.set, "force": list(self.force_per_length)}
+
+    def add_to(self, work: "ExternalWork") -> None:
+        work.nodal += self.nodal(work.mesh)
 
     def nodal(self, mesh: SurfaceMesh) -> np.ndarray:
         e = mesh.edge_set_indices(self.set)
@@ -62,9 +152,33 @@ class LineForce:
 
 
 @dataclass(frozen=True)
-class Pressure:
+class Pressure(ConfigLoad):
+    """A follower pressure on a triangle set (None: all triangles), W = p V(x)."""
+
+    config_type: ClassVar[str] = "pressure"
+    config_keys: ClassVar[tuple[set[str], set[str]]] = ({"type", "set", "value"}, {"value"})
+
     value: float
     set: str | None = None  # triangle set; None = all triangles
+
+    @classmethod
+    def from_config(cls, table: Mapping[str, Any], path: str) -> "Pressure":
+        kw: dict[str, Any] = {}
+        if "set" in table:
+            kw["set"] = _str(f"{path}.set", table["set"])
+        return cls(_num(f"{path}.value", table["value"]), **kw)
+
+    def to_config(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"type": self.type, "value": self.value}
+        if self.set is not None:
+            out["set"] = self.set
+        return out
+
+    def add_to(self, work: "ExternalWork") -> None:
+        mesh = work.mesh
+        tri = mesh.triangles if self.set is None else \
+            mesh.triangles[mesh.triangle_sets[self.set]]
+        work.pressures.append((float(self.value), tri))
 
 
 @dataclass(frozen=True)
@@ -294,23 +408,20 @@ class ExternalWork:
     def __init__(self, mesh: SurfaceMesh, loads: list[Load], n_dof: int) -> None:
         self.mesh = mesh
         self.n_dof = n_dof
-        f = np.zeros((mesh.n_vertices, 3))
+        #: (n_vertices, 3) dead nodal forces at lam = 1 (point and line loads add to it)
+        self.nodal = np.zeros((mesh.n_vertices, 3))
         self.pressures: list[tuple[float, np.ndarray]] = []
         # bound nonlinear potentials: callables u -> (W, dW/du, d2W/du2 sparse)
         self.potentials: list = []
         for ld in loads:
-            if isinstance(ld, (PointForce, LineForce)):
-                f += ld.nodal(mesh)
-            elif isinstance(ld, Pressure):
-                tri = mesh.triangles if ld.set is None else \
-                    mesh.triangles[mesh.triangle_sets[ld.set]]
-                self.pressures.append((float(ld.value), tri))
+            if isinstance(ld, ConfigLoad):
+                ld.add_to(self)
             elif hasattr(ld, "bind"):
                 self.potentials.append(ld.bind(mesh, n_dof))
             else:
                 raise TypeError(f"unknown load {ld!r}")
         self.f = np.zeros(n_dof)
-        self.f[:DofLayout.of(mesh).n_displacement] = f.ravel()
+        self.f[:DofLayout.of(mesh).n_displacement] = self.nodal.ravel()
 
     @property
     def is_linear(self) -> bool:

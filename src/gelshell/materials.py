@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 from scipy.optimize import brentq
@@ -46,6 +46,8 @@ from scipy.optimize import brentq
 from gelshell._jax import jax_x64
 
 __all__ = [
+    "Material",
+    "MATERIALS",
     "Hydrogel",
     "Ogden",
     "degradation",
@@ -89,13 +91,108 @@ def _finite(name: str, value: float) -> float:
     return v
 
 
+class Material:
+    """What every material gives the shell, the phase field and the configuration reader.
+
+    A material is a frozen dataclass of its parameters that subclasses this class; the
+    subclass registers itself under its TOML name (``MATERIALS[name]``), so adding a
+    material is one class (here or in another module) plus its test. It provides:
+
+    * ``name`` -- the TOML ``material = "..."`` value; ``fractures`` -- True when its
+      tensile part drives a phase field (the part may then take Gc and l);
+    * :meth:`from_config` / :meth:`to_config` -- its keys of a ``[[parts]]`` table;
+    * :meth:`params` -- the (3,) array the element kernels get per element;
+    * the kernel functions (pure JAX, one thickness point; gbar, g (2, 2) metrics, gp the
+      scalar degradation, params (3,)): :meth:`kernel_degradation` (gp from the element's
+      phase field), :meth:`energy_density` (W), :meth:`tensile_density` (the undegraded
+      driving part W+), :meth:`effective_stress` (von Mises, J, lambda3).
+    The kernels are static, so the compiled-kernel cache is keyed by the class.
+    """
+
+    name: ClassVar[str] = ""
+    fractures: ClassVar[bool] = False
+    #: the keys of a [[parts]] table this material reads, in check order
+    config_keys: ClassVar[tuple[str, ...]] = ()
+    #: why another material's key is rejected (the message after "parts[i].key: ")
+    foreign_key_message: ClassVar[str] = ""
+
+    def __init_subclass__(cls, **kw: Any) -> None:
+        super().__init_subclass__(**kw)
+        if cls.name:
+            MATERIALS[cls.name] = cls
+
+    @property
+    def residual_stiffness(self) -> float | None:
+        """K of g(p) = (1 - K) p^2 + K for a material that fractures, else None."""
+        return None
+
+    def params(self) -> np.ndarray:
+        raise NotImplementedError
+
+    @classmethod
+    def from_config(cls, table: Mapping[str, Any], path: str) -> "Material":
+        """The material of a ``[[parts]]`` table (``path`` e.g. ``parts[0]``): rejects the
+        keys of other materials (and Gc, l if it does not fracture), checks its own and
+        takes the dataclass defaults for missing ones. Raises ConfigError (one line)."""
+        from .schema import ConfigError
+
+        own = set(cls.config_keys)
+        foreign = [k for m in MATERIALS.values() for k in m.config_keys if k not in own]
+        foreign += [] if cls.fractures else ["Gc", "l"]
+        for bad in dict.fromkeys(foreign):
+            if bad in table:
+                raise ConfigError(f"{path}.{bad}: {cls.foreign_key_message}")
+        defaults = {f.name: f.default for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+        kw = {k: cls._check(f"{path}.{k}", k, table.get(k, defaults[k]))
+              for k in cls.config_keys}
+        return cls(**kw)
+
+    @classmethod
+    def _check(cls, path: str, key: str, value: Any) -> float:
+        """One parameter checked for the configuration (ConfigError naming ``path``)."""
+        raise NotImplementedError
+
+    def to_config(self) -> dict[str, Any]:
+        """The material's part of a ``[[parts]]`` table (inverse of :meth:`from_config`)."""
+        return {"material": self.name, **{k: getattr(self, k) for k in self.config_keys}}
+
+    @staticmethod
+    def kernel_degradation(params: Array, pe: Array) -> Array:
+        """Scalar gp the density gets from the element's phase field pe (1 if unused)."""
+        return 1.0
+
+    @staticmethod
+    def energy_density(gbar: Array, g: Array, gp: Array, params: Array) -> Array:
+        raise NotImplementedError
+
+    @staticmethod
+    def tensile_density(gbar: Array, g: Array, gp: Array, params: Array) -> Array:
+        """The undegraded tensile energy W+ that drives the phase field (0: none)."""
+        return _jnp().zeros(())
+
+    @staticmethod
+    def effective_stress(gbar: Array, g: Array, gp: Array, params: Array
+                         ) -> tuple[Array, Array, Array]:
+        raise NotImplementedError
+
+
+#: TOML material name -> class, filled by Material subclasses in definition order
+MATERIALS: dict[str, type[Material]] = {}
+
+
 @dataclasses.dataclass(frozen=True)
-class Hydrogel:
+class Hydrogel(Material):
     """Neo-Hookean hydrogel with tension/compression split (seed eq. 1-3, DESIGN.md 1.1).
 
     mu: initial shear modulus (> 0); chi: Lame constant (>= 0); K: residual stiffness of the
     degradation g(p) = (1 - K) p^2 + K (0 <= K < 1).
     """
+
+    name: ClassVar[str] = "hydrogel"
+    fractures: ClassVar[bool] = True
+    config_keys: ClassVar[tuple[str, ...]] = ("mu", "chi", "K")
+    foreign_key_message: ClassVar[str] = ("not a hydrogel parameter "
+                                          "(hydrogel takes mu, chi, K, Gc, l)")
 
     mu: float = 1.0
     chi: float = 2.17
@@ -112,6 +209,17 @@ class Hydrogel:
         if not 0.0 <= K < 1.0:
             raise ValueError(f"Hydrogel: K must satisfy 0 <= K < 1, got K={self.K!r}")
 
+    @classmethod
+    def _check(cls, path: str, key: str, value: Any) -> float:
+        from .schema import _num
+
+        bounds = {"mu": {"gt": 0}, "chi": {"ge": 0}, "K": {"ge": 0, "lt": 1}}[key]
+        return _num(path, value, **bounds)
+
+    @property
+    def residual_stiffness(self) -> float:
+        return self.K
+
     def params(self) -> np.ndarray:
         """(3,) float64 [mu, chi, K], the ``params`` argument of the hydrogel kernels."""
         return np.array([self.mu, self.chi, self.K], dtype=np.float64)
@@ -120,15 +228,37 @@ class Hydrogel:
         """g(p) = (1 - K) p^2 + K (works on numpy or jax arrays)."""
         return degradation(p, self.K)
 
+    @staticmethod
+    def kernel_degradation(params: Array, pe: Array) -> Array:
+        return degradation(pe, params[2])
+
+    @staticmethod
+    def energy_density(gbar: Array, g: Array, gp: Array, params: Array) -> Array:
+        return hydrogel_density(gbar, g, gp, params)[0]
+
+    @staticmethod
+    def tensile_density(gbar: Array, g: Array, gp: Array, params: Array) -> Array:
+        return hydrogel_density(gbar, g, gp, params)[1]
+
+    @staticmethod
+    def effective_stress(gbar: Array, g: Array, gp: Array, params: Array
+                         ) -> tuple[Array, Array, Array]:
+        return hydrogel_effective_stress(gbar, g, gp, params)
+
 
 @dataclasses.dataclass(frozen=True)
-class Ogden:
+class Ogden(Material):
     """One-term Ogden with volumetric penalty (seed eq. 5-6, DESIGN.md 1.2).
 
     W = 2 mu/alpha^2 (sum_i lbar_i^alpha - 3) + kappa/2 (J - 1)^2, lbar_i = J^(-1/3) lambda_i.
     With this normalisation the small-strain shear modulus is mu and the bulk modulus kappa.
-    mu > 0, kappa > 0, alpha != 0.
+    mu > 0, kappa > 0, alpha != 0. It does not fracture (no tensile part, gp unused).
     """
+
+    name: ClassVar[str] = "ogden"
+    config_keys: ClassVar[tuple[str, ...]] = ("mu", "kappa", "alpha")
+    foreign_key_message: ClassVar[str] = ("not an Ogden parameter (ogden takes mu, kappa, "
+                                          "alpha; tissue does not fracture)")
 
     mu: float = 0.1
     kappa: float = 1.0
@@ -145,9 +275,27 @@ class Ogden:
         if alpha == 0.0:
             raise ValueError(f"Ogden: alpha must be != 0, got alpha={self.alpha!r}")
 
+    @classmethod
+    def _check(cls, path: str, key: str, value: Any) -> float:
+        from .schema import ConfigError, _num
+
+        v = _num(path, value, **({} if key == "alpha" else {"gt": 0}))
+        if key == "alpha" and v == 0:
+            raise ConfigError(f"{path} = 0: must be non-zero")
+        return v
+
     def params(self) -> np.ndarray:
         """(3,) float64 [mu, kappa, alpha], the ``params`` argument of the Ogden kernels."""
         return np.array([self.mu, self.kappa, self.alpha], dtype=np.float64)
+
+    @staticmethod
+    def energy_density(gbar: Array, g: Array, gp: Array, params: Array) -> Array:
+        return ogden_density(gbar, g, params)
+
+    @staticmethod
+    def effective_stress(gbar: Array, g: Array, gp: Array, params: Array
+                         ) -> tuple[Array, Array, Array]:
+        return ogden_effective_stress(gbar, g, params)
 
 
 def degradation(p: Array, K: float | Array) -> Array:

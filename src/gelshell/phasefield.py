@@ -60,6 +60,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import brentq
 
+from .materials import degradation
 from .mesh import MeshError, SurfaceMesh
 
 log = logging.getLogger(__name__)
@@ -297,24 +298,24 @@ class PhaseField:
         :class:`PhaseFieldParams` for every hydrogel part, or part id -> params or None).
         ``precrack`` names vertex or edge sets where p = 0; ``tied`` (k, 2) vertex pairs
         share one p and one history (a half-turn cut, :func:`gelshell.bcs.tied_vertices`)."""
-        from .materials import Hydrogel
         from .bcs import vertex_set
 
         m = mesh.n_triangles
         Gc, ll, K, t = (np.full(m, np.nan) for _ in range(4))
         for pid, sec in sections.items():
             if isinstance(fracture, PhaseFieldParams):
-                fp = fracture if isinstance(sec.material, Hydrogel) else None
+                fp = fracture if sec.material.fractures else None
             else:
                 fp = fracture.get(int(pid))
             sel = mesh.part == pid
             t[sel] = sec.thickness
             if fp is None:
                 continue
-            if not isinstance(sec.material, Hydrogel):
-                raise ValueError(f"part {pid}: fracture parameters need a Hydrogel material "
-                                 f"(the split W+), got {type(sec.material).__name__}")
-            Gc[sel], ll[sel], K[sel] = fp.Gc, fp.l, sec.material.K
+            if not sec.material.fractures:
+                raise ValueError(f"part {pid}: fracture parameters need a material that "
+                                 f"fractures (a split W+, e.g. Hydrogel), got "
+                                 f"{type(sec.material).__name__}")
+            Gc[sel], ll[sel], K[sel] = fp.Gc, fp.l, sec.material.residual_stiffness
         pre = [vertex_set(mesh, name) for name in precrack]
         verts = np.unique(np.concatenate(pre)) if pre else None
         return cls(mesh, Gc, ll, np.nan_to_num(K), t, laplacian=laplacian, area=area,
@@ -414,7 +415,7 @@ class PhaseField:
         """The functional Psi(p) whose minimiser :meth:`solve` returns (crack energy plus the
         degraded history energy sum a t g(p) H)."""
         p = np.asarray(p, float)
-        g = (1.0 - self.K) * p * p + self.K
+        g = degradation(p, self.K)
         return self.crack_energy(p) + float(np.sum(self.a * self.t * g * np.asarray(H)))
 
     def negative_weights(self, rel_tol: float = 1e-12) -> int:
@@ -484,7 +485,7 @@ def homogeneous_uniaxial_tension(stretch: float | np.ndarray, params: np.ndarray
     for l1 in lam.tolist():
 
         def state(p: float, l1: float = l1) -> tuple[dict[str, Any], float, float]:
-            gp = (1.0 - K) * p * p + K
+            gp = degradation(p, K)
             ref = uniaxial_tension_hydrogel(l1, gp, params)
             return ref, gp, max(H_prev, float(ref["Wplus"]))
 

@@ -21,7 +21,7 @@ from typing import Any, Callable, TextIO
 
 import numpy as np
 
-from .config import BCConfig, ConfigError, LoadConfig, SimulationConfig
+from .config import ConfigError, SimulationConfig
 from .mesh import SurfaceMesh
 
 log = logging.getLogger(__name__)
@@ -53,46 +53,9 @@ def build_mesh(cfg: SimulationConfig) -> SurfaceMesh:
     return checked
 
 
-def _bc(b: BCConfig, mesh: SurfaceMesh) -> Any:
-    from . import bcs
-
-    if b.type == "fixed":
-        return bcs.Displacement.fixed(b.set, b.components)  # type: ignore[arg-type]
-    if b.type == "displacement":
-        return bcs.Displacement.prescribed(b.set, x=b.x, y=b.y, z=b.z)  # type: ignore[arg-type]
-    if b.type == "symmetry":
-        return bcs.Symmetry(b.set, b.normal, b.point)  # type: ignore[arg-type]
-    if b.type == "antisymmetry":
-        return bcs.Antisymmetry(b.set, b.normal, b.point)  # type: ignore[arg-type]
-    if b.type == "clamp":
-        return bcs.Clamp(b.set)  # type: ignore[arg-type]
-    if b.type == "tie":
-        kw = {} if b.tol is None else {"tol": b.tol}
-        return bcs.Tie(b.slave, b.master, **kw)  # type: ignore[arg-type]
-    if b.type == "radial":
-        return bcs.RadialDisplacement(b.set, b.amplitude, b.axis, b.point)  # type: ignore[arg-type]
-    if b.type == "halfturn":
-        kw = {} if b.tol is None else {"tol": b.tol}
-        return bcs.HalfTurn(b.set, b.axis, b.point, **kw)  # type: ignore[arg-type]
-    raise ConfigError(f"unknown boundary condition type {b.type!r}")
-
-
-def _load(ld: LoadConfig) -> Any:
-    from . import loads
-
-    if ld.type == "point":
-        return loads.PointForce(ld.set, ld.force, ld.total)  # type: ignore[arg-type]
-    if ld.type == "line":
-        return loads.LineForce(ld.set, ld.force)  # type: ignore[arg-type]
-    if ld.type == "pressure":
-        return loads.Pressure(ld.value, ld.set)  # type: ignore[arg-type]
-    raise ConfigError(f"unknown load type {ld.type!r}")
-
-
 def build_model(cfg: SimulationConfig, mesh: SurfaceMesh) -> Any:
     """The :class:`~gelshell.fracture.FractureModel` of a configuration on ``mesh``."""
     from .fracture import FractureModel
-    from .materials import Hydrogel, Ogden
     from .phasefield import PhaseFieldParams
     from .shell.model import Section
 
@@ -102,17 +65,15 @@ def build_model(cfg: SimulationConfig, mesh: SurfaceMesh) -> Any:
         if p.id not in present:
             raise ConfigError(f"parts[{i}].id = {p.id}: the mesh has no part {p.id} "
                               f"(parts: {sorted(present)})")
-        mat = Hydrogel(p.mu, p.chi, p.K) if p.material == "hydrogel" else \
-            Ogden(p.mu, p.kappa, p.alpha)
-        sections[p.id] = Section(p.thickness, mat, p.n_gauss)
+        sections[p.id] = Section(p.thickness, p.material, p.n_gauss)
         fracture[p.id] = PhaseFieldParams(p.Gc, p.l) if p.Gc is not None else None
     missing = sorted(present - set(sections))
     if missing:
         raise ConfigError(f"parts: the mesh has part {missing[0]} but no [[parts]] entry "
                           f"with id = {missing[0]}")
     pc = cfg.phasefield
-    return FractureModel(mesh, sections, fracture, [_bc(b, mesh) for b in cfg.bcs],
-                         [_load(ld) for ld in cfg.loads], laplacian=pc.laplacian,
+    return FractureModel(mesh, sections, fracture, list(cfg.bcs), list(cfg.loads),
+                         laplacian=pc.laplacian,
                          precrack=[pc.precrack] if pc.precrack else [],
                          separate=pc.separate)
 
@@ -286,9 +247,7 @@ def run_config(cfg: SimulationConfig, folder: str | Path | None = None, resume: 
         rf.truncate_history(int(ck["rows"]))
         log.info("resuming %s at step %d, load factor %.6g", folder, state.step, state.lam)
     else:
-        from dataclasses import asdict
-
-        rf.update_manifest(name=cfg.name, description=cfg.description, config=asdict(cfg),
+        rf.update_manifest(name=cfg.name, description=cfg.description, config=cfg.to_dict(),
                            versions=versions(), mesh=mesh.summary(), status="running",
                            timings={"mesh": t_mesh, "model": t_model},
                            dofs=int(model.amap.n_free))

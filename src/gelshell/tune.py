@@ -135,7 +135,7 @@ def target_load_factor(cfg: Any, target: Target) -> float:
         return float(target.lam)
     for b in cfg.bcs:
         if b.type == "displacement":
-            v = np.array([c or 0.0 for c in (b.x, b.y, b.z)], float)
+            v = np.array([c or 0.0 for c in b.scaled], float)
             n = float(np.linalg.norm(v))
             if n > 0:
                 return float(target.displacement) / n  # type: ignore[arg-type]

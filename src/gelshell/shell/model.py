@@ -24,7 +24,7 @@ import scipy.sparse as sp
 from .._jax import jax_x64
 from ..assembly import SparsePattern, assemble_vector
 from ..dofs import DofLayout
-from ..materials import Hydrogel, Ogden
+from ..materials import Hydrogel, Material
 from ..mesh import MeshError, SurfaceMesh
 from . import kinematics as kin
 from .stencil import Stencils, build_stencils
@@ -39,7 +39,7 @@ class Section:
     """Shell section of a part: thickness, material and thickness quadrature."""
 
     thickness: float
-    material: Hydrogel | Ogden = field(default_factory=Hydrogel)
+    material: Material = field(default_factory=Hydrogel)
     n_gauss: int = 4
 
     def __post_init__(self) -> None:
@@ -48,9 +48,9 @@ class Section:
         if int(self.n_gauss) < 2:
             raise ValueError(f"Section: n_gauss must be >= 2 (DESIGN asks >= 3), "
                              f"got {self.n_gauss!r}")
-        if not isinstance(self.material, (Hydrogel, Ogden)):
-            raise TypeError(f"Section: material must be Hydrogel or Ogden, "
-                            f"got {type(self.material).__name__}")
+        if not isinstance(self.material, Material):
+            raise TypeError(f"Section: material must be a gelshell.materials.Material "
+                            f"(Hydrogel, Ogden), got {type(self.material).__name__}")
 
 
 def _bucket(m: int) -> int:
@@ -67,14 +67,12 @@ def _bucket(m: int) -> int:
 
 
 # ----------------------------------------------------------------------------- kernels
-_KERNELS: dict[tuple[str, int, str], dict[str, Any]] = {}
+_KERNELS: dict[tuple[type[Material], int, str], dict[str, Any]] = {}
 
 
-def _element_energy_fn(kind_name: str, n_gauss: int, variant: str):  # noqa: ANN202
+def _element_energy_fn(material: type[Material], n_gauss: int, variant: str):  # noqa: ANN202
     """Energy of one element from its 21 DOFs and its data (pure JAX function)."""
-    from .. import materials as mat
-
-    forms, from_forms = _split_energy_fns(kind_name, n_gauss, variant)
+    forms, from_forms = _split_energy_fns(material, n_gauss, variant)
 
     def energy(x, X, abar, bbar, sign, kind, pp, pn, t, params, pe, weight):
         return from_forms(forms(x, X, sign, kind, pp, pn), abar, bbar, t, params, pe, weight)
@@ -82,12 +80,11 @@ def _element_energy_fn(kind_name: str, n_gauss: int, variant: str):  # noqa: ANN
     return energy
 
 
-def _split_energy_fns(kind_name: str, n_gauss: int, variant: str):  # noqa: ANN202
+def _split_energy_fns(material: type[Material], n_gauss: int, variant: str):  # noqa: ANN202
     """The element energy as E(x) = Phi(f(x)): ``forms`` maps the 21 DOFs to the six
     independent components f = (a11, a12, a22, b11, b12, b22) of the fundamental forms
     (kinematics only), ``from_forms`` integrates the material over the thickness (no
     kinematics). The split lets the Hessian be chained (see :func:`_kernels`)."""
-    from .. import materials as mat
 
     def forms(x, X, sign, kind, pp, pn):
         jnp = kin._jnp()
@@ -99,20 +96,16 @@ def _split_energy_fns(kind_name: str, n_gauss: int, variant: str):  # noqa: ANN2
         jnp = kin._jnp()
         a = jnp.stack([jnp.stack([f[0], f[1]]), jnp.stack([f[1], f[2]])])
         b = jnp.stack([jnp.stack([f[3], f[4]]), jnp.stack([f[4], f[5]])])
-        if kind_name == "hydrogel":
-            gp = (1.0 - params[2]) * pe * pe + params[2]
+        gp = material.kernel_degradation(params, pe)
 
-            def dens(gb, gg):
-                return mat.hydrogel_density(gb, gg, gp, params)[0]
-        else:
-            def dens(gb, gg):
-                return mat.ogden_density(gb, gg, params)
+        def dens(gb, gg):
+            return material.energy_density(gb, gg, gp, params)
         return weight * kin.energy_from_forms(a, b, abar, bbar, dens, t, n_gauss)
 
     return forms, from_forms
 
 
-def _fields_fn(kind_name: str, n_gauss: int, variant: str):  # noqa: ANN202
+def _fields_fn(material: type[Material], n_gauss: int, variant: str):  # noqa: ANN202
     """Per thickness point of one element: (W+, von Mises Cauchy stress, J, max in-plane
     stretch, quadrature weight), each (n_gauss,)."""
     from .. import materials as mat
@@ -123,26 +116,21 @@ def _fields_fn(kind_name: str, n_gauss: int, variant: str):  # noqa: ANN202
         q = X + jnp.reshape(x[:18], (6, 3))
         a, b = kin.fundamental_forms(q, x[18:], sign, kind, pp, pn, variant)
         gbar, g, w = kin.thickness_quadrature(a, b, abar, bbar, t, n_gauss)
-        if kind_name == "hydrogel":
-            gp = (1.0 - params[2]) * pe * pe + params[2]
-            wplus = jax.vmap(lambda gb, gg: mat.hydrogel_density(gb, gg, gp, params)[1])(gbar, g)
-            svm, J, _ = jax.vmap(lambda gb, gg: mat.hydrogel_effective_stress(
-                gb, gg, gp, params))(gbar, g)
-        else:
-            wplus = jnp.zeros(n_gauss)
-            svm, J, _ = jax.vmap(lambda gb, gg: mat.ogden_effective_stress(gb, gg, params))(
-                gbar, g)
+        gp = material.kernel_degradation(params, pe)
+        wplus = jax.vmap(lambda gb, gg: material.tensile_density(gb, gg, gp, params))(gbar, g)
+        svm, J, _ = jax.vmap(lambda gb, gg: material.effective_stress(gb, gg, gp, params))(
+            gbar, g)
         c1, _ = jax.vmap(mat.inplane_stretches)(gbar, g)
         return wplus, svm, J, jnp.sqrt(c1), w
 
     return fields
 
 
-def _kernels(kind_name: str, n_gauss: int, variant: str) -> dict[str, Any]:
-    key = (kind_name, n_gauss, variant)
+def _kernels(material: type[Material], n_gauss: int, variant: str) -> dict[str, Any]:
+    key = (material, n_gauss, variant)
     if key not in _KERNELS:
         jax = jax_x64()
-        f = _element_energy_fn(kind_name, n_gauss, variant)
+        f = _element_energy_fn(material, n_gauss, variant)
         axes = (0,) * 12
         value_and_grad = jax.value_and_grad(f)
 
@@ -158,7 +146,7 @@ def _kernels(kind_name: str, n_gauss: int, variant: str) -> dict[str, Any]:
             h, (e, g) = jax.vmap(hess_aux, in_axes=axes)(*args)
             return e, g, h
 
-        forms, from_forms = _split_energy_fns(kind_name, n_gauss, variant)
+        forms, from_forms = _split_energy_fns(material, n_gauss, variant)
 
         def chained(x, X, abar, bbar, sign, kind, pp, pn, t, params, pe, weight):
             # E = Phi(f(x)), f the 6 form components: H = J^T Phi'' J + d2(Phi' . f)/dx2 with
@@ -182,16 +170,16 @@ def _kernels(kind_name: str, n_gauss: int, variant: str) -> dict[str, Any]:
             "value_grad": jax.jit(jax.vmap(value_and_grad, in_axes=axes)),
             "value_grad_hess": jax.jit(value_grad_hess),
             "value_grad_hess_ad": jax.jit(value_grad_hess_ad),
-            "fields": jax.jit(jax.vmap(_fields_fn(kind_name, n_gauss, variant), in_axes=axes)),
+            "fields": jax.jit(jax.vmap(_fields_fn(material, n_gauss, variant), in_axes=axes)),
         }
     return _KERNELS[key]
 
 
 @dataclass(frozen=True, eq=False)
 class _Group:
-    """Elements sharing a material kind and a thickness quadrature (padded arrays)."""
+    """Elements sharing a material class and a thickness quadrature (padded arrays)."""
 
-    kind_name: str
+    material: type[Material]
     n_gauss: int
     elements: np.ndarray  # (mg,) element indices into the mesh
     pad: np.ndarray       # (Mg,) element index per padded slot
@@ -257,24 +245,25 @@ class ShellModel:
 
     # ------------------------------------------------------------------ setup
     def _build_groups(self) -> None:
-        groups: dict[tuple[str, int], list[int]] = {}
+        groups: dict[tuple[type[Material], int], list[int]] = {}
         thick = np.zeros(self.mesh.n_triangles)
         params = np.zeros((self.mesh.n_triangles, 3))
         for pid, sec in self.sections.items():
             sel = np.nonzero(self.mesh.part == pid)[0]
-            kind_name = "hydrogel" if isinstance(sec.material, Hydrogel) else "ogden"
-            groups.setdefault((kind_name, int(sec.n_gauss)), []).extend(sel.tolist())
+            groups.setdefault((type(sec.material), int(sec.n_gauss)), []).extend(sel.tolist())
             thick[sel] = sec.thickness
             params[sel] = sec.material.params()
         self.thickness = thick
         self._groups: list[_Group] = []
-        for (kind_name, ng), elems in sorted(groups.items()):
+        # ordered by material name (the order of the energy sums)
+        for (material, ng), elems in sorted(groups.items(), key=lambda kv: (kv[0][0].name,
+                                                                              kv[0][1])):
             e = np.sort(np.asarray(elems, np.int64))
             size = _bucket(len(e))
             pad = np.concatenate([e, np.full(size - len(e), e[0])])
             w = np.zeros(size)
             w[:len(e)] = 1.0
-            self._groups.append(_Group(kind_name, ng, e, pad, w, thick[pad], params[pad]))
+            self._groups.append(_Group(material, ng, e, pad, w, thick[pad], params[pad]))
 
     def _reference_forms(self) -> None:
         jax = jax_x64()
@@ -316,7 +305,7 @@ class ShellModel:
         x = self.element_dofs(u)
         out = np.zeros(self.mesh.n_triangles)
         for grp in self._groups:
-            k = _kernels(grp.kind_name, grp.n_gauss, self.variant)
+            k = _kernels(grp.material, grp.n_gauss, self.variant)
             ev = np.asarray(k["value"](*self._args(grp, x, p_elem)))
             out[grp.elements] = ev[:len(grp.elements)]
         return out
@@ -332,7 +321,7 @@ class ShellModel:
         E = 0.0
         ge = np.zeros((self.mesh.n_triangles, 21))
         for grp in self._groups:
-            k = _kernels(grp.kind_name, grp.n_gauss, self.variant)
+            k = _kernels(grp.material, grp.n_gauss, self.variant)
             e, g = k["value_grad"](*self._args(grp, x, p_elem))
             n = len(grp.elements)
             E += float(np.sum(np.asarray(e)[:n]))
@@ -348,7 +337,7 @@ class ShellModel:
         ge = np.zeros((m, 21))
         he = np.zeros((m, 21, 21))
         for grp in self._groups:
-            k = _kernels(grp.kind_name, grp.n_gauss, self.variant)
+            k = _kernels(grp.material, grp.n_gauss, self.variant)
             e, g, h = k["value_grad_hess"](*self._args(grp, x, p_elem))
             n = len(grp.elements)
             E += float(np.sum(np.asarray(e)[:n]))
@@ -372,7 +361,7 @@ class ShellModel:
         out = {k: np.full((m, ng), np.nan) for k in
                ("Wplus", "von_mises", "J", "stretch_max", "weight")}
         for grp in self._groups:
-            k = _kernels(grp.kind_name, grp.n_gauss, self.variant)
+            k = _kernels(grp.material, grp.n_gauss, self.variant)
             vals = k["fields"](*self._args(grp, x, p_elem))
             n = len(grp.elements)
             for name, v in zip(("Wplus", "von_mises", "J", "stretch_max", "weight"), vals):
