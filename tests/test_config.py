@@ -1,5 +1,7 @@
 """Configuration files: a complete config parses; every kind of mistake is one clear line."""
 
+import json
+
 import pytest
 
 from gelshell.config import ConfigError, apply_overrides, load_config, parse_config
@@ -125,3 +127,64 @@ def test_overrides(tmp_path):
         apply_overrides(raw, ["solver.steps"])
     cfg = load_config(_write(tmp_path, GOOD), overrides=["solver.steps=7"])
     assert cfg.solver.steps == 7
+
+
+# one table per registered BC type and load type (every class of the registries)
+_TABLES = {
+    "bc": [{"type": "fixed", "set": "a", "components": "xz"},
+           {"type": "displacement", "set": "a", "y": 0.1},
+           {"type": "symmetry", "set": "s", "normal": [1.0, 0.0, 0.0], "point": [0.0, 1.0, 0.0]},
+           {"type": "antisymmetry", "set": "s", "normal": [0.0, 1.0, 1.0],
+            "point": [0.0, 0.0, 0.0]},
+           {"type": "clamp", "set": "c"},
+           {"type": "tie", "slave": "a", "master": "b", "tol": 1e-3},
+           {"type": "radial", "set": "r", "amplitude": 0.2, "axis": [1.0, 0.0, 0.0],
+            "point": [0.0, 1.0, 0.0]},
+           {"type": "halfturn", "set": "h", "axis": [0.0, 1.0, 0.0], "point": [0.0, 0.0, 0.0],
+            "tol": 1e-3},
+           {"type": "roller", "set": "b", "normal": [0.0, 0.0, 1.0], "point": [0.0, 0.0, 0.0]}],
+    "load": [{"type": "point", "set": "a", "force": [0.0, 0.0, 1.0], "total": True},
+             {"type": "line", "set": "e", "force": [1.0, 0.0, 0.0]},
+             {"type": "pressure", "value": 0.1, "set": "t"}],
+}
+
+
+def test_bc_and_load_tables_round_trip_through_their_classes():
+    """Every registered type reads its table into its class, whose to_config gives the
+    same table back; the manifest's config holds these tables and the parts' keys."""
+    from gelshell.bcs import BC_TYPES
+    from gelshell.loads import LOAD_TYPES
+
+    assert sorted(t["type"] for t in _TABLES["bc"]) == sorted(BC_TYPES)
+    assert sorted(t["type"] for t in _TABLES["load"]) == sorted(LOAD_TYPES)
+    raw = {"geometry": {"device": "plate"},
+           "parts": [{"thickness": 0.01, "Gc": 1e-3, "l": 0.1},
+                     {"id": 1, "thickness": 0.02, "material": "ogden", "alpha": 5.0}],
+           **_TABLES}
+    cfg = parse_config(raw)
+    assert [type(b) for b in cfg.bcs] == [BC_TYPES[t["type"]] for t in _TABLES["bc"]]
+    assert [b.type for b in cfg.bcs] == [t["type"] for t in _TABLES["bc"]]
+    assert [b.to_config() for b in cfg.bcs] == _TABLES["bc"]
+    assert [ld.to_config() for ld in cfg.loads] == _TABLES["load"]
+    d = cfg.to_dict()
+    assert d["bcs"] == _TABLES["bc"] and d["loads"] == _TABLES["load"]
+    assert d["parts"] == [
+        {"id": 0, "thickness": 0.01, "material": "hydrogel", "mu": 1.0, "chi": 2.17,
+         "K": 1e-3, "Gc": 1e-3, "l": 0.1, "n_gauss": 4},
+        {"id": 1, "thickness": 0.02, "material": "ogden", "mu": 0.1, "kappa": 1.0,
+         "alpha": 5.0, "n_gauss": 4}]
+    assert d["solver"]["steps"] == cfg.solver.steps and d["geometry"]["device"] == "plate"
+    again = parse_config({"geometry": raw["geometry"], "parts": d["parts"], "bc": d["bcs"],
+                          "load": d["loads"]})
+    assert again.bcs == cfg.bcs and again.loads == cfg.loads and again.parts == cfg.parts
+    json.dumps(d)  # plain data
+
+
+def test_sweep_paths_act_on_the_raw_tables():
+    import tomllib
+
+    raw = tomllib.loads(GOOD)
+    cfg = parse_config(apply_overrides(raw, ["bc[1].z=-0.1", "bc[0].normal=[0, 1, 0]",
+                                             "parts[0].mu=2.0"]))
+    assert cfg.bcs[1].scaled == (None, None, -0.1) and cfg.bcs[0].normal == (0.0, 1.0, 0.0)
+    assert cfg.parts[0].material.mu == 2.0

@@ -647,3 +647,55 @@ def dataclasses_frozen_error() -> type:
     import dataclasses
 
     return dataclasses.FrozenInstanceError
+
+
+# ----------------------------------------------------------------------------------------------
+# the Material protocol: registry, configuration tables, kernel functions
+# ----------------------------------------------------------------------------------------------
+
+
+def test_material_registry_and_fracture_flags() -> None:
+    assert M.MATERIALS == {"hydrogel": M.Hydrogel, "ogden": M.Ogden}
+    assert HYD.fractures and not OGD.fractures
+    assert HYD.residual_stiffness == HYD.K and OGD.residual_stiffness is None
+    assert isinstance(HYD, M.Material) and isinstance(OGD, M.Material)
+
+
+def test_material_config_tables_round_trip_with_dataclass_defaults() -> None:
+    from gelshell.config import ConfigError
+
+    assert M.Hydrogel.from_config({"thickness": 1.0}, "parts[0]") == M.Hydrogel()
+    assert M.Ogden.from_config({"mu": 0.2}, "parts[0]") == M.Ogden(mu=0.2)
+    for mat in (M.Hydrogel(0.5, 1.0, 0.01), M.Ogden(0.3, 2.0, 7.0)):
+        table = mat.to_config()
+        assert table["material"] == mat.name
+        assert type(mat).from_config(table, "parts[0]") == mat
+    with pytest.raises(ConfigError, match=r"^parts\[2\].K = 1.0: must be < 1$"):
+        M.Hydrogel.from_config({"K": 1.0}, "parts[2]")
+    with pytest.raises(ConfigError, match=r"^parts\[0\].alpha = 0: must be non-zero$"):
+        M.Ogden.from_config({"alpha": 0}, "parts[0]")
+    with pytest.raises(ConfigError, match=r"^parts\[0\].Gc: not an Ogden parameter"):
+        M.Ogden.from_config({"Gc": 1e-3}, "parts[0]")
+    with pytest.raises(ConfigError, match=r"^parts\[0\].kappa: not a hydrogel parameter"):
+        M.Hydrogel.from_config({"kappa": 1.0}, "parts[0]")
+
+
+@pytest.mark.parametrize("gb", ["identity", "skew"])
+def test_kernel_functions_are_the_material_densities(gb: str) -> None:
+    """The protocol's kernel functions give the module functions' values bit for bit (the
+    shell kernels call them instead of branching on the material)."""
+    gbar = GBARS[gb]
+    g = make_g(gbar, *STATES["mixed"])
+    pe = 0.6
+    gp = M.Hydrogel.kernel_degradation(jnp.asarray(HP), pe)
+    assert float(gp) == (1.0 - HYD.K) * pe * pe + HYD.K == float(M.degradation(pe, HYD.K))
+    W, Wp = M.hydrogel_density(gbar, g, gp, HP)
+    assert float(M.Hydrogel.energy_density(gbar, g, gp, HP)) == float(W)
+    assert float(M.Hydrogel.tensile_density(gbar, g, gp, HP)) == float(Wp) > 0.0
+    assert np.array_equal(M.Hydrogel.effective_stress(gbar, g, gp, HP),
+                          M.hydrogel_effective_stress(gbar, g, gp, HP))
+    gpo = M.Ogden.kernel_degradation(OP, pe)
+    assert float(M.Ogden.energy_density(gbar, g, gpo, OP)) == float(M.ogden_density(gbar, g, OP))
+    assert float(M.Ogden.tensile_density(gbar, g, gpo, OP)) == 0.0
+    assert np.array_equal(M.Ogden.effective_stress(gbar, g, gpo, OP),
+                          M.ogden_effective_stress(gbar, g, OP))

@@ -3,8 +3,13 @@
 A configuration describes a whole run: the geometry (a built-in device with its generator
 parameters, or a mesh file with named sets), the parts with their section, material and
 fracture parameters, boundary conditions and loads, solver settings and outputs. It is
-read into plain frozen dataclasses; nothing is built here (the runner turns a
-:class:`SimulationConfig` into a model).
+read into frozen dataclasses; nothing is built here (the runner turns a
+:class:`SimulationConfig` into a model). Each boundary condition, load and material is one
+class that reads its own table (``from_config``, found through the registries
+:data:`gelshell.bcs.BC_TYPES`, :data:`gelshell.loads.LOAD_TYPES`,
+:data:`gelshell.materials.MATERIALS`): ``cfg.bcs`` and ``cfg.loads`` hold those objects and
+each part its material object. The checks and :class:`ConfigError` live in
+:mod:`gelshell.schema`.
 
 Validation is strict and names what is wrong: unknown keys are rejected (with the allowed
 ones listed), every value is type- and range-checked, and each message gives the dotted
@@ -37,7 +42,7 @@ Schema (all sections but ``geometry`` and ``parts`` optional)::
     n_gauss = 4
 
     [[bc]]                                # type = fixed | displacement | symmetry | clamp |
-    type = "symmetry"                     #        antisymmetry | tie | radial | halfturn
+    type = "symmetry"                     #   antisymmetry | tie | radial | halfturn | roller
     set = "sym_x"
     normal = [1, 0, 0]
 

@@ -7,6 +7,12 @@ Two materials (DESIGN.md 1.1, 1.2):
   membrane and bending parts separately (Kiendl et al. 2016, CMAME 312).
 * :class:`Ogden` -- one-term Ogden with a volumetric penalty (seed eq. 5-6), for heart tissue.
 
+Both follow the :class:`Material` protocol (TOML name and keys, ``params()``, the kernel
+functions: energy density, tensile part, effective stress, and whether it fractures), which
+is all the shell model, the phase field and the configuration ask of a material; a new
+material is one more subclass (registered in :data:`MATERIALS`) plus its test. The
+degradation g(p) is :func:`degradation`, the one place it is written.
+
 Kernel convention (what the shell vmaps over elements x thickness points):
 
 * ``gbar``, ``g`` -- (2, 2) covariant metric tensors of the reference and current
