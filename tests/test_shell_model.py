@@ -152,7 +152,7 @@ def test_chained_hessian_equals_direct_ad(curved):
     u = 0.05 * rng.normal(size=curved.n_dof)
     grp = curved._groups[0]
     args = curved._args(grp, curved.element_dofs(u), 0.6 * np.ones(curved.mesh.n_triangles))
-    k = _kernels(grp.kind_name, grp.n_gauss, curved.variant)
+    k = _kernels(grp.material, grp.n_gauss, curved.variant)
     e1, g1, h1 = (np.asarray(a) for a in k["value_grad_hess"](*args))
     e2, g2, h2 = (np.asarray(a) for a in k["value_grad_hess_ad"](*args))
     np.testing.assert_allclose(e1, e2, rtol=1e-10, atol=1e-14 * np.abs(e2).max())
