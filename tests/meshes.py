@@ -109,8 +109,9 @@ x = {x}
 
 [solver]
 steps = {steps}
-staggered_tol = 1e-9
-newton_rtol = 1e-10
+tol_p = 1e-9
+tol_r = 1e-9
+newton = {{ rtol = 1e-10 }}
 
 {tail}"""
 

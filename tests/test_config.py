@@ -35,6 +35,8 @@ value = 0.0
 
 [solver]
 steps = 40
+
+[solver.newton]
 linear_solver = "superlu"
 
 [phasefield]
@@ -59,7 +61,7 @@ def test_good_config_parses(tmp_path):
     assert part.id == 0 and part.Gc == 3e-4 and part.l == 0.06 and part.n_gauss == 4
     assert [b.type for b in cfg.bcs] == ["symmetry", "displacement"]
     assert cfg.bcs[0].normal == (1.0, 0.0, 0.0) and cfg.bcs[1].z == -0.05
-    assert cfg.solver.steps == 40 and cfg.solver.linear_solver == "superlu"
+    assert cfg.solver.steps == 40 and cfg.solver.options.newton.linear_solver == "superlu"
     assert cfg.phasefield.laplacian == "cotangent"
     assert cfg.output.contour_levels == (0.01, 0.02)
 
@@ -86,6 +88,77 @@ def test_good_config_parses(tmp_path):
     (("value = 0.0", "value = 'high'"), r"load\[0\].value = 'high': must be a number"),
 ])
 def test_each_mistake_gives_one_clear_line(tmp_path, change, message):
+    old, new = change
+    assert old in GOOD
+    p = _write(tmp_path, GOOD.replace(old, new, 1))
+    with pytest.raises(ConfigError, match=message) as err:
+        load_config(p)
+    assert "\n" not in str(err.value) and str(p) in str(err.value)
+
+
+def test_solver_keys_are_the_option_fields_with_their_defaults(tmp_path):
+    """[solver] keys are FractureOptions fields, [solver.newton] NewtonOptions fields,
+    phasefield.crack_threshold FractureOptions.crack_threshold; what is not given keeps
+    the dataclass's default (one default per option)."""
+    from gelshell.fracture import FractureOptions
+    from gelshell.newton import NewtonOptions
+
+    base = GOOD.replace('linear_solver = "superlu"\n', "")
+    assert load_config(_write(tmp_path, base)).solver.options == FractureOptions()
+    text = base.replace("steps = 40\n", "steps = 40\ntol_p = 1e-6\ntol_r = 1e-5\n"
+                        "max_stagger_running = 50\nanderson = 0\nstop_when_broken = false\n")
+    text = text.replace("[solver.newton]\n", "[solver.newton]\nrtol = 1e-9\nmax_iter = 12\n")
+    text = text.replace('laplacian = "cotangent"', 'laplacian = "cotangent"\n'
+                        'crack_threshold = 0.1')
+    o = load_config(_write(tmp_path, text)).solver.options
+    assert o == FractureOptions(newton=NewtonOptions(rtol=1e-9, max_iter=12), tol_p=1e-6,
+                                tol_r=1e-5, max_stagger_running=50, anderson=0,
+                                stop_when_broken=False, crack_threshold=0.1)
+
+
+def test_deprecated_solver_keys_are_read_with_a_warning(tmp_path, caplog):
+    """The old names give the options they gave before (tol_r = max(staggered_tol,
+    newton_rtol)), each with a warning naming the new key."""
+    old = GOOD.replace('[solver.newton]\nlinear_solver = "superlu"\n', "").replace(
+        "steps = 40\n", "steps = 40\nstaggered_tol = 1e-6\nnewton_rtol = 1e-7\n"
+        "newton_max_iter = 12\nstaggered_max_iter = 50\nlinear_solver = \"superlu\"\n")
+    old = old.replace('laplacian = "cotangent"', 'laplacian = "cotangent"\n'
+                      'initiation_threshold = 0.1')
+    new = GOOD.replace("steps = 40\n", "steps = 40\ntol_p = 1e-6\ntol_r = 1e-6\n"
+                       "max_stagger_running = 50\n").replace(
+        "[solver.newton]\n", "[solver.newton]\nrtol = 1e-7\nmax_iter = 12\n").replace(
+        'laplacian = "cotangent"', 'laplacian = "cotangent"\ncrack_threshold = 0.1')
+    caplog.set_level("WARNING", logger="gelshell.config")
+    a = load_config(_write(tmp_path, old, "old.toml"))
+    for key, use in (("newton_rtol", "solver.newton.rtol"),
+                     ("newton_max_iter", "solver.newton.max_iter"),
+                     ("linear_solver", "solver.newton.linear_solver"),
+                     ("staggered_max_iter", "solver.max_stagger_running"),
+                     ("staggered_tol", "solver.tol_p"),
+                     ("initiation_threshold", "phasefield.crack_threshold")):
+        assert any(key in r.getMessage() and use in r.getMessage() for r in caplog.records), key
+    b = load_config(_write(tmp_path, new, "new.toml"))
+    assert a.solver == b.solver and a.phasefield == b.phasefield
+    # the old rule: tol_r is the larger of the two old tolerances
+    big = old.replace("newton_rtol = 1e-7", "newton_rtol = 1e-5")
+    assert load_config(_write(tmp_path, big, "big.toml")).solver.options.tol_r == 1e-5
+
+
+@pytest.mark.parametrize("change, message", [
+    (("steps = 40", "steps = 40\ntol_p = 2"), r"solver.tol_p = 2: must be < 1"),
+    (("steps = 40", "steps = 40\nanderson = 1.5"), r"solver.anderson = 1.5: must be an integer"),
+    (("steps = 40", "steps = 40\ncrack_threshold = 0.1"),
+     r"'crack_threshold' in \[solver\]; it belongs in \[phasefield\]"),
+    (("steps = 40", "steps = 40\ntol_p = 1e-5\nstaggered_tol = 1e-5"),
+     r"tol_p is given both by its name and by its deprecated key"),
+    (('linear_solver = "superlu"', 'linear_solver = "mumps"'),
+     r"solver.newton.linear_solver = 'mumps': must be one of auto"),
+    (('linear_solver = "superlu"', 'rtol = 1e-3'),
+     r"\[solver\]: FractureOptions: tol_r = 0.0001 is below the Newton tolerance"),
+    (('laplacian = "cotangent"', 'crack_threshold = 1.5'),
+     r"phasefield.crack_threshold = 1.5: must be < 1"),
+])
+def test_each_solver_mistake_gives_one_clear_line(tmp_path, change, message):
     old, new = change
     assert old in GOOD
     p = _write(tmp_path, GOOD.replace(old, new, 1))

@@ -129,7 +129,8 @@ def test_bending_under_displacement_control_does_not_deadlock(tmp_path):
            '[[bc]]\ntype = "displacement"\nset = "middle"\nz = 0.1\n\n')
     solver = "[solver]" + rest.partition("[solver]")[2]
     solver = solver.replace("steps = 6", "steps = 4\nlam_end = 0.1")
-    solver = solver.replace("staggered_tol = 1e-9", "").replace("newton_rtol = 1e-10", "")
+    for tight in ("tol_p = 1e-9\n", "tol_r = 1e-9\n", "newton = { rtol = 1e-10 }\n"):
+        solver = solver.replace(tight, "")
     (tmp_path / "plate.toml").write_text(head + bcs + solver)
     cfg = load_config(tmp_path / "plate.toml")
     out = run_config(cfg, tmp_path / "out", quiet=True)

@@ -45,19 +45,47 @@ Schema (all sections but ``geometry`` and ``parts`` optional)::
     type = "pressure"
     value = 0.01
 
-    [solver]                              # load stepping and tolerances
-    [phasefield]                          # Laplacian, initiation threshold, pre-crack
+    [solver]                              # load path, and the staggered solver's options:
+    lam_end = 1.0                         # the load factor to reach
+    steps = 50                            # sets the first increment, lam_end / steps
+    max_steps = 2000
+    tol_p = 1e-4                          # any field of gelshell.fracture.FractureOptions
+    max_stagger_running = 200             # (its default unless given)
+    [solver.newton]                       # any field of gelshell.newton.NewtonOptions
+    rtol = 1e-8
+    linear_solver = "auto"                # auto | pardiso | superlu
+
+    [phasefield]                          # Laplacian, pre-crack, separated sets, and
+    crack_threshold = 0.05                # FractureOptions.crack_threshold
     [output]                              # folder, fields, contour levels
+
+The keys of [solver], [solver.newton] and ``phasefield.crack_threshold`` are the fields of
+the option dataclasses they set, with those dataclasses' defaults (except ``dlam_min`` and
+``dlam_max``: unless given, the runner makes them 1e-3 and 1/4 of |lam_end|).
+Deprecated keys (still read, with a warning naming the new key): ``solver.newton_rtol``
+(-> ``solver.newton.rtol``), ``solver.newton_max_iter`` (-> ``solver.newton.max_iter``),
+``solver.linear_solver`` (-> ``solver.newton.linear_solver``), ``solver.staggered_max_iter``
+(-> ``solver.max_stagger_running``), ``solver.staggered_tol`` (-> ``solver.tol_p`` and
+``solver.tol_r``), ``phasefield.initiation_threshold`` (-> ``phasefield.crack_threshold``).
+A configuration with deprecated tolerance keys (staggered_tol, newton_rtol) and no tol_r
+keeps their old meaning tol_r = max(tol_p, newton.rtol).
 """
 
 from __future__ import annotations
 
 import ast
 import copy
+import dataclasses
+import logging
 import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
+
+from .fracture.state import FractureOptions
+from .newton import NewtonOptions
+
+log = logging.getLogger(__name__)
 
 __all__ = ["ConfigError", "SimulationConfig", "GeometryConfig", "PartConfig", "BCConfig",
            "LoadConfig", "SolverConfig", "PhaseFieldConfig", "OutputConfig", "load_config",
@@ -174,20 +202,19 @@ class LoadConfig:
 
 @dataclass(frozen=True)
 class SolverConfig:
+    """[solver]: the load path and the solver's options (see the module docstring)."""
+
     lam_end: float = 1.0
     steps: int = 50
     max_steps: int = 2000
-    newton_rtol: float = 1e-8
-    newton_max_iter: int = 30
-    linear_solver: str = "auto"
-    staggered_tol: float = 1e-4
-    staggered_max_iter: int = 200
+    options: FractureOptions = FractureOptions()  # [solver], [solver.newton], crack_threshold
 
 
 @dataclass(frozen=True)
 class PhaseFieldConfig:
+    """[phasefield]; its key ``crack_threshold`` is kept in ``SolverConfig.options``."""
+
     laplacian: str = "intrinsic"
-    initiation_threshold: float = 0.05
     precrack: str | None = None
     separate: tuple[str, str] | None = None  # broken when the crack separates these sets
 
@@ -352,10 +379,15 @@ def _load(i: int, raw: Any) -> LoadConfig:
     return LoadConfig(**kw)
 
 
-def _section(name: str, raw: Any, cls: type, checks: dict[str, dict[str, Any]]) -> Any:
+def _section(name: str, raw: Any, cls: type, checks: dict[str, dict[str, Any]],
+             extra: set[str] = frozenset(),  # type: ignore[assignment]
+             make: Callable[..., Any] | None = None) -> Any:
+    """``cls(**table)`` (or ``make(**table)``) with each value checked by ``checks[key]``;
+    the allowed keys are the fields of cls (and ``extra``: names the section also allows,
+    read elsewhere)."""
     t = _table(name, raw)
     names = {f.name for f in fields(cls)}
-    _keys(name, t, names)
+    _keys(name, t, names | extra)
     kw: dict[str, Any] = {}
     for key, value in t.items():
         spec = checks.get(key, {})
@@ -379,21 +411,97 @@ def _section(name: str, raw: Any, cls: type, checks: dict[str, dict[str, Any]]) 
             kw[key] = tuple(_num(f"{path}[{j}]", v, gt=0) for j, v in enumerate(value))
         else:
             kw[key] = _num(path, value, **{k: v for k, v in spec.items() if k != "kind"})
-    return cls(**kw)
+    return (make or cls)(**kw)
 
 
 _SOLVER = {"lam_end": {"gt": 0}, "steps": {"ge": 1, "integer": True},
-           "max_steps": {"ge": 1, "integer": True}, "newton_rtol": {"gt": 0, "lt": 1},
-           "newton_max_iter": {"ge": 1, "integer": True},
-           "linear_solver": {"choices": ("auto", "pardiso", "superlu")},
-           "staggered_tol": {"gt": 0, "lt": 1},
-           "staggered_max_iter": {"ge": 1, "integer": True}}
-_PHASE = {"laplacian": {"choices": ("intrinsic", "cotangent")},
-          "initiation_threshold": {"gt": 0, "lt": 1}, "precrack": {"kind": "str"},
+           "max_steps": {"ge": 1, "integer": True}}
+_PHASE = {"laplacian": {"choices": ("intrinsic", "cotangent")}, "precrack": {"kind": "str"},
           "separate": {"kind": "pair"}}
+# ranges of option fields beyond their type (ints >= 0, finite numbers); see _option_checks
+_OPTION_RANGES = {"tol_p": {"gt": 0, "lt": 1}, "tol_r": {"gt": 0, "lt": 1},
+                  "max_stagger": {"ge": 1}, "max_stagger_running": {"ge": 1},
+                  "dlam_min": {"gt": 0}, "dlam_max": {"gt": 0}, "dp_target": {"gt": 0},
+                  "dp_cut": {"gt": 0}, "grow": {"ge": 1}, "crack_threshold": {"gt": 0, "lt": 1},
+                  "broken_fraction": {"ge": 0, "lt": 1}, "rtol": {"gt": 0, "lt": 1},
+                  "atol": {"ge": 0}, "etol": {"ge": 0}, "max_iter": {"ge": 1},
+                  "linear_solver": {"choices": ("auto", "pardiso", "superlu")}}
+# old key -> (new path, new key)
+_DEPRECATED = {"solver": {"newton_rtol": ("solver.newton", "rtol"),
+                          "newton_max_iter": ("solver.newton", "max_iter"),
+                          "linear_solver": ("solver.newton", "linear_solver"),
+                          "staggered_max_iter": ("solver", "max_stagger_running"),
+                          "staggered_tol": ("solver", "tol_p")},  # and tol_r, see _solver
+               "phasefield": {"initiation_threshold": ("phasefield", "crack_threshold")}}
 _OUTPUT = {"folder": {"kind": "str"}, "contour_levels": {"kind": "levels"},
            "every": {"ge": 1, "integer": True}, "vtu": {"kind": "bool"},
            "pictures": {"kind": "bool"}}
+
+
+def _option_checks(cls: type) -> dict[str, dict[str, Any]]:
+    """Checks of an option dataclass's fields for :func:`_section`, from their defaults'
+    types (bool, str, int >= 0, else a finite number) and :data:`_OPTION_RANGES`."""
+    out: dict[str, dict[str, Any]] = {}
+    for f in fields(cls):
+        d = f.default
+        kind: dict[str, Any] = ({"kind": "bool"} if isinstance(d, bool) else
+                                {"kind": "str"} if isinstance(d, str) else
+                                {"integer": True, "ge": 0} if isinstance(d, int) else {})
+        out[f.name] = {**kind, **_OPTION_RANGES.get(f.name, {})}
+    return out
+
+
+def _without(raw: Any, keys: tuple[str, ...]) -> Any:
+    return {k: v for k, v in raw.items() if k not in keys} if isinstance(raw, Mapping) else raw
+
+
+def _renamed(name: str, raw: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(the table with its deprecated keys removed, those keys' values by new key under
+    their new path ("solver" or "solver.newton")); a warning names each new key."""
+    t, moved = dict(raw), {}
+    for old, (path, new) in _DEPRECATED.get(name, {}).items():
+        if old in t:
+            also = " (and solver.tol_r)" if old == "staggered_tol" else ""
+            log.warning("%s.%s is deprecated: use %s.%s%s", name, old, path, new, also)
+            moved.setdefault(path, {})[new] = t.pop(old)
+    return t, moved
+
+
+def _solver(raw: Any, phase: Any) -> SolverConfig:
+    """[solver] (with [solver.newton]) and [phasefield] crack_threshold -> SolverConfig."""
+    t, moved = _renamed("solver", _table("solver", raw))
+    ph, ph_moved = _renamed("phasefield", _table("phasefield", phase))
+    newton = dict(_table("solver.newton", t.pop("newton", {})))
+    opts = {k: v for k, v in t.items() if k not in _SOLVER}
+    for table, new in ((newton, moved.get("solver.newton", {})),
+                       (opts, moved.get("solver", {})), (ph, ph_moved.get("phasefield", {}))):
+        for key, value in new.items():
+            if key in table:
+                raise ConfigError(f"{key} is given both by its name and by its deprecated key")
+            table[key] = value
+    if "crack_threshold" in opts:
+        raise ConfigError("unknown key 'crack_threshold' in [solver]; it belongs in "
+                          "[phasefield]")
+    if "crack_threshold" in ph:
+        opts["crack_threshold"] = _num("phasefield.crack_threshold", ph["crack_threshold"],
+                                       gt=0, lt=1)
+    no = _section("solver.newton", newton, NewtonOptions, _option_checks(NewtonOptions))
+    if ("staggered_tol" in raw or "newton_rtol" in raw) and "tol_r" not in opts:
+        # the old meaning of those keys: tol_r = max(tol_p, newton.rtol)
+        tol_p = _num("solver.tol_p", opts.get("tol_p", FractureOptions.tol_p), gt=0, lt=1)
+        opts["tol_r"] = max(tol_p, no.rtol)
+
+    def make(**kw: Any) -> FractureOptions:
+        try:
+            return FractureOptions(newton=no, **kw)
+        except ValueError as exc:
+            raise ConfigError(f"[solver]: {exc}") from None
+
+    options = _section("solver", opts, FractureOptions, _option_checks(FractureOptions),
+                       extra=set(_SOLVER), make=make)
+    path = _section("solver", {k: v for k, v in t.items() if k in _SOLVER}, SolverConfig,
+                    _SOLVER)
+    return dataclasses.replace(path, options=options)
 
 
 def parse_config(raw: Mapping[str, Any], source: str | None = None) -> SimulationConfig:
@@ -422,9 +530,10 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
         parts=parts,
         bcs=tuple(_bc(i, b) for i, b in enumerate(raw.get("bc", []))),
         loads=tuple(_load(i, b) for i, b in enumerate(raw.get("load", []))),
-        solver=_section("solver", raw.get("solver", {}), SolverConfig, _SOLVER),
-        phasefield=_section("phasefield", raw.get("phasefield", {}), PhaseFieldConfig,
-                            _PHASE),
+        solver=_solver(raw.get("solver", {}), raw.get("phasefield", {})),
+        phasefield=_section("phasefield", _without(raw.get("phasefield", {}),
+                                                   ("crack_threshold", "initiation_threshold")),
+                            PhaseFieldConfig, _PHASE),
         output=_section("output", raw.get("output", {}), OutputConfig, _OUTPUT),
         source=source,
     )

@@ -27,6 +27,7 @@ control, a displacement component, an arc length) and solves the bordered system
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -37,14 +38,14 @@ import numpy as np
 import scipy.sparse as sp
 
 from .constraints import AffineMap
-from .linsolve import LinearSolver, make_solver
+from .linsolve import Factorization, LinearSolver, make_solver
 
 log = logging.getLogger(__name__)
 
 __all__ = ["EnergyProblem", "NewtonOptions", "NewtonResult", "newton", "StepInfo",
            "PathResult", "solve_path", "Control", "ControlledResult", "newton_controlled",
            "load_control", "arc_length_control", "load_gradient_derivative",
-           "solve_arclength"]
+           "solve_arclength", "TangentCache", "ModifiedNewtonResult", "modified_newton"]
 
 
 class EnergyProblem(Protocol):
@@ -281,6 +282,30 @@ def _line_search(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, lam: fl
                 return alpha, y_try, E, g
         alpha *= 0.5
     return alpha, None, None, None
+
+
+def _energy_backtrack(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, lam: float,
+                      dy: np.ndarray, E0: float, slope: float,
+                      options: NewtonOptions) -> float | None:
+    """Step length along the descent direction dy for :func:`modified_newton`: the first of
+    1, 1/2, 1/4, ... (``options.max_backtracks`` halvings) whose energy satisfies Armijo
+    ``E <= E0 + armijo alpha slope`` or equals E0 to round-off (1e-13 relative); None if
+    none does.
+
+    Why not :func:`_line_search`: a trial costs one energy evaluation only (no gradient,
+    whose residual test :func:`_line_search` needs), and a failed search is cheap to
+    recover from: the caller re-assembles a stale tangent or hands over to the full
+    :func:`newton`. So plain halving without quadratic interpolation, and no residual-based
+    acceptance.
+    """
+    alpha = 1.0
+    for _ in range(options.max_backtracks + 1):
+        E_try = problem.energy(amap.expand(y + alpha * dy, lam), lam)
+        if np.isfinite(E_try) and (E_try <= E0 + options.armijo * alpha * slope
+                                   or abs(E_try - E0) <= 1e-13 * (abs(E0) + abs(E_try))):
+            return alpha
+        alpha *= 0.5
+    return None
 
 
 # ----------------------------------------------------------------------------- load path
@@ -624,3 +649,106 @@ def solve_arclength(problem: EnergyProblem, amap: AffineMap, dlam0: float,
         ds = min(ds * min(2.0, max(0.5, math.sqrt(target_iterations
                                                    / max(nr.iterations, 1)))), ds_max)
     return PathResult(steps, False, f"stopped at lam = {lam:.6g}: {max_steps} steps")
+
+
+# ----------------------------------------------------------------------------- modified Newton
+@dataclass
+class TangentCache:
+    """A factorised reduced tangent kept across calls of :func:`modified_newton` (and the
+    caller's own solves): ``fac`` is None when it must be re-assembled; ``count`` counts the
+    tangent assemblies made through it."""
+
+    solver: LinearSolver
+    fac: Factorization | None = None
+    count: int = 0
+
+    def factorize(self, amap: AffineMap, K: sp.spmatrix) -> Factorization:
+        """Factorise the reduced tangent of the full Hessian K (n, n), keep and return it."""
+        self.fac = self.solver.factorize(amap.reduce_matrix(K))
+        self.count += 1
+        return self.fac
+
+
+@dataclass
+class ModifiedNewtonResult:
+    y: np.ndarray         # (n_free,) the last iterate
+    converged: bool
+    iterations: int       # accepted steps, the fallback's included
+    tangents: int         # Hessian assemblies of this call
+    reason: str
+    r0: float             # |r| at the start
+
+
+def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam: float,
+                    options: NewtonOptions, cache: TangentCache, force_scale: float,
+                    rtol: float, contraction: float,
+                    start: tuple[float, np.ndarray] | None = None,
+                    reduction: float = 0.0) -> ModifiedNewtonResult:
+    """Minimise the total energy from y0 (n_free,) by Newton with a lazily updated tangent
+    and an energy line search (:func:`_energy_backtrack`).
+
+    Why: assembling the shell Hessian costs ~50 gradients (forward-over-reverse AD of the
+    21-DOF element), and between nearby solves (the staggered iterations of phase-field
+    fracture) the tangent barely changes. So the factorised tangent in ``cache`` (of an
+    earlier state) is reused while it contracts the residual by at least ``contraction``
+    per iteration with full steps; otherwise (and when its direction is not a descent
+    direction) it is re-assembled at the current state. Converged when |r| <= atol + rtol *
+    max(|r_0|, force_scale) (``rtol`` given by the caller, ``atol`` from ``options``). If
+    this iteration fails, :func:`newton` with the inertia correction is the fallback (a
+    minimisation: an indefinite tangent is shifted so that it only descends). ``start`` =
+    (E, r) at y0 if already known (r reduced, (n_free,)). ``reduction`` > 0 also accepts a
+    residual below ``reduction`` times the starting one (an inexact solve).
+    """
+    y = np.array(y0, float)
+    if start is None:
+        E, g = problem.energy_gradient(amap.expand(y, lam), lam)
+        r = amap.reduce_vector(g)
+    else:
+        E, r = start
+    rn = float(np.linalg.norm(r))
+    r0 = rn
+    tol = options.atol + rtol * max(rn, force_scale)
+    if reduction > 0:
+        tol = max(tol, reduction * rn)
+    its, tangents = 0, 0
+    fresh = False  # the cached tangent was assembled at the current y
+    while rn > tol and its < options.max_iter:
+        if cache.fac is None:
+            _, _, K = problem.energy_gradient_hessian(amap.expand(y, lam), lam)
+            cache.factorize(amap, K)
+            tangents += 1
+            fresh = True
+        dy = -cache.fac.solve(r)  # type: ignore[union-attr]
+        slope = float(r @ dy)
+        if not (np.all(np.isfinite(dy)) and slope < 0):
+            if fresh:
+                break  # indefinite tangent at this state: leave it to the full Newton
+            cache.fac = None
+            continue
+        alpha = _energy_backtrack(problem, amap, y, lam, dy, E, slope, options)
+        if alpha is None:
+            if fresh:
+                break
+            cache.fac = None
+            continue
+        y = y + alpha * dy
+        its += 1
+        E, g = problem.energy_gradient(amap.expand(y, lam), lam)
+        r = amap.reduce_vector(g)
+        rn_new = float(np.linalg.norm(r))
+        if not np.isfinite(rn_new):
+            break
+        slow = rn_new > contraction * rn or alpha < 1.0
+        rn = rn_new
+        fresh = False
+        if slow and rn > tol:
+            cache.fac = None  # re-assemble at the new state
+    if rn <= tol:
+        return ModifiedNewtonResult(y, True, its, tangents, "residual", r0)
+    nr = newton(problem, amap, y, lam, dataclasses.replace(options, inertia_correction=True),
+                cache.solver, force_scale=max(force_scale, r0))
+    cache.fac = None  # newton re-used the solver handle: the cached factors are gone
+    tangents += nr.tangents
+    cache.count += nr.tangents
+    return ModifiedNewtonResult(nr.y, nr.converged, its + nr.iterations, tangents, nr.reason,
+                                r0)

@@ -24,13 +24,23 @@ __all__ = ["ShellProblem", "StaticSolution", "solve_static"]
 
 
 class ShellProblem:
-    """Total energy of a shell model under loads, with the element phase field frozen."""
+    """Total energy of a shell model under loads, with the element phase field p_elem (m,)
+    frozen (None: intact). The phase field is part of the problem's value: a solver that
+    changes it makes a new problem with :meth:`with_phase` instead of mutating one that
+    others hold."""
 
     def __init__(self, model: ShellModel, loads: Sequence[Load] = (),
-                 p_elem: np.ndarray | None = None) -> None:
+                 p_elem: np.ndarray | None = None,
+                 external: ExternalWork | None = None) -> None:
         self.model = model
-        self.external = ExternalWork(model.mesh, list(loads), model.n_dof)
+        self.external = ExternalWork(model.mesh, list(loads), model.n_dof) \
+            if external is None else external
         self.p_elem = p_elem
+
+    def with_phase(self, p_elem: np.ndarray | None) -> "ShellProblem":
+        """The same model and external work (shared, not rebuilt) at the element phase
+        field p_elem (m,) (None: intact)."""
+        return ShellProblem(self.model, p_elem=p_elem, external=self.external)
 
     def energy(self, u: np.ndarray, lam: float) -> float:
         W, _, _ = self.external.work(u)

@@ -118,19 +118,15 @@ def build_model(cfg: SimulationConfig, mesh: SurfaceMesh) -> Any:
 
 
 def _options(cfg: SimulationConfig) -> Any:
-    from .fracture import FractureOptions
-    from .newton import NewtonOptions
-
-    s = cfg.solver
-    newton = NewtonOptions(rtol=s.newton_rtol, max_iter=s.newton_max_iter,
-                           linear_solver=s.linear_solver)
-    # increments bounded relative to the whole load path (not to what is left of it), so a
-    # resumed run steps exactly as the uninterrupted one
-    return FractureOptions(newton=newton, tol_p=s.staggered_tol,
-                           dlam_min=1e-3 * abs(s.lam_end), dlam_max=0.25 * abs(s.lam_end),
-                           tol_r=max(s.staggered_tol, s.newton_rtol),
-                           max_stagger_running=s.staggered_max_iter,
-                           crack_threshold=cfg.phasefield.initiation_threshold)
+    """The run's :class:`~gelshell.fracture.FractureOptions`: the configuration's
+    (``cfg.solver.options``) with the increment bounds, unless given, relative to the whole
+    load path (1e-3 and 1/4 of |lam_end|, not of what is left of it), so a resumed run
+    steps exactly as the uninterrupted one."""
+    o = cfg.solver.options
+    lam_end = abs(cfg.solver.lam_end)
+    return dataclasses.replace(
+        o, dlam_min=1e-3 * lam_end if o.dlam_min is None else o.dlam_min,
+        dlam_max=0.25 * lam_end if o.dlam_max is None else o.dlam_max)
 
 
 # ----------------------------------------------------------------------------- progress
@@ -204,45 +200,16 @@ def _initiation_dict(ini: Any) -> dict[str, Any]:
             "driving_H": float(ini.driving_H)}
 
 
-def _state_arrays(st: Any, n_rows: int) -> dict[str, Any]:
-    return {"lam": st.lam, "u": st.u, "p": st.p, "H": st.H, "step": st.step,
-            "dlam": np.nan if st.dlam is None else st.dlam, "initiated": st.initiated,
-            "peak_force": st.peak_force, "peak_lam": st.peak_lam, "rows": n_rows}
-
-
 def _state_from(ck: dict[str, np.ndarray]) -> Any:
+    """The FractureState of a checkpoint (:meth:`FractureState.from_arrays`)."""
     from .fracture import FractureState
 
-    dlam = float(ck["dlam"])
-    return FractureState(lam=float(ck["lam"]), u=ck["u"].copy(), p=ck["p"].copy(),
-                         H=ck["H"].copy(), step=int(ck["step"]),
-                         dlam=None if np.isnan(dlam) else dlam,
-                         initiated=bool(ck["initiated"]), peak_force=float(ck["peak_force"]),
-                         peak_lam=float(ck["peak_lam"]))
+    return FractureState.from_arrays(ck)
 
 
 def _fields(model: Any, st: Any) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """Point and cell data of one state for ParaView: effective stress divided by the mu
-    of each triangle's own part (a stiff sensor on soft tissue reads in its own units);
-    the part ids travel with the mesh."""
-    shell = model.shell
-    pe = model.phasefield.element_field(st.p)
-    f = shell.point_fields(st.u, pe)
-    mu = _mu_per_triangle(model)
-    point = {"displacement": shell.dofs.displacements(st.u), "p": st.p, "H": st.H}
-    cell = {"von_mises_over_mu": np.nanmax(f["von_mises"], axis=1) / mu,
-            "stretch_max": np.nanmax(f["stretch_max"], axis=1), "p_element": pe}
-    return point, cell
-
-
-def _initial_record(model: Any, options: Any) -> Any:
-    """The StepRecord of the unloaded state (what run_fracture reports as its step 0)."""
-    st = model.initial_state()
-    E, r, _ = model.forces(st.u, st.p, st.lam)
-    rn = float(np.linalg.norm(model.amap.reduce_vector(r)))
-    info = dict(newton_iterations=0, tangents=0, stagger_iterations=0, cutbacks=0, dp=0.0,
-                running=False, converged=True, broken=False, wall=0.0)
-    return model._record(0, st, r, E, rn, info, options)
+    """Point and cell data of one state for ParaView (:meth:`FractureModel.output_fields`)."""
+    return model.output_fields(st)
 
 
 @dataclass
@@ -266,7 +233,6 @@ def run_config(cfg: SimulationConfig, folder: str | Path | None = None, resume: 
     front ends; raising KeyboardInterrupt there behaves like Ctrl-C).
     """
     from .fracture import run_fracture
-    from .io import TimeSeriesWriter
     from .results import ResultsFolder, versions
 
     folder = Path(folder if folder is not None else
@@ -281,10 +247,7 @@ def run_config(cfg: SimulationConfig, folder: str | Path | None = None, resume: 
     t_model = time.perf_counter() - t0
     state = None
     if resume:
-        ck = rf.load_checkpoint()
-        state = _state_from(ck)
-        rf.truncate_history(int(ck["rows"]))
-        log.info("resuming %s at step %d, load factor %.6g", folder, state.step, state.lam)
+        state = _resume_state(rf)
     else:
         from dataclasses import asdict
 
@@ -292,45 +255,92 @@ def run_config(cfg: SimulationConfig, folder: str | Path | None = None, resume: 
                            versions=versions(), mesh=mesh.summary(), status="running",
                            timings={"mesh": t_mesh, "model": t_model},
                            dofs=int(model.amap.n_free))
-    series = TimeSeriesWriter(folder / "fields.pvd", append=resume) if cfg.output.vtu else None
-    progress = Progress(cfg.solver.lam_end, quiet=quiet,
-                        lam0=state.lam if state is not None else 0.0)
-    progress.header()
-    n_rows = len(rf.rows)
-    last_state: list[Any] = [state]
-
-    def callback(rec: Any, st: Any) -> bool | None:
-        nonlocal n_rows
-        if getattr(rec, "initiation", None) is not None:
-            # into the manifest at once: an interrupted run must not lose it
-            rf.update_manifest(initiation=_initiation_dict(rec.initiation))
-        rf.add_row(_row(rec))
-        n_rows += 1
-        if series is not None and (rec.step % cfg.output.every == 0 or rec.broken):
-            point, cell = _fields(model, st)
-            series.write(float(rec.step), mesh, point_data=point, cell_data=cell)
-        rf.save_checkpoint(**_state_arrays(st, n_rows))
-        last_state[0] = st
-        progress.step(rec)
-        if on_step is not None:
-            on_step(rec)
-        return None
-
+        rf.update_manifest(monitor=model.describe_monitor(),
+                           fracturing_parts=model.fracturing_parts())
+    writer = _StepWriter(cfg, rf, model, state, quiet, on_step)
     status, reason, result = "failed", "", None
-    options = _options(cfg)
     try:
-        if state is None:  # the unloaded state is step 0 of the history
-            callback(_initial_record(model, options), model.initial_state())
         result = run_fracture(model, lam_end=cfg.solver.lam_end, n_steps=cfg.solver.steps,
-                              options=options, state=state, callback=callback)
+                              options=_options(cfg), state=state, callback=writer)
         status = "broken" if result.broken else ("completed" if result.completed else "stopped")
         reason = result.reason
     except KeyboardInterrupt:
         status, reason = "interrupted", "interrupted by the user (resume with --resume)"
     finally:
-        if series is not None:
-            series.close()
+        writer.close()
     wall = time.perf_counter() - t_start
+    summary = _finish(rf, result, status, reason, wall)
+    initiation = summary.initiation
+    draw = cfg.output.pictures if pictures is None else pictures
+    if draw and rf.rows and writer.last_state is not None:
+        _pictures(cfg, model, rf, initiation)
+    return summary
+
+
+def _resume_state(rf: Any) -> Any:
+    """The state to continue from: the checkpoint's; the history is cut to its rows."""
+    ck = rf.load_checkpoint()
+    state = _state_from(ck)
+    rf.truncate_history(int(ck["rows"]))
+    log.info("resuming %s at step %d, load factor %.6g", rf.path, state.step, state.lam)
+    return state
+
+
+class _StepWriter:
+    """The run's callback: writes each accepted step at once (history row, checkpoint,
+    ParaView step every ``output.every`` steps and when broken, initiation into the
+    manifest), prints its progress line. :meth:`close` also writes the last step into the
+    series if ``every`` skipped it, so the folder alone has the final state."""
+
+    def __init__(self, cfg: SimulationConfig, rf: Any, model: Any, state: Any, quiet: bool,
+                 on_step: Callable[[Any], None] | None) -> None:
+        from .io import TimeSeriesWriter
+
+        self.cfg, self.rf, self.model, self.on_step = cfg, rf, model, on_step
+        resume = state is not None
+        self.series = TimeSeriesWriter(rf.path / "fields.pvd", append=resume) \
+            if cfg.output.vtu else None
+        self.progress = Progress(cfg.solver.lam_end, quiet=quiet,
+                                 lam0=state.lam if state is not None else 0.0)
+        self.progress.header()
+        self.n_rows = len(rf.rows)
+        self.last_state = state
+        self.unwritten: tuple[int, Any] | None = None  # (step, state) not in the series
+
+    def __call__(self, rec: Any, st: Any) -> bool | None:
+        if getattr(rec, "initiation", None) is not None:
+            # into the manifest at once: an interrupted run must not lose it
+            self.rf.update_manifest(initiation=_initiation_dict(rec.initiation))
+        self.rf.add_row(_row(rec))
+        self.n_rows += 1
+        if self.series is not None:
+            if rec.step % self.cfg.output.every == 0 or rec.broken:
+                self._write(rec.step, st)
+            else:
+                self.unwritten = (rec.step, st)
+        self.rf.save_checkpoint(**st.to_arrays(), rows=self.n_rows)
+        self.last_state = st
+        self.progress.step(rec)
+        if self.on_step is not None:
+            self.on_step(rec)
+        return None
+
+    def _write(self, step: int, st: Any) -> None:
+        point, cell = self.model.output_fields(st)
+        self.series.write(float(step), self.model.mesh,  # type: ignore[union-attr]
+                          point_data=point, cell_data=cell)
+        self.unwritten = None
+
+    def close(self) -> None:
+        if self.series is None:
+            return
+        if self.unwritten is not None and self.unwritten[1] is self.last_state:
+            self._write(*self.unwritten)
+        self.series.close()
+
+
+def _finish(rf: Any, result: Any, status: str, reason: str, wall: float) -> RunSummary:
+    """Write the final manifest entries (status, peak, totals) and summarise the run."""
     rows = rf.rows
     forces = np.array([float(r.get("force", np.nan)) for r in rows], float) if rows else \
         np.zeros(0)
@@ -354,10 +364,7 @@ def run_config(cfg: SimulationConfig, folder: str | Path | None = None, resume: 
                                     "stagger_iterations": int(sum(r.get("stagger_iterations", 0)
                                                                   for r in rows)),
                                     "cutbacks": int(sum(r.get("cutbacks", 0) for r in rows))})
-    draw = cfg.output.pictures if pictures is None else pictures
-    if draw and rows and last_state[0] is not None:
-        _pictures(cfg, model, rf, initiation)
-    return RunSummary(folder, status, reason, len(rows), wall, initiation,
+    return RunSummary(rf.path, status, reason, len(rows), wall, initiation,
                       float(forces[k]) if k >= 0 else float("nan"),
                       float(disps[k]) if k >= 0 else float("nan"))
 
@@ -464,12 +471,6 @@ def _picture_view(mesh: SurfaceMesh, sel: np.ndarray) -> tuple[float, float]:
     horiz = float(np.hypot(n[0], n[1]))
     azim = float(np.degrees(np.arctan2(n[1], n[0]))) if horiz > 1e-3 else -90.0
     return (float(np.clip(elev, -60.0, 60.0)), azim)
-
-
-def _mu_per_triangle(model: Any) -> np.ndarray:
-    """(m,) mu of each triangle's part (the unit of its stress in the series and pictures)."""
-    secs = model.shell.sections
-    return np.array([secs[int(p)].material.mu for p in model.mesh.part], float)
 
 
 def _series_files(pvd: Path) -> dict[int, Path]:

@@ -1,0 +1,229 @@
+"""The fracture model: a shell with a graph phase field, boundary conditions, loads and a
+force monitor (what is solved and what each step reports; the solving is in
+:mod:`gelshell.fracture.staggered` and :mod:`gelshell.fracture.stepping`)."""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from ..bcs import (BC, Displacement, RadialDisplacement, build_constraints, tied_vertices,
+                   radial_directions, vertex_set)
+from ..loads import Load
+from ..mesh import SurfaceMesh
+from ..phasefield import PhaseField, PhaseFieldParams, cracked_apart
+from ..problem import ShellProblem
+from ..shell.model import Section, ShellModel
+from .state import FractureOptions, FractureState, StepRecord
+
+__all__ = ["FractureModel"]
+
+
+class FractureModel:
+    """A shell with a graph phase field, boundary conditions and loads.
+
+    Parameters
+    ----------
+    mesh, sections : as for :class:`~gelshell.shell.model.ShellModel`.
+    fracture : one :class:`PhaseFieldParams` (Gc, l) for every hydrogel part, or part id ->
+        params (None: no phase field in that part).
+    bcs, loads : :mod:`gelshell.bcs` conditions, :mod:`gelshell.loads` loads (scaled by lam).
+    laplacian : "intrinsic" (default) or "cotangent" (see :mod:`gelshell.phasefield`).
+    precrack : vertex or edge sets with p = 0.
+    report : sets whose mean displacement and total reaction each step records (default:
+        the sets of the displacement conditions).
+    monitor : the set whose reaction along its prescribed direction is "the force" (default:
+        the first displacement-controlled set, else the first radial-displacement set).
+        For a radial displacement the direction is each vertex's own e_r: the force is the
+        total radial reaction sum_v r_v . e_r(v), the displacement the mean radial one.
+    separate : optional pair of sets; the structure is broken when the crack separates them.
+    """
+
+    def __init__(self, mesh: SurfaceMesh, sections: Section | Mapping[int, Section],
+                 fracture: PhaseFieldParams | Mapping[int, PhaseFieldParams | None],
+                 bcs: Sequence[BC], loads: Sequence[Load] = (), laplacian: str = "intrinsic",
+                 area: str = "barycentric", precrack: Sequence[str] = (),
+                 variant: str = "sin", report: Sequence[str] | None = None,
+                 monitor: str | None = None,
+                 separate: tuple[str, str] | None = None) -> None:
+        self.mesh = mesh
+        mirror, self.amap = build_constraints(mesh, bcs)
+        self.shell = ShellModel(mesh, sections, mirror_edges=mirror, variant=variant)
+        self.problem = ShellProblem(self.shell, loads)
+        self.phasefield = PhaseField.for_parts(mesh, self.shell.sections, fracture,
+                                               laplacian=laplacian, area=area,
+                                               precrack=precrack,
+                                               tied=tied_vertices(mesh, bcs))
+        disp = [bc for bc in bcs if isinstance(bc, Displacement)]
+        names = list(dict.fromkeys(bc.set for bc in disp)) if report is None else list(report)
+        controlled = [bc for bc in disp if any(v not in (None, 0.0) for v in bc.scaled)]
+        radial = [bc for bc in bcs if isinstance(bc, RadialDisplacement)
+                  and bc.amplitude != 0.0]
+        if monitor is None and controlled:
+            monitor = controlled[0].set
+        elif monitor is None and radial:
+            monitor = radial[0].set
+        self.monitor = monitor
+        self.direction = np.zeros(3)
+        self._monitor_kind: str | None = None  # "direction" | "radial"
+        self._monitor_dirs: np.ndarray | None = None  # (k, 3) unit direction per vertex
+        if monitor is not None:
+            for bc in controlled:
+                if bc.set == monitor:
+                    self.direction = np.array([v or 0.0 for v in bc.scaled], float)
+            n = np.linalg.norm(self.direction)
+            rad = [bc for bc in radial if bc.set == monitor]
+            pts = mesh.points[vertex_set(mesh, monitor)]
+            if n > 0:
+                self.direction /= n
+                self._monitor_dirs = np.broadcast_to(self.direction, pts.shape)
+                self._monitor_kind = "direction"
+            elif rad:
+                self._monitor_kind = "radial"
+                self._monitor_dirs = np.sign(rad[0].amplitude) * radial_directions(
+                    pts, rad[0].axis, rad[0].point)
+            else:
+                raise ValueError(f"monitor set {monitor!r} has no prescribed displacement")
+            if monitor not in names:
+                names.append(monitor)
+        self.report = names
+        self._report_vertices = {s: vertex_set(mesh, s) for s in names}
+        self.separate = separate
+        if separate is not None:
+            self._separate_vertices = (vertex_set(mesh, separate[0]),
+                                       vertex_set(mesh, separate[1]))
+        self._fs = self.problem.external.force_scale()
+        self._p_init: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ states
+    @property
+    def p_initial(self) -> np.ndarray:
+        """(n,) the phase field of the unloaded model (the pre-crack profile at H = 0)."""
+        if self._p_init is None:
+            self._p_init = self.phasefield.solve(np.zeros(self.mesh.n_vertices))
+        return self._p_init
+
+    def initial_state(self) -> FractureState:
+        n = self.mesh.n_vertices
+        return FractureState(lam=0.0, u=self.amap.expand(np.zeros(self.amap.n_free), 0.0),
+                             p=self.p_initial.copy(), H=np.zeros(n))
+
+    def forces(self, u: np.ndarray, p: np.ndarray, lam: float
+               ) -> tuple[float, np.ndarray, float]:
+        """(strain energy, full residual r (n_dof,) = internal - lam external force, force
+        level) at (u, p): r's constrained entries are the reactions."""
+        E, g = self.shell.energy_gradient(u, self.phasefield.element_field(p))
+        if self.problem.external.is_linear:
+            r = g - lam * self.problem.external.f
+        else:
+            _, gw, _ = self.problem.external.work(u)
+            r = g - lam * gw
+        return E, r, max(float(np.linalg.norm(r)), abs(lam) * self._fs)
+
+    def separated(self, p: np.ndarray, threshold: float) -> bool:
+        """True when no path of uncracked vertices (p >= threshold) joins the two
+        ``separate`` sets (False when no such pair was given)."""
+        if self.separate is None:
+            return False
+        A, B = self._separate_vertices
+        return cracked_apart(self.mesh.edges, p, threshold, A, B)
+
+    def is_broken(self, p: np.ndarray, force: float, state: "FractureState", lam: float,
+                  opts: "FractureOptions") -> bool:
+        """The definitions of :mod:`gelshell.fracture`. The force criterion needs a crack
+        (a cracked vertex outside the pre-crack) and a load at or beyond the peak's (so
+        unloading is not mistaken for breaking)."""
+        if self.separated(p, opts.crack_threshold):
+            return True
+        if not (np.isfinite(force) and state.peak_force > 0):
+            return False
+        beyond = abs(lam) >= abs(state.peak_lam) and np.sign(lam) == np.sign(state.peak_lam)
+        cracked = bool(np.any((p < opts.crack_threshold) & self.can_crack(opts)))
+        return beyond and cracked and force < opts.broken_fraction * state.peak_force
+
+    def can_crack(self, opts: "FractureOptions") -> np.ndarray:
+        """(n,) vertices that count for initiation: not pre-cracked and not cracked in the
+        unloaded state."""
+        ok = self.p_initial >= opts.crack_threshold
+        ok[self.phasefield.precrack] = False
+        return ok
+
+    def monitored_force(self, r: np.ndarray) -> float:
+        """The reaction on the monitor set along its prescribed direction, from the full
+        residual r (n_dof,) (NaN without a monitor)."""
+        if self.monitor is None:
+            return float("nan")
+        dofs = self.shell.dofs
+        return float(self._along_monitor(dofs.displacements(self.amap.reactions(r))).sum())
+
+    def _along_monitor(self, vectors: np.ndarray) -> np.ndarray:
+        """(k,) components of a vertex field (n, 3) on the monitor set along its direction."""
+        v = self._report_vertices[self.monitor]  # type: ignore[index]
+        return np.einsum("ij,ij->i", vectors[v], self._monitor_dirs)
+
+    def record(self, step: int, state: FractureState, r: np.ndarray, E: float, rn: float,
+               info: Mapping[str, Any], opts: FractureOptions) -> StepRecord:
+        """The :class:`StepRecord` of ``state``: r (n_dof,) the full residual there (its
+        constrained entries the reactions), E the strain energy, rn the reduced residual
+        norm; ``info`` the solver's counts (the StepRecord fields newton_iterations,
+        tangents, stagger_iterations, cutbacks, dp, running, converged, broken, wall)."""
+        nv = self.mesh.n_vertices
+        disp = self.shell.dofs.displacements(state.u)
+        rr = self.shell.dofs.displacements(self.amap.reactions(r))
+        reac = {s: rr[v].sum(axis=0) for s, v in self._report_vertices.items()}
+        dmean = {s: disp[v].mean(axis=0) for s, v in self._report_vertices.items()}
+        pf = self.phasefield
+        mask = np.ones(nv, bool)
+        mask[pf.precrack] = False
+        pm = np.where(mask, state.p, np.inf)
+        k = int(np.argmin(pm))
+        cracked = (state.p < opts.crack_threshold) & self.can_crack(opts)
+        if self.monitor is not None:
+            force = float(self._along_monitor(rr).sum())
+            dmon = float(self._along_monitor(disp).mean())
+        else:
+            force, dmon = float("nan"), float("nan")
+        return StepRecord(step=step, lam=state.lam, displacement=dmean, reaction=reac,
+                          force=force, displacement_monitor=dmon, strain_energy=E,
+                          crack_energy=pf.crack_energy(state.p), min_p=float(state.p[k]),
+                          min_p_point=self.mesh.points[k].copy(),
+                          cracked_vertices=int(cracked.sum()), residual=rn, **info)
+
+    # ------------------------------------------------------------------ what it reports
+    def describe_monitor(self) -> dict[str, Any] | None:
+        """The force monitor as plain data (None without one): ``{"set": name, "kind":
+        "direction", "direction": [x, y, z]}`` (the unit prescribed direction) or
+        ``{"set": name, "kind": "radial"}`` (each vertex's own e_r, see the class)."""
+        if self.monitor is None:
+            return None
+        if self._monitor_kind == "direction":
+            return {"set": self.monitor, "kind": "direction",
+                    "direction": [float(c) for c in self.direction]}
+        return {"set": self.monitor, "kind": "radial"}
+
+    def fracturing_parts(self) -> list[int]:
+        """The ids of the parts that have a phase field, ascending."""
+        tri = self.phasefield.active_triangles
+        return sorted(int(i) for i in np.unique(self.mesh.part[tri]))
+
+    def output_fields(self, state: FractureState
+                      ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """(point data, cell data) of one state for the ParaView series: displacement
+        (n, 3), p (n,) and H (n,) per vertex; per triangle (m,) the effective stress
+        divided by the mu of the triangle's own part (a stiff sensor on soft tissue reads
+        in its own units), the largest principal stretch and the element phase field."""
+        shell = self.shell
+        pe = self.phasefield.element_field(state.p)
+        f = shell.point_fields(state.u, pe)
+        mu = self._mu_per_triangle()
+        point = {"displacement": shell.dofs.displacements(state.u), "p": state.p,
+                 "H": state.H}
+        cell = {"von_mises_over_mu": np.nanmax(f["von_mises"], axis=1) / mu,
+                "stretch_max": np.nanmax(f["stretch_max"], axis=1), "p_element": pe}
+        return point, cell
+
+    def _mu_per_triangle(self) -> np.ndarray:
+        """(m,) mu of each triangle's part (the unit of its stress in the output)."""
+        secs = self.shell.sections
+        return np.array([secs[int(p)].material.mu for p in self.mesh.part], float)

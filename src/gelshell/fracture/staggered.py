@@ -1,0 +1,268 @@
+"""The staggered iteration of one load increment (alternate minimisation, see
+:mod:`gelshell.fracture`): mechanics at frozen p, history, phase field, repeated until both
+fields are consistent; with Anderson acceleration of the fixed point and over-relaxation
+while a crack runs."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..newton import ModifiedNewtonResult, TangentCache, modified_newton
+from ..problem import ShellProblem
+from .model import FractureModel
+from .state import FractureOptions, FractureState
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Attempt", "stagger"]
+
+
+def _iterations_left(hist: list[float], tol: float, window: int = 5) -> int | None:
+    """Iterations still needed to bring the fixed-point residual below ``tol``, from its
+    contraction over the last ``window`` iterations; None if it does not contract."""
+    if len(hist) <= window or hist[-1] <= 0:
+        return None
+    rho = (hist[-1] / hist[-1 - window]) ** (1.0 / window)
+    if not rho < 0.98:
+        return None
+    return max(int(np.ceil(np.log(tol / hist[-1]) / np.log(rho))), 1)
+
+
+class _Anderson:
+    """Anderson acceleration (type II, depth m) of the staggered fixed point p -> G(p).
+
+    Why: near a stress peak and while a crack runs, alternate minimisation contracts slowly
+    (ratios 0.8-0.95 per iteration were measured); mixing the last m iterates cuts the
+    iteration count (Storvik, Both, Nordbotten & Radu 2021 showed this for phase-field
+    fracture). Safeguards: the extrapolated p is clipped to [0, 1]; the first time the
+    residual grows, the increment continues with plain staggered iterations (Anderson
+    mixing solves G(p) = p and does not descend the energy, so near an instability it can
+    converge to an unstable equilibrium; the plain scheme leaves it). It is not used at the
+    smallest increment, where cracks run. Depth 0 is the plain scheme. Only the free
+    vertices are mixed (pre-crack values are fixed)."""
+
+    def __init__(self, depth: int, free: np.ndarray) -> None:
+        self.m = int(depth)
+        self.free = free
+        self.G: list[np.ndarray] = []
+        self.F: list[np.ndarray] = []
+
+    def next(self, g: np.ndarray, f: np.ndarray) -> np.ndarray:
+        """Next p from the map value g = G(p_k) (n,) and residual f = g - p_k (n,)."""
+        if self.m <= 0:
+            return g
+        gf, ff = g[self.free], f[self.free]
+        if self.F and np.linalg.norm(ff) > np.linalg.norm(self.F[-1]):
+            # the residual grew: near an instability Anderson mixing can steer towards an
+            # unstable equilibrium (measured on a softening bar); plain iterations from here
+            self.m = 0
+            return g
+        self.G.append(gf)
+        self.F.append(ff)
+        if len(self.F) > self.m + 1:
+            self.G.pop(0)
+            self.F.pop(0)
+        if len(self.F) < 2:
+            return g
+        dF = np.column_stack([self.F[i + 1] - self.F[i] for i in range(len(self.F) - 1)])
+        dG = np.column_stack([self.G[i + 1] - self.G[i] for i in range(len(self.G) - 1)])
+        gamma = np.linalg.lstsq(dF, ff, rcond=1e-10)[0]
+        out = g.copy()
+        out[self.free] = np.clip(gf - dG @ gamma, 0.0, 1.0)
+        return out
+
+
+@dataclass
+class Attempt:
+    """The outcome of the staggered iteration of one increment (:func:`stagger`): the last
+    iterate (y (n_free,), u (n_dof,), p (n,), H (n,)), its energy E, full residual r
+    (n_dof,) and reduced residual norm rn at that p, and the iteration counts."""
+
+    status: str  # converged | cut | failed | broken | stalled
+    reason: str = ""
+    y: np.ndarray | None = None
+    u: np.ndarray | None = None
+    p: np.ndarray | None = None
+    H: np.ndarray | None = None
+    newton: int = 0
+    tangents: int = 0
+    stagger: int = 0
+    stuck: bool = False  # cut because the staggered iteration did not converge/contract
+    dp: float = 0.0
+    running: bool = False
+    E: float = 0.0
+    r: np.ndarray | None = None
+    rn: float = 0.0
+    force_level: float = 0.0
+    first_crack: tuple[int, float, int] | None = None  # (vertex, p, staggered iteration)
+
+
+def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
+            y_fallback: np.ndarray | None, opts: FractureOptions, tan: TangentCache,
+            fscale: float, can_cut: bool, watch: np.ndarray | None = None) -> Attempt:
+    """The staggered iteration of one increment from the state ``st`` to load ``lam``.
+
+    Iteration k: mechanics at frozen p_k -> u_k; H_k = max(H_n, spread Wbar+(u_k));
+    p_k+1 = solve(H_k). Converged when max|p_k+1 - p_k| <= tol_p and the residual at
+    (u_k, p_k+1) is <= tol_r times the force level; that residual evaluation is the start
+    of the next mechanics solve, so the test costs nothing extra. y0 (n_free,) is the start
+    of the first mechanics solve, ``y_fallback`` (n_free,) its second start if that fails.
+    ``can_cut``: False at the smallest increment (a running crack: no Anderson mixing, up
+    to ``max_stagger_running`` iterations). ``watch`` (n,) bool marks the vertices whose
+    first drop below the crack threshold is crack initiation.
+    """
+    pf, amap = model.phasefield, model.amap
+    p, y = st.p.copy(), np.array(y0, float)
+    out = Attempt("stalled")
+    limit = opts.max_stagger if can_cut else opts.max_stagger_running
+    dp = np.inf
+    accel = _Anderson(opts.anderson if can_cut else 0, pf.free)
+    hist: list[float] = []  # fixed-point residuals max|G(p_k) - p_k|
+    k = 0
+    while True:
+        k += 1
+        problem = model.problem.with_phase(pf.element_field(p))
+        u = amap.expand(y, lam)
+        E, r, level = model.forces(u, p, lam)
+        rr = amap.reduce_vector(r)
+        rn = float(np.linalg.norm(rr))
+        out.E, out.r, out.rn, out.force_level = E, r, rn, level
+        if k > 1:
+            verdict, limit = _verdict(model, st, lam, opts, out, k, dp, rn, level, hist,
+                                      limit, can_cut, p)
+            if verdict == "return":
+                return out
+            if verdict == "break":
+                break
+        mech = _mechanics(problem, amap, y, y_fallback, lam, opts, tan, fscale, level, k,
+                          dp, can_cut, E, rr, u, out)
+        out.stagger = k
+        if not mech.converged:
+            out.status, out.reason = "failed", f"Newton: {mech.reason}"
+            return out
+        if k == 1:
+            fscale = max(fscale, mech.r0)
+        y = mech.y
+        u = amap.expand(y, lam)
+        H = pf.update_history(st.H, model.shell.driving_energy(u, problem.p_elem))
+        p_new = pf.solve(H)  # G(p): the phase field of the mechanics at frozen p
+        f_new = p_new - p    # fixed-point residual
+        dp = float(np.max(np.abs(f_new)))
+        hist.append(dp)
+        out.dp = float(np.max(np.abs(p_new - st.p)))
+        out.y, out.u, out.p, out.H = y, u, p_new, H
+        if watch is not None and out.first_crack is None:
+            _watch(out, watch, p_new, k, opts)
+        p = _next_p(p, p_new, f_new, dp, can_cut, accel, opts, pf.precrack)
+        if can_cut and out.dp > opts.dp_cut:
+            out.status = "cut"
+            out.reason = f"p changes by {out.dp:.3g} > dp_cut = {opts.dp_cut}"
+            return out
+        out.running = out.running or (not can_cut and (out.dp > opts.dp_cut
+                                                       or k > opts.max_stagger))
+        log.debug("stagger %d at lam = %.6g: dp = %.3e, |r| = %.3e, %d Newton, %d tangents",
+                  k, lam, dp, rn, mech.iterations, mech.tangents)
+    if can_cut:
+        out.status, out.stuck = "cut", True
+        out.reason = f"staggered iteration not converged in {limit} iterations"
+    else:
+        out.status = "stalled"
+        out.reason = (f"staggered iteration not converged in {limit} iterations at the "
+                      f"smallest increment (lam = {lam:.6g})")
+    return out
+
+
+def _verdict(model: FractureModel, st: FractureState, lam: float, opts: FractureOptions,
+             out: Attempt, k: int, dp: float, rn: float, level: float, hist: list[float],
+             limit: int, can_cut: bool, p: np.ndarray) -> tuple[str | None, int]:
+    """The tests at the start of staggered iteration k > 1: ("return", limit) when the
+    attempt ends here (``out`` says how), ("break", limit) when the iteration limit is
+    reached, (None, limit) to go on; the limit may be extended."""
+    if dp <= opts.tol_p and rn <= opts.tol_r * level + opts.newton.atol:
+        out.status = "converged"
+        return "return", limit
+    if out.running and opts.stop_when_broken:
+        if model.is_broken(p, model.monitored_force(out.r), st, lam, opts):  # type: ignore[arg-type]
+            out.status, out.reason = "broken", "broken while the crack ran"
+            out.p = p.copy()  # the p of the reported forces and energies
+            return "return", limit
+    if can_cut and k == opts.early_cut_check + 1:
+        # a third of the way to the limit: an iteration that does not contract, or
+        # would need far more than the limit, is cut now rather than after
+        # max_stagger wasted iterations (near a running crack every attempt but the
+        # smallest would otherwise cost the full limit)
+        extra = _iterations_left(hist, opts.tol_p)
+        if extra is None or k + extra > 2 * opts.max_stagger:
+            out.status, out.stuck = "cut", True
+            out.reason = (f"staggered iteration not contracting after {k - 1} "
+                          f"iterations (max |dp| = {dp:.3g})")
+            return "return", limit
+    if k > limit:
+        # still converging steadily? then finishing is cheaper than a cutback
+        extra = _iterations_left(hist, opts.tol_p)
+        if can_cut and extra is not None and k + extra <= 2 * opts.max_stagger:
+            limit = k + extra + 2
+        else:
+            return "break", limit
+    return None, limit
+
+
+def _mechanics(problem: ShellProblem, amap: object, y: np.ndarray,
+               y_fallback: np.ndarray | None, lam: float, opts: FractureOptions,
+               tan: TangentCache, fscale: float, level: float, k: int, dp: float,
+               can_cut: bool, E: float, rr: np.ndarray, u: np.ndarray,
+               out: Attempt) -> ModifiedNewtonResult:
+    """The mechanics solve of staggered iteration k at the frozen p of ``problem``, from y
+    (n_free,) where the strain energy is E and the reduced residual rr (n_free,); counts
+    its iterations and tangents into ``out``."""
+    external = problem.external
+    Ew = E - lam * (external.f @ u) if external.is_linear else problem.energy(u, lam)
+    # the inner tolerance must be below the staggered test's: from the second
+    # iteration on it is relative to the current force level, not to the first
+    # residual of the increment (which, under displacement control of a
+    # bending-dominated shell, can be 1e2-1e4 times the equilibrium force level and
+    # would let every later mechanics solve stop at once: a deadlock)
+    scale = fscale if k == 1 else level
+    inexact = opts.running_reduction if (not can_cut and k > 1 and
+                                         dp > 10 * opts.tol_p) else 0.0
+    # inexact inner solves: the staggered test asks for tol_r at the end, so the mechanics
+    # of one staggered iteration needs no more than a tenth of it
+    rtol = max(opts.newton.rtol, 0.1 * opts.tol_r)
+    mech = modified_newton(problem, amap, y, lam, opts.newton, tan, scale, rtol,  # type: ignore[arg-type]
+                           opts.tangent_contraction, start=(Ew, rr), reduction=inexact)
+    if not mech.converged and k == 1 and y_fallback is not None:
+        out.newton += mech.iterations
+        out.tangents += mech.tangents
+        mech = modified_newton(problem, amap, y_fallback, lam, opts.newton, tan,  # type: ignore[arg-type]
+                               fscale, rtol, opts.tangent_contraction)
+    out.newton += mech.iterations
+    out.tangents += mech.tangents
+    return mech
+
+
+def _watch(out: Attempt, watch: np.ndarray, p_new: np.ndarray, k: int,
+           opts: FractureOptions) -> None:
+    """Record in ``out`` the first watched vertex below the crack threshold, if any (the one
+    with the smallest p: where the crack starts, though it may run on)."""
+    new = watch & (p_new < opts.crack_threshold)
+    if new.any():
+        idx = np.nonzero(new)[0]
+        v = int(idx[np.argmin(p_new[idx])])
+        out.first_crack = (v, float(p_new[v]), k)
+
+
+def _next_p(p: np.ndarray, p_new: np.ndarray, f_new: np.ndarray, dp: float, can_cut: bool,
+            accel: _Anderson, opts: FractureOptions, precrack: np.ndarray) -> np.ndarray:
+    """The next frozen p (n,) of the staggered iteration from p, G(p) = p_new and the
+    fixed-point residual f_new = p_new - p."""
+    if dp <= opts.tol_p:
+        return p_new
+    if can_cut:
+        return accel.next(p_new, f_new)
+    # a running crack: over-relaxed plain steps (omega >= 1 keeps instabilities)
+    p = np.clip(p + opts.relax_running * f_new, 0.0, 1.0)
+    p[precrack] = 0.0
+    return p

@@ -1,0 +1,178 @@
+"""The plain data of a fracture run: its options, its restart state, what each step reports.
+
+:class:`FractureOptions` holds the tolerances and the stepping of
+:func:`gelshell.fracture.run_fracture` (their meaning: :mod:`gelshell.fracture` and
+docs/phasefield.md); :class:`FractureState` is everything a run needs to continue (it maps
+itself to and from the plain arrays of a checkpoint file); :class:`StepRecord` is one
+accepted step, :class:`Initiation` where and when the crack started, and
+:class:`FractureResult` the whole run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+
+from ..newton import NewtonOptions
+
+__all__ = ["FractureOptions", "FractureState", "StepRecord", "Initiation", "FractureResult"]
+
+
+@dataclass(frozen=True)
+class FractureOptions:
+    """Tolerances and stepping of :func:`~gelshell.fracture.run_fracture` (see
+    :mod:`gelshell.fracture`)."""
+
+    newton: NewtonOptions = NewtonOptions()
+    tol_p: float = 1e-4           # max |dp| of one staggered iteration
+    tol_r: float = 1e-4           # mechanics residual at the updated p / force level
+    max_stagger: int = 30         # per increment before it is cut back
+    early_cut_check: int = 10     # after this many, cut if not contracting (0: never)
+    stuck_jump: int = 2           # after this many such cuts in one increment: dlam_min
+    max_stagger_running: int = 400  # at the smallest increment (a running crack)
+    max_unconverged: int = 3      # running steps in a row that may end unconverged
+    dlam_min: float | None = None  # default 1e-3 |lam_end - lam0|
+    dlam_max: float | None = None  # default |lam_end - lam0| / 4
+    dp_target: float = 0.1        # wanted max change of p per increment
+    dp_cut: float = 0.4           # cut back when p changes more within one increment
+    grow: float = 1.5
+    easy_newton: int = 5
+    max_cutbacks: int = 16        # consecutive, Newton failures only
+    tangent_contraction: float = 0.25  # re-assemble the tangent when |r| drops less
+    anderson: int = 3             # depth of the Anderson acceleration of p (0: plain)
+    relax_running: float = 1.5    # over-relaxation of p while a crack runs (>= 1)
+    running_reduction: float = 0.1  # inexact mechanics while a crack runs (0: exact)
+    crack_threshold: float = 0.05
+    broken_fraction: float = 0.05
+    stop_when_broken: bool = True
+    keep_states: bool = True      # a FractureState per recorded step (else only the last)
+
+    def __post_init__(self) -> None:
+        if self.tol_r < self.newton.rtol:
+            raise ValueError(f"FractureOptions: tol_r = {self.tol_r:g} is below the Newton "
+                             f"tolerance rtol = {self.newton.rtol:g}; the staggered "
+                             f"residual test could never pass")
+        if not 1.0 <= self.relax_running < 2.0:
+            raise ValueError("FractureOptions: relax_running must lie in [1, 2)")
+        if self.stuck_jump < 0:
+            raise ValueError("FractureOptions: stuck_jump must be >= 0 (0: never jump)")
+        if not 0 < self.crack_threshold < 1:
+            raise ValueError("FractureOptions: crack_threshold must lie in (0, 1)")
+
+
+@dataclass
+class FractureState:
+    """Everything a run needs to continue: load factor, full DOF vector u (n_dof,), nodal
+    phase field p (n,), history H (n,), and bookkeeping of the stepping."""
+
+    lam: float
+    u: np.ndarray
+    p: np.ndarray
+    H: np.ndarray
+    step: int = 0
+    dlam: float | None = None     # the next increment the stepping had chosen
+    initiated: bool = False
+    peak_force: float = 0.0       # largest monitored force so far, and its load factor
+    peak_lam: float = 0.0
+
+    def copy(self) -> "FractureState":
+        return dataclasses.replace(self, u=self.u.copy(), p=self.p.copy(), H=self.H.copy())
+
+    def to_arrays(self) -> dict[str, np.ndarray | float]:
+        """The state as the named arrays and numbers of a checkpoint file: lam, u, p, H,
+        step, dlam (NaN for None), initiated, peak_force, peak_lam."""
+        return {"lam": self.lam, "u": self.u, "p": self.p, "H": self.H, "step": self.step,
+                "dlam": np.nan if self.dlam is None else self.dlam,
+                "initiated": self.initiated, "peak_force": self.peak_force,
+                "peak_lam": self.peak_lam}
+
+    @classmethod
+    def from_arrays(cls, d: Mapping[str, np.ndarray]) -> "FractureState":
+        """The state of :meth:`to_arrays`' keys (e.g. a loaded checkpoint; other keys are
+        ignored); the arrays are copied."""
+        dlam = float(d["dlam"])
+        return cls(lam=float(d["lam"]), u=np.array(d["u"], copy=True),
+                   p=np.array(d["p"], copy=True), H=np.array(d["H"], copy=True),
+                   step=int(d["step"]), dlam=None if np.isnan(dlam) else dlam,
+                   initiated=bool(d["initiated"]), peak_force=float(d["peak_force"]),
+                   peak_lam=float(d["peak_lam"]))
+
+
+@dataclass
+class StepRecord:
+    """What one converged step reports (step 0 is the unloaded initial state)."""
+
+    step: int
+    lam: float
+    displacement: dict[str, np.ndarray]  # set -> (3,) mean displacement of its vertices
+    reaction: dict[str, np.ndarray]      # set -> (3,) total reaction force
+    force: float                  # monitored reaction along the prescribed direction
+    displacement_monitor: float   # monitored mean displacement along that direction
+    strain_energy: float
+    crack_energy: float           # Gamma(p), pre-crack included (see dissipated)
+    min_p: float                  # over vertices that are not pre-cracked
+    min_p_point: np.ndarray       # (3,) reference coordinates of that vertex
+    cracked_vertices: int         # p < crack_threshold, pre-crack excluded
+    newton_iterations: int        # summed over the staggered iterations of the step
+    tangents: int                 # tangent (Hessian) assemblies in the step
+    stagger_iterations: int
+    cutbacks: int                 # rejected attempts before this step
+    dp: float                     # max |p - p_previous step|
+    residual: float               # reduced mechanics residual at the final (u, p)
+    running: bool                 # the crack ran at the smallest (fixed) increment
+    converged: bool
+    broken: bool
+    wall: float                   # seconds for this step, rejected attempts included
+    initiation: "Initiation | None" = None  # set on the step at which the crack starts
+
+
+@dataclass(frozen=True)
+class Initiation:
+    step: int
+    lam: float
+    vertex: int
+    point: np.ndarray  # (3,) reference coordinates
+    p: float
+    driving_vertex: int = -1  # vertex of the largest H (pre-cracked excluded) at this step
+    driving_point: np.ndarray | None = None  # (3,) its reference coordinates
+    driving_H: float = float("nan")
+
+
+@dataclass
+class FractureResult:
+    history: list[StepRecord]
+    states: list[FractureState]   # aligned with history (or only the last state)
+    initiation: Initiation | None
+    completed: bool
+    broken: bool
+    reason: str
+
+    @property
+    def state(self) -> FractureState:
+        """The last state (to restart from)."""
+        return self.states[-1]
+
+    def column(self, name: str) -> np.ndarray:
+        """(k,) one StepRecord field over the history (e.g. "lam", "force")."""
+        return np.array([getattr(r, name) for r in self.history])
+
+    @property
+    def peak(self) -> StepRecord:
+        """The step with the largest monitored force."""
+        return max(self.history, key=lambda r: r.force)
+
+    @property
+    def dissipated(self) -> float:
+        """Crack energy created by the run: Gamma(last) - Gamma(first)."""
+        return self.history[-1].crack_energy - self.history[0].crack_energy
+
+    @property
+    def newton_iterations(self) -> int:
+        return int(sum(r.newton_iterations for r in self.history))
+
+    @property
+    def stagger_iterations(self) -> int:
+        return int(sum(r.stagger_iterations for r in self.history))

@@ -1,0 +1,265 @@
+"""Load stepping of a fracture run: :func:`run_fracture` follows the load factor with
+adaptive increments, each one solved by the staggered iteration
+(:func:`gelshell.fracture.staggered.stagger`), cut back when it fails (see
+:mod:`gelshell.fracture` for the rules)."""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Callable
+
+import numpy as np
+
+from ..linsolve import make_solver
+from ..newton import TangentCache
+from .model import FractureModel
+from .staggered import Attempt, stagger
+from .state import FractureOptions, FractureResult, FractureState, Initiation, StepRecord
+
+log = logging.getLogger(__name__)
+
+__all__ = ["run_fracture"]
+
+Callback = Callable[[StepRecord, FractureState], "bool | None"]
+
+
+def run_fracture(model: FractureModel, lam_end: float = 1.0, n_steps: int = 20,
+                 options: FractureOptions = FractureOptions(),
+                 state: FractureState | None = None,
+                 callback: Callback | None = None) -> FractureResult:
+    """Follow the load factor from the state's lam (0 for a new run) to ``lam_end``.
+
+    ``n_steps`` sets the first increment ((lam_end - lam0) / n_steps) unless the state
+    carries one. Returns a :class:`FractureResult` whose first record is the starting
+    state (step ``state.step``).
+
+    ``callback(record, state)`` sees every accepted step, and the starting state's record
+    (step 0) too when the run starts from the unloaded state (``state=None``); a run
+    continued from a given ``state`` does not pass that state again (whoever holds it saw
+    it as the last step of the run that produced it, e.g. a resumed run wrote it before it
+    was interrupted). Returning True stops the run (at step 0 too).
+    """
+    t_run = time.perf_counter()
+    run = _Stepper(model, lam_end, n_steps, options, state)
+    if state is None and callback is not None and callback(run.history[0], run.st):
+        run.reason, run.completed = "stopped by the callback at the start", False
+    while run.completed and run.unfinished():
+        att, n_cut, t0 = run.increment()
+        if att.status == "failed":
+            run.reason = f"stopped at lam = {run.st.lam:.6g}: {att.reason} " \
+                         f"(after {options.max_cutbacks} cutbacks)"
+            run.completed = False
+            break
+        rec = run.accept(att, n_cut, t0)
+        if callback is not None and callback(rec, run.st):
+            run.reason = f"stopped by the callback at lam = {run.st.lam:.6g}"
+            run.completed = False
+            break
+        if run.stop_after(rec, att):
+            break
+    h = run.history
+    log.info("fracture run: %s; %d steps, %d staggered and %d Newton iterations in %.1f s",
+             run.reason, len(h) - 1, sum(r.stagger_iterations for r in h),
+             sum(r.newton_iterations for r in h), time.perf_counter() - t_run)
+    return FractureResult(h, run.states, run.initiation, run.completed, run.broken,
+                          run.reason)
+
+
+def _linear_predictor(model: FractureModel, st: FractureState, tan: TangentCache
+                      ) -> np.ndarray | None:
+    """dy1 (n_free,): the consistent linear predictor per unit load factor at ``st``,
+    K0 dy1 = -T^T K0 g1 with the state's tangent K0 (left factorised in ``tan``); None
+    without prescribed displacements.
+
+    Why: until the first step is accepted there is no secant predictor, and Newton from
+    the state with only the prescribed vertices moved starts from kinks whose second-order
+    membrane forces meet only the bending stiffness of a flat shell (the coarse matrix's
+    first linear step moved vertices by 34 for a prescribed 0.008 and its first increment
+    was cut twice)."""
+    amap = model.amap
+    problem = model.problem.with_phase(model.phasefield.element_field(st.p))
+    _, _, K0 = problem.energy_gradient_hessian(st.u, st.lam)
+    fac = tan.factorize(amap, K0)
+    y = amap.reduce(st.u)
+    g1 = amap.expand(y, st.lam + 1.0) - amap.expand(y, st.lam)
+    return -fac.solve(amap.reduce_vector(K0 @ g1)) if np.any(g1) else None
+
+
+def _start_record(model: FractureModel, st: FractureState, opts: FractureOptions
+                  ) -> tuple[StepRecord, float]:
+    """The record of the starting state (no iterations) and its force level."""
+    E, r, level = model.forces(st.u, st.p, st.lam)
+    rn0 = float(np.linalg.norm(model.amap.reduce_vector(r)))
+    info0 = dict(newton_iterations=0, tangents=0, stagger_iterations=0, cutbacks=0, dp=0.0,
+                 running=False, converged=True, broken=False, wall=0.0)
+    return model.record(st.step, st, r, E, rn0, info0, opts), level
+
+
+class _Stepper:
+    """The state of one :func:`run_fracture` between increments, and its steps."""
+
+    def __init__(self, model: FractureModel, lam_end: float, n_steps: int,
+                 opts: FractureOptions, state: FractureState | None) -> None:
+        self.model, self.opts, self.lam_end = model, opts, lam_end
+        self.tan = TangentCache(make_solver(opts.newton.linear_solver))
+        st = model.initial_state() if state is None else state.copy()
+        self.dy1 = _linear_predictor(model, st, self.tan)
+        self.y = model.amap.reduce(st.u)
+        self.lam0 = st.lam
+        self.span = lam_end - self.lam0
+        self.sign = 1.0 if self.span >= 0 else -1.0
+        self.dmin = opts.dlam_min if opts.dlam_min is not None else 1e-3 * abs(self.span)
+        self.dmax = opts.dlam_max if opts.dlam_max is not None else 0.25 * abs(self.span)
+        dlam = abs(st.dlam) if st.dlam else abs(self.span) / max(n_steps, 1)
+        self.dlam = float(np.clip(dlam, self.dmin, max(self.dmax, self.dmin)))
+        self.new_ok = model.can_crack(opts)
+        rec, self.fnorm = _start_record(model, st, opts)
+        self.st = st
+        self.history: list[StepRecord] = [rec]
+        self.states: list[FractureState] = [st.copy()]
+        self.initiation: Initiation | None = None
+        self.prev: tuple[float, np.ndarray] | None = None  # (lam, y) of the step before
+        self.prev_smooth = False
+        self.cuts = self.stalls = 0
+        self.reason, self.completed, self.broken = "completed", True, False
+        self.step = 0.0      # the size of the last attempted increment
+        self.lam_try = st.lam
+
+    def unfinished(self) -> bool:
+        return self.sign * (self.lam_end - self.st.lam) > 1e-12 * max(abs(self.span), 1.0)
+
+    def _guess(self, lam_try: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """(start, fallback start) of the increment's first mechanics solve: the secant
+        predictor after a smooth step, the linear predictor before the first one, else the
+        last solution."""
+        st, y, prev = self.st, self.y, self.prev
+        if prev is not None and self.prev_smooth and prev[0] != st.lam:
+            return y + (y - prev[1]) * ((lam_try - st.lam) / (st.lam - prev[0])), y
+        if prev is None and self.dy1 is not None and st.lam == self.lam0:
+            return y + (lam_try - self.lam0) * self.dy1, y
+        return y, None
+
+    def increment(self) -> tuple[Attempt, int, float]:
+        """One increment with its cutbacks: (the last attempt, the number of cutbacks, the
+        start time); the attempt's status is "failed" after too many Newton failures."""
+        opts, st = self.opts, self.st
+        t0 = time.perf_counter()
+        n_cut = stuck = 0
+        while True:
+            remaining = self.sign * (self.lam_end - st.lam)
+            step = min(self.dlam, remaining)
+            snap = remaining - step <= 1e-12 * max(abs(self.span), 1.0)
+            lam_try = self.lam_end if snap else st.lam + self.sign * step
+            can_cut = step > self.dmin * (1.0 + 1e-9)
+            guess, fallback = self._guess(lam_try)
+            watch = None if (self.initiation is not None or st.initiated) else self.new_ok
+            att = stagger(self.model, st, lam_try, guess, fallback, opts, self.tan,
+                          self.fnorm, can_cut, watch)
+            self.step, self.lam_try = step, lam_try
+            if att.status in ("converged", "broken", "stalled"):
+                return att, n_cut, t0
+            n_cut += 1
+            log.info("cutback at lam = %.6g (dlam = %.3g): %s", lam_try, step, att.reason)
+            if att.status == "failed":
+                self.cuts += 1
+                if self.cuts > opts.max_cutbacks:
+                    return att, n_cut, t0
+                self.dlam = 0.5 * step
+            else:
+                stuck += att.stuck
+                # A staggered iteration that does not contract at two increment sizes
+                # within one increment is an unstable crack ahead (the equilibrium branch
+                # ends within the increment): halving on costs 10-30 iterations per level
+                # (measured on the seed-size matrix: 5 levels, 330 of a 960 s run) and ends
+                # at the smallest increment anyway, so go there at once; also when half
+                # would be < 2 dmin.
+                jump = stuck >= opts.stuck_jump > 0 or 0.5 * step < 2.0 * self.dmin
+                self.dlam = self.dmin if jump else max(0.5 * step, self.dmin)
+
+    def accept(self, att: Attempt, n_cut: int, t0: float) -> StepRecord:
+        """Make the attempt the new state; its record (initiation and broken included),
+        and the next increment size."""
+        model, opts, old = self.model, self.opts, self.st
+        self.cuts = 0
+        self.prev = (old.lam, self.y)
+        self.prev_smooth = not att.running and att.dp <= opts.dp_target * 2
+        self.y = att.y  # type: ignore[assignment]
+        st = FractureState(lam=self.lam_try, u=att.u, p=att.p, H=att.H,  # type: ignore[arg-type]
+                           step=old.step + 1, dlam=None, initiated=old.initiated,
+                           peak_force=old.peak_force, peak_lam=old.peak_lam)
+        info = dict(newton_iterations=att.newton, tangents=att.tangents,
+                    stagger_iterations=att.stagger,
+                    cutbacks=n_cut, dp=att.dp, running=att.running,
+                    converged=att.status == "converged", broken=False,
+                    wall=time.perf_counter() - t0)
+        rec = model.record(st.step, st, att.r, att.E, att.rn, info, opts)  # type: ignore[arg-type]
+        self.fnorm = max(att.force_level, 1e-300)
+        if np.isfinite(rec.force) and rec.force > st.peak_force:
+            st.peak_force, st.peak_lam = rec.force, st.lam
+        rec.broken = att.status == "broken" or model.is_broken(st.p, rec.force, st, st.lam,
+                                                               opts)
+        if self.initiation is None and not st.initiated and att.first_crack is not None:
+            self._initiate(st, rec, att.first_crack)
+        st.dlam = self.sign * self._next_size(att)
+        self.st = st
+        self.history.append(rec)
+        if opts.keep_states:
+            self.states.append(st.copy())
+        else:
+            self.states[-1:] = [st.copy()]
+        log.info("step %d: lam = %.6g, force = %.6g, min p = %.4f, Gamma = %.6g, %d stagger, "
+                 "%d Newton%s", rec.step, rec.lam, rec.force, rec.min_p, rec.crack_energy,
+                 rec.stagger_iterations, rec.newton_iterations,
+                 " (crack running)" if rec.running else "")
+        return rec
+
+    def _initiate(self, st: FractureState, rec: StepRecord,
+                  first_crack: tuple[int, float, int]) -> None:
+        """Crack initiation at this step: where the first vertex cracked, and where H
+        peaks."""
+        v, pv, _ = first_crack
+        pts = self.model.mesh.points
+        hv = int(np.argmax(np.where(self.new_ok, st.H, -np.inf)))
+        self.initiation = Initiation(st.step, st.lam, v, pts[v].copy(), pv, hv,
+                                     pts[hv].copy(), float(st.H[hv]))
+        st.initiated = True
+        rec.initiation = self.initiation
+        log.info("crack initiation at step %d, lam = %.6g, vertex %d at %s",
+                 st.step, st.lam, v, np.round(self.initiation.point, 6).tolist())
+
+    def _next_size(self, att: Attempt) -> float:
+        """The next increment (> 0): from how fast p changed and how hard Newton worked."""
+        opts = self.opts
+        factor = opts.dp_target / max(att.dp, 1e-12)
+        factor = min(max(factor, 0.5), opts.grow)
+        if att.newton > opts.easy_newton * max(att.stagger, 1) or att.running:
+            factor = min(factor, 1.0)
+        self.dlam = float(np.clip(self.step * factor, self.dmin, max(self.dmax, self.dmin)))
+        return self.dlam
+
+    def stop_after(self, rec: StepRecord, att: Attempt) -> bool:
+        """Whether the run ends after this accepted step (broken, or too many unconverged
+        steps in a row); sets the reason."""
+        opts = self.opts
+        if rec.broken:
+            self.stalls = 0
+        elif att.status == "stalled":
+            # the crack is still moving after max_stagger_running iterations at a fixed
+            # load: keep the state (recorded as not converged) and load on, but give up
+            # after max_unconverged such steps in a row
+            self.stalls += 1
+            log.warning("step %d not converged: %s", rec.step, att.reason)
+            if self.stalls >= opts.max_unconverged:
+                self.reason = f"{att.reason}; {self.stalls} unconverged steps in a row"
+                self.completed = False
+                return True
+        else:
+            self.stalls = 0
+        if rec.broken:
+            self.broken = True
+            if opts.stop_when_broken:
+                self.reason = f"broken at step {rec.step} (lam = {self.st.lam:.6g})"
+                self.completed = False
+                return True
+        return False
