@@ -167,6 +167,7 @@ def test_radial_displacement_monitor_is_the_lame_radial_reaction():
     model = FractureModel(mesh, Section(t, Hydrogel(mu, chi, 1e-3)),
                           PhaseFieldParams(1e6, 0.1), bcs)
     assert model.monitor == "left"
+    assert model.describe_monitor() == {"set": "left", "kind": "radial"}
     res = run_fracture(model, lam_end=1.0, n_steps=8,
                        options=FractureOptions(dlam_max=0.125, tol_r=1e-10, tol_p=1e-10,
                                                newton=NewtonOptions(rtol=1e-11)))
@@ -182,3 +183,70 @@ def test_radial_displacement_monitor_is_the_lame_radial_reaction():
     assert 4 * f[1] / d[1] == pytest.approx(f_lame / delta, rel=0.02)
     work = float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(d)))
     assert work == pytest.approx(res.history[-1].strain_energy, rel=1e-3)
+
+
+def test_callback_sees_step_0_of_a_new_run_and_not_the_state_it_continues_from() -> None:
+    """The rule of run_fracture's callback: a run from the unloaded state reports its step
+    0 (the same record as history[0]) before the first increment; a run continued from a
+    state starts with the next step (the state was reported by the run that made it)."""
+    model = strip_model(4, 1, 1.2)
+    opts = FractureOptions(dlam_max=0.25)
+    seen: list = []
+    first = run_fracture(model, 0.5, n_steps=2, options=opts,
+                         callback=lambda rec, st: seen.append((rec, st.copy())))
+    assert [r.step for r, _ in seen] == [r.step for r in first.history] == [0, 1, 2]
+    assert seen[0][0] is first.history[0] and seen[0][1].lam == 0.0
+    assert abs(seen[0][0].force) < 1e-12 and seen[0][0].newton_iterations == 0
+    for (_, st), kept in zip(seen, first.states):
+        assert st.lam == kept.lam and np.array_equal(st.u, kept.u)
+    more: list = []
+    second = run_fracture(model, 1.0, n_steps=2, options=opts, state=first.state,
+                          callback=lambda rec, st: more.append(rec))
+    assert second.history[0].step == 2  # the starting state, not passed to the callback
+    assert [r.step for r in more] == [r.step for r in second.history[1:]]
+    assert more[0].step == 3
+    stopped = run_fracture(model, 0.5, n_steps=2, options=opts,
+                           callback=lambda rec, st: True)
+    assert not stopped.completed and len(stopped.history) == 1
+
+
+def test_state_round_trips_through_checkpoint_arrays() -> None:
+    """FractureState.to_arrays gives the checkpoint's keys; from_arrays reads them back
+    (dlam None as NaN), also from a file written as old runs wrote it."""
+    import io
+
+    from gelshell.fracture import FractureState
+
+    model = strip_model(4, 1, 1.2)
+    st = model.initial_state()
+    d = st.to_arrays()
+    assert set(d) == {"lam", "u", "p", "H", "step", "dlam", "initiated", "peak_force",
+                      "peak_lam"}
+    assert np.isnan(d["dlam"])
+    back = FractureState.from_arrays({k: np.asarray(v) for k, v in d.items()})
+    assert back.dlam is None and back.step == 0 and np.array_equal(back.u, st.u)
+    st2 = FractureState(lam=0.3, u=st.u + 1.0, p=st.p * 0.5, H=st.H + 2.0, step=7,
+                        dlam=-0.05, initiated=True, peak_force=1.5, peak_lam=0.25)
+    buf = io.BytesIO()  # as gelshell.results.ResultsFolder.save_checkpoint writes it
+    np.savez(buf, **{k: np.asarray(v) for k, v in st2.to_arrays().items()}, rows=8)
+    buf.seek(0)
+    with np.load(buf) as f:
+        back = FractureState.from_arrays({k: f[k] for k in f.files})
+    for name in ("lam", "u", "p", "H", "step", "dlam", "initiated", "peak_force",
+                 "peak_lam"):
+        assert np.array_equal(getattr(back, name), getattr(st2, name)), name
+
+
+def test_model_reports_its_monitor_and_fracturing_parts() -> None:
+    model = strip_model(4, 1, 1.2)
+    assert model.describe_monitor() == {"set": "right", "kind": "direction",
+                                        "direction": [1.0, 0.0, 0.0]}
+    assert model.fracturing_parts() == [0]
+    point, cell = model.output_fields(model.initial_state())
+    assert point["displacement"].shape == (model.mesh.n_vertices, 3)
+    assert set(cell) == {"von_mises_over_mu", "stretch_max", "p_element"}
+    two = rectangle(4, 2, L, W)
+    two = two.replace(part=(two.points[two.triangles, 1].mean(axis=1) > 0.25).astype(int))
+    bcs = [Displacement.fixed("left", "xyz"), Displacement.prescribed("right", x=0.1)]
+    model = FractureModel(two, Section(T, MAT), {0: None, 1: FP}, bcs)
+    assert model.fracturing_parts() == [1]

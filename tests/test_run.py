@@ -165,3 +165,25 @@ def test_progress_time_left_is_a_lower_bound_until_a_crack_starts():
     left = [ln.split()[-1] for ln in lines]
     assert left[0].startswith(">0:00:") and int(left[0][-2:]) >= 29  # 10 s for 1/4: >= 30 s
     assert not left[1].startswith(">") and not left[2].startswith(">")
+
+
+def test_last_step_is_in_the_series_and_the_manifest_has_the_monitor(tmp_path):
+    """With output.every skipping steps, the last accepted step is still written to the
+    ParaView series (pictures can be drawn from the folder alone); a new run's manifest
+    names the force monitor and the fracturing parts."""
+    import xml.etree.ElementTree as ET
+
+    text = CONFIG.replace("[output]\n", "[output]\nevery = 4\n")
+    cfg = load_config(write_strip(tmp_path, text))
+    out = run_config(cfg, tmp_path / "out", quiet=True)
+    rows = read_history(tmp_path / "out" / "history.csv")
+    last = int(rows[-1]["step"])
+    assert last % 4 != 0, "the test needs a last step that 'every' skips"
+    root = ET.parse(tmp_path / "out" / "fields.pvd").getroot()
+    steps = [int(round(float(d.get("timestep")))) for d in root.iter("DataSet")]
+    assert steps == sorted({s for s in range(0, last + 1, 4)} | {last})
+    man = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert man["monitor"] == {"set": "right", "kind": "direction",
+                              "direction": [1.0, 0.0, 0.0]}
+    assert man["fracturing_parts"] == [0]
+    assert out.steps == len(rows)

@@ -312,9 +312,12 @@ def test_rollup_and_balloon_fine():
 
 
 def test_load_gradient_fallback_matches_the_pressure_work():
-    """d(grad Pi)/d lam by the affine difference equals -dW/du of the pressure."""
+    """d(grad Pi)/d lam by the affine difference equals -dW/du of the pressure, computed
+    here without the load code: W = P V(x), x = X + displacements, assembled from the
+    per-triangle volume gradient, and checked along a direction by a central difference
+    of the volume formula V = sum_t x0 . (x1 x x2) / 6."""
     from gelshell.bcs import Symmetry, build_constraints
-    from gelshell.loads import Pressure
+    from gelshell.loads import Pressure, volume_derivatives
     from gelshell.materials import Hydrogel
     from gelshell.newton import load_gradient_derivative
     from gelshell.problem import ShellProblem
@@ -325,7 +328,23 @@ def test_load_gradient_fallback_matches_the_pressure_work():
                                          Symmetry("z0", (0, 0, 1))])
     model = ShellModel(mesh, Section(0.01, Hydrogel(mu=1.0, chi=10.0, K=0.0)),
                        mirror_edges=mirror)
-    prob = ShellProblem(model, [Pressure(0.3)])
-    u = 0.01 * np.random.default_rng(4).normal(size=model.n_dof)
+    P = 0.3
+    prob = ShellProblem(model, [Pressure(P)])
+    rng = np.random.default_rng(4)
+    u = 0.01 * rng.normal(size=model.n_dof)
     d = load_gradient_derivative(prob, u, 0.7)
-    np.testing.assert_allclose(d, -prob.external.work(u)[1], atol=1e-12)
+
+    def volume(uu: np.ndarray) -> float:
+        x = (mesh.points + model.dofs.displacements(uu))[mesh.triangles]
+        return float(np.einsum("ij,ij->", x[:, 0], np.cross(x[:, 1], x[:, 2]))) / 6.0
+
+    _, gv, _ = volume_derivatives(mesh.points + model.dofs.displacements(u), mesh.triangles)
+    dW = np.zeros((mesh.n_vertices, 3))
+    np.add.at(dW, mesh.triangles, P * gv)
+    expected = -model.dofs.from_displacements(dW)  # the edge angles do no pressure work
+    assert np.abs(expected).max() > 1e-3
+    np.testing.assert_allclose(d, expected, atol=1e-12)
+    v = rng.normal(size=model.n_dof)
+    h = 1e-4
+    fd = P * (volume(u + h * v) - volume(u - h * v)) / (2 * h)
+    assert float(d @ v) == pytest.approx(-fd, rel=1e-7)
