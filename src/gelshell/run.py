@@ -4,7 +4,9 @@
 parts' sections and fracture properties, the boundary conditions and loads, and follows the
 load with the staggered fracture solver (:func:`gelshell.fracture.run_fracture`). Every
 accepted step is written at once (atomically, :mod:`gelshell.results`): a row of
-history.csv, a ParaView step, and a checkpoint of the solver state. Ctrl-C stops cleanly
+history.csv, a ParaView step (every ``output.every`` steps; the last step is always in the
+series), and a checkpoint of the solver state. The manifest names the force monitor and
+the fracturing parts (what the pictures need besides the series). Ctrl-C stops cleanly
 after the last written step; ``resume=True`` continues from the checkpoint. Pictures
 (force-displacement, contours of effective stress and phase field) are drawn at the end.
 """

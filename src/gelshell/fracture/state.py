@@ -32,7 +32,7 @@ class FractureOptions:
     max_stagger: int = 30         # per increment before it is cut back
     early_cut_check: int = 10     # after this many, cut if not contracting (0: never)
     stuck_jump: int = 2           # after this many such cuts in one increment: dlam_min
-    max_stagger_running: int = 400  # at the smallest increment (a running crack)
+    max_stagger_running: int = 200  # at the smallest increment (a running crack)
     max_unconverged: int = 3      # running steps in a row that may end unconverged
     dlam_min: float | None = None  # default 1e-3 |lam_end - lam0|
     dlam_max: float | None = None  # default |lam_end - lam0| / 4
