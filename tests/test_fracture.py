@@ -250,3 +250,16 @@ def test_model_reports_its_monitor_and_fracturing_parts() -> None:
     bcs = [Displacement.fixed("left", "xyz"), Displacement.prescribed("right", x=0.1)]
     model = FractureModel(two, Section(T, MAT), {0: None, 1: FP}, bcs)
     assert model.fracturing_parts() == [1]
+
+
+def test_phase_field_enters_the_problem_as_a_new_problem() -> None:
+    """ShellProblem.with_phase shares the model and the external work and leaves the
+    problem it was made from as it was (no hidden state)."""
+    model = strip_model(4, 1, 1.2)
+    base = model.problem
+    pe = np.full(model.mesh.n_triangles, 0.5)
+    damaged = base.with_phase(pe)
+    assert base.p_elem is None and damaged.p_elem is pe
+    assert damaged.model is base.model and damaged.external is base.external
+    u = model.amap.expand(np.zeros(model.amap.n_free), 1.0)
+    assert damaged.energy(u, 1.0) < base.energy(u, 1.0)

@@ -256,3 +256,36 @@ def test_inertia_correction_is_triggered_by_negative_pivots_alone():
     pd = newton(prob, amap, y0, 0.0, dataclasses.replace(one, linear_solver="pardiso"))
     assert pd.shifts == 1
     assert abs(pd.y[1]) > abs(lu.y[1])  # shifted: away from the saddle, not onto it
+
+
+def test_modified_newton_reuses_the_tangent_and_reaches_newtons_solution():
+    """The lazily re-factorised Newton: the same minimiser as newton(); a tangent cached
+    from a nearby state serves a second solve without a new assembly while it contracts
+    the residual; a tangent that fails (Hyperbola from |x| > 1 with a stale cache) falls
+    back to newton() and still converges."""
+    from gelshell.linsolve import make_solver
+    from gelshell.newton import TangentCache, modified_newton
+
+    ch = Chain(8)
+    amap = _bc(ch, 0.5)
+    y0 = 0.05 * np.random.default_rng(0).normal(size=amap.n_free)
+    opts = NewtonOptions(rtol=1e-12)
+    ref = newton(ch, amap, y0, 1.0, opts)
+    cache = TangentCache(make_solver("superlu"))
+    m = modified_newton(ch, amap, y0, 1.0, opts, cache, 0.0, rtol=1e-12, contraction=0.25)
+    assert m.converged and m.reason == "residual"
+    np.testing.assert_allclose(m.y, ref.y, atol=1e-9)
+    assert cache.count == m.tangents >= 1 and m.r0 > 0
+    # a nearby load: the cached factors are reused first
+    again = modified_newton(ch, amap, m.y, 1.0 + 1e-6, opts, cache, 0.0, rtol=1e-12,
+                            contraction=0.9)
+    assert again.converged and again.tangents < again.iterations
+    # near the saddle of the double well the fresh tangent gives no descent direction:
+    # the full Newton with the inertia correction takes over and finds a minimum
+    prob = DoubleWell()
+    fb = modified_newton(prob, ConstraintBuilder(2).build(), np.array([0.1, 0.0]), 0.0,
+                         NewtonOptions(), TangentCache(make_solver("superlu")), 0.0,
+                         rtol=1e-10, contraction=0.25)
+    assert fb.converged and fb.iterations >= 1, fb.reason
+    assert abs(abs(fb.y[0]) - 1) < 0.05
+    assert np.linalg.eigvalsh(prob.energy_gradient_hessian(fb.y)[2].toarray()).min() > 0
