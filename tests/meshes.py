@@ -120,7 +120,7 @@ def write_strip(folder, text: str):
     """Write ``strip.vtu`` (the 4 x 1 element strip) and ``strip.toml`` = text into folder;
     returns the TOML path."""
     from gelshell.io import write_mesh
-    from gelshell.verify.cases import rectangle
+    from gelshell.geometry.simple import rectangle
 
     write_mesh(folder / "strip.vtu", rectangle(4, 1, 2.0, 0.5))
     p = folder / "strip.toml"

@@ -1,4 +1,5 @@
-"""Staggered fracture solver (DESIGN 1.5): the homogeneous semi-analytic solution of the
+"""Staggered fracture solver (docs/theory.md#staggered-scheme): the homogeneous
+semi-analytic solution of the
 split model on two meshes, irreversibility under unloading, restart, and a crack that
 starts in a weak band, runs at a fixed load and breaks the strip. Small meshes only (the
 notched plate lives in ``gelshell verify notched-plate`` and benchmarks/notched_plate.py)."""
@@ -14,7 +15,7 @@ from gelshell.materials import Hydrogel
 from gelshell.newton import NewtonOptions
 from gelshell.phasefield import PhaseFieldParams, homogeneous_uniaxial_tension
 from gelshell.shell.model import Section
-from gelshell.verify.cases import rectangle
+from gelshell.geometry.simple import rectangle
 
 L, W, T = 2.0, 0.5, 0.05
 MAT = Hydrogel(1.0, 2.17, 1e-3)

@@ -25,7 +25,3 @@ def test_a_cracked_vertex_cuts_a_path():
     assert not cracked_apart(edges, p, 0.5, np.array([0]), np.array([3]))
     p[2] = 0.1
     assert cracked_apart(edges, p, 0.5, np.array([0]), np.array([3]))
-    # the forwarder in phasefield gives the same answer until its callers switch
-    from gelshell.phasefield import cracked_apart as old
-
-    assert old(edges, p, 0.5, np.array([0]), np.array([3]))

@@ -1,4 +1,4 @@
-"""Discrete Kirchhoff-Love kinematics with one angle per edge (DESIGN 1.3, section 4).
+"""Discrete Kirchhoff-Love kinematics with one angle per edge (docs/theory.md#shell-kinematics).
 
 Checks: stencil topology; gradient and Hessian of the 21-DOF element energy vs finite
 differences (all three slot kinds); rigid-motion invariance; the edge-angle sign convention
@@ -516,7 +516,7 @@ def test_cylinder_bending_converges_on_irregular_mesh(record_property: Any) -> N
     # away from the free edges the element is (nearly) exact, b included
     assert all(abs(r["err_core"]) < 1e-3 for r in rows[1:])
     assert rows[-1]["b_core"] < 1e-2
-    # without edge angles: no convergence on the irregular mesh (DESIGN: +29 %)
+    # without edge angles: no convergence on the irregular mesh (docs/theory.md#shell-kinematics)
     assert all(r["err_core_phi0"] > 0.1 for r in rows)
     assert rows[-1]["err_core_phi0"] >= rows[0]["err_core_phi0"]
     assert abs(rows[-1]["err_phi0"]) > 5 * err[-1]

@@ -560,7 +560,7 @@ def test_effective_stress_equibiaxial() -> None:
 
 
 # ----------------------------------------------------------------------------------------------
-# batching (guards the LAPACK-in-vmap hang of jax 0.10.2, DESIGN.md 5)
+# batching (guards the LAPACK-in-vmap hang of jax 0.10.2, docs/theory.md#kernels-and-linear-solvers)
 # ----------------------------------------------------------------------------------------------
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from gelshell.geometry.matrix import broken_fibres, fibred_matrix
-from gelshell.phasefield import cracked_apart
+from gelshell.graph import cracked_apart
 
 
 def test_cracked_apart_on_a_path_graph():

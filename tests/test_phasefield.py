@@ -1,4 +1,5 @@
-"""Graph phase field (seed eq. 4, DESIGN 1.4): Laplacians, areas, the SPD system, closed-form
+"""Graph phase field (seed eq. 4, docs/theory.md#phase-field): Laplacians, areas, the
+SPD system, closed-form
 solutions, the discrete maximum principle, history, parts and pre-cracks. numpy only."""
 
 from __future__ import annotations

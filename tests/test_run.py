@@ -12,7 +12,7 @@ from gelshell.config import ConfigError, load_config
 from gelshell.io import write_mesh
 from gelshell.results import read_history
 from gelshell.run import run_config
-from gelshell.verify.cases import rectangle
+from gelshell.geometry.simple import rectangle
 
 from meshes import strip_config, write_strip
 

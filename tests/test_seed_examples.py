@@ -34,7 +34,7 @@ def test_examples_are_listed():
 
 @pytest.mark.parametrize("name", SEEDS)
 def test_config_states_the_seed_parameters(name):
-    """Nondimensional groups of DESIGN 2, read from the files as shipped."""
+    """Nondimensional groups of docs/theory.md#seed-devices, read from the files as shipped."""
     cfg = load_config(example_path(name))
     assert cfg.name == name and cfg.description
     gel = [p for p in cfg.parts if p.material.name == "hydrogel"]

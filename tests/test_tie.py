@@ -24,7 +24,7 @@ from gelshell.problem import solve_static
 from gelshell.shell.model import Section, ShellModel
 from gelshell.tie import (TieError, closest_points_on_triangles, project_points,
                           project_slave, snap_to_master, tie_constraints)
-from gelshell.verify.cases import rectangle
+from gelshell.geometry.simple import rectangle
 
 MAT = Hydrogel(mu=1.0, chi=2.17, K=1e-3)
 

@@ -28,7 +28,7 @@ from gelshell.io import write_mesh
 from gelshell.materials import uniaxial_tension_hydrogel
 from gelshell.recipe import read_recipe
 from gelshell.tune import Target, tune
-from gelshell.verify.cases import rectangle
+from gelshell.geometry.simple import rectangle
 
 from meshes import strip_config
 

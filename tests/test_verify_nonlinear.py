@@ -16,7 +16,7 @@ from gelshell.loads import EndMoment, ExternalWork, PointForce
 from gelshell.newton import (NewtonOptions, load_control, newton, newton_controlled,
                              solve_arclength)
 from gelshell.verify import case
-from gelshell.verify.cases import rectangle
+from gelshell.geometry.simple import rectangle
 from gelshell.verify.nonlinear import (balloon, balloon_pressure_incompressible,
                                        balloon_pressure_model, balloon_run, octant_sphere,
                                        rollup, rollup_run)

@@ -20,7 +20,7 @@ from gelshell.loads import ExternalWork, PointForce
 from gelshell.shell.model import Section, ShellModel
 from gelshell.verify import case
 from gelshell.verify import obstacle as ob
-from gelshell.verify.cases import rectangle
+from gelshell.geometry.simple import rectangle
 
 COARSE, FINER = 6, 11  # 72 and 242 triangles: one padded kernel size (256)
 

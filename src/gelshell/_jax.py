@@ -5,7 +5,7 @@ Element kernels call :func:`jax_x64` before they build anything. Doing this in a
 build switches JAX to double precision, which every kernel needs (single precision loses the
 small bending terms of thin shells).
 
-Known trap (DESIGN.md section 5): jax 0.10.2 on the project's machines hangs when a vmapped
+Known trap (docs/theory.md#kernels-and-linear-solvers): jax 0.10.2 hangs when a vmapped
 kernel contains a LAPACK custom call (``jnp.linalg.solve``/``inv``/``eigh``) and the batch is
 larger than ~1,500 elements. Kernels therefore write all 2x2 / 3x3 algebra out explicitly.
 """

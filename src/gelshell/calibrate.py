@@ -1,7 +1,8 @@
 """Calibrate the fracture energy Gc from a uniaxial tensile test of a gel strip.
 
 Why: the designer measures a strip, the model needs Gc for a chosen length scale l. In a
-homogeneous strip the split neo-Hookean phase-field model (DESIGN 1.1, 1.4) has a
+homogeneous strip the split neo-Hookean phase-field model (docs/theory.md#hydrogel,
+docs/theory.md#phase-field) has a
 semi-analytic solution (:func:`gelshell.phasefield.homogeneous_uniaxial_tension`): at each
 stretch lambda the uniform phase field is the fixed point
 

@@ -5,8 +5,8 @@ the reduced system of a constrained model), so the direct solvers are used in th
 *symmetric indefinite* modes:
 
 * ``"pardiso"``: Intel MKL PARDISO through pypardiso (matrix type -2, upper triangle, Bunch-
-  Kaufman pivoting with perturbation). Measured on the project's 2-core machine for a
-  35k-DOF capsule system: factor 0.3 s, solve 0.03 s (DESIGN.md section 5). It also reports
+  Kaufman pivoting with perturbation): about 0.3 s to factorise and 0.03 s to solve the
+  35k-DOF capsule system (docs/theory.md#kernels-and-linear-solvers). It also reports
   the inertia (numbers of positive/negative pivots), which tells a stable equilibrium from
   an unstable one.
 * ``"superlu"``: SciPy's SuperLU with ``permc_spec="MMD_AT_PLUS_A"``, ``SymmetricMode`` and
@@ -18,8 +18,8 @@ and logs the choice.
 
 PARDISO's threads: MKL's default (one per core) busy-waits when the cores are shared with
 other work, and the staggered fracture runs make hundreds of factorisations of mid-size
-systems. On the project's 2-core machine a coarse biosensor run took 89 s with MKL's
-default threads (42 s of it in 349 PARDISO calls) and 48 s with one thread;
+systems: on a shared 2-core machine one thread made a coarse run nearly twice as fast as
+MKL's default (docs/seed_devices.md#changes-elsewhere-found-by-these-runs);
 ``benchmarks/pardiso_threads.py`` measures the factorisation alone. So PARDISO uses
 ``GELSHELL_PARDISO_THREADS`` threads if that is set, else ``MKL_NUM_THREADS`` if set, else 1.
 """

@@ -26,7 +26,6 @@ from typing import Any, ClassVar, Mapping
 import numpy as np
 import scipy.sparse as sp
 
-from .bcs import vertex_set
 from .dofs import DofLayout
 from .mesh import SurfaceMesh
 from .schema import ConfigError, _fmt, _keys, _num, _str, _table, _vec3
@@ -113,7 +112,7 @@ class PointForce(ConfigLoad):
         work.nodal += self.nodal(work.mesh)
 
     def nodal(self, mesh: SurfaceMesh) -> np.ndarray:
-        verts = vertex_set(mesh, self.set)
+        verts = mesh.vertex_set(self.set)
         f = np.zeros((mesh.n_vertices, 3))
         share = np.asarray(self.force, float) / (len(verts) if self.total else 1)
         f[verts] += share
@@ -299,12 +298,11 @@ class _BoundEndMoment:
         """Triangle paths (anchor face ... end face) through interior edges, one per edge."""
         from scipy.sparse.csgraph import breadth_first_order
 
-        from .bcs import vertex_set
 
         m = self.mesh.n_triangles
         et = self.mesh.edge_triangles
         inner = et[:, 1] >= 0
-        verts = vertex_set(self.mesh, anchor)
+        verts = self.mesh.vertex_set(anchor)
         start = np.nonzero(np.isin(self.mesh.triangles, verts).any(axis=1))[0]
         if len(start) == 0:
             raise ValueError(f"EndMoment: anchor set {anchor!r} touches no triangle")

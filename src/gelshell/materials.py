@@ -1,6 +1,6 @@
 """Hyperelastic materials evaluated at one thickness point of a shell, under plane stress.
 
-Two materials (DESIGN.md 1.1, 1.2):
+Two materials (docs/theory.md#hydrogel, docs/theory.md#heart-tissue):
 
 * :class:`Hydrogel` -- compressible neo-Hookean with the tension/compression split of the seed
   (eq. 1-3): ``W = g(p) W+ + W-``. The split is applied at every thickness point, not to
@@ -36,8 +36,8 @@ Newton step on the local quadratic model for Ogden.
 Because ``lambda3`` is a stationary point, ``jax.grad``/``jax.hessian`` of the returned energy
 are the exact condensed stress and consistent condensed tangent.
 
-No LAPACK calls anywhere (DESIGN.md 5: jax 0.10.2 hangs when vmapped kernels with LAPACK custom
-calls exceed ~1,500 elements); all 2x2 algebra is written out.
+No LAPACK calls anywhere (jax 0.10.2 hangs when vmapped kernels with LAPACK custom calls exceed
+~1,500 elements, docs/theory.md#kernels-and-linear-solvers); all 2x2 algebra is written out.
 """
 
 from __future__ import annotations
@@ -188,7 +188,7 @@ MATERIALS: dict[str, type[Material]] = {}
 
 @dataclasses.dataclass(frozen=True)
 class Hydrogel(Material):
-    """Neo-Hookean hydrogel with tension/compression split (seed eq. 1-3, DESIGN.md 1.1).
+    """Neo-Hookean hydrogel with tension/compression split (seed eq. 1-3, docs/theory.md#hydrogel).
 
     mu: initial shear modulus (> 0); chi: Lame constant (>= 0); K: residual stiffness of the
     degradation g(p) = (1 - K) p^2 + K (0 <= K < 1).
@@ -254,7 +254,7 @@ class Hydrogel(Material):
 
 @dataclasses.dataclass(frozen=True)
 class Ogden(Material):
-    """One-term Ogden with volumetric penalty (seed eq. 5-6, DESIGN.md 1.2).
+    """One-term Ogden with volumetric penalty (seed eq. 5-6, docs/theory.md#heart-tissue).
 
     W = 2 mu/alpha^2 (sum_i lbar_i^alpha - 3) + kappa/2 (J - 1)^2, lbar_i = J^(-1/3) lambda_i.
     With this normalisation the small-strain shear modulus is mu and the bulk modulus kappa.

@@ -10,7 +10,8 @@ Conventions
 * ``points`` (n, 3) float64, ``triangles`` (m, 3) int64 (counter-clockwise seen from the
   side the normal points to).
 * Edge ``i`` of a triangle is the edge *opposite* its vertex ``i``:
-  edge 0 = (v1, v2), edge 1 = (v2, v0), edge 2 = (v0, v1). The shell element (DESIGN 1.3)
+  edge 0 = (v1, v2), edge 1 = (v2, v0), edge 2 = (v0, v1). The shell element
+  (docs/theory.md#shell-kinematics)
   indexes its second fundamental form the same way.
 * ``edges`` (ne, 2) holds each undirected edge once, as a sorted vertex pair, in
   lexicographic order; edge indices are therefore independent of the triangle order.

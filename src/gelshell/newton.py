@@ -1,7 +1,8 @@
 """Newton-Raphson with an energy line search, and adaptive load stepping.
 
 The mechanics of a hyperelastic shell is the minimisation of one total energy
-``Pi(u) = E_int(u) - W_ext(u)`` (DESIGN 1.5; FEniCS' "one functional" discipline). The solver
+``Pi(u) = E_int(u) - W_ext(u)`` (docs/theory.md#staggered-scheme; FEniCS' "one
+functional" discipline). The solver
 therefore only needs, from a problem, the energy, its gradient and its Hessian at a full DOF
 vector; constraints enter through the affine map ``u = T y + g(lam)``
 (:mod:`gelshell.constraints`).
@@ -99,8 +100,8 @@ def newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam: float,
 
     The tangent is assembled only where a Newton direction is needed: line-search trials
     and the final, converged state evaluate energy and gradient only (a shell Hessian costs
-    ~15 gradients: measured 3.7 s against 0.24 s on the 11k-triangle capsule, shared
-    machine), so a backtrack or the convergence test costs no Hessian.
+    ~15 gradients, docs/seed_devices.md#changes-elsewhere-found-by-these-runs), so a
+    backtrack or the convergence test costs no Hessian.
     """
     solver = solver or make_solver(options.linear_solver)
     y = np.array(y0, float)
@@ -199,9 +200,9 @@ def _shifted_direction(solver: LinearSolver, K: sp.spmatrix, r: np.ndarray,
 
     Why: past a mechanical instability at frozen p (a crack that has just cut through a
     ligament) the tangent is indefinite, the Newton direction is not a descent direction,
-    and the energy line search crawls (alpha ~ 0.1) or fails: measured on the coarse
-    compressed capsule, two crack runs of ~75 staggered iterations each were thrown away
-    by such failures. A shifted tangent gives a descent direction that is Newton's where
+    and the energy line search crawls (alpha ~ 0.1) or fails, and each failure throws a
+    whole crack run away (docs/phasefield.md#2-the-staggered-scheme).
+    A shifted tangent gives a descent direction that is Newton's where
     the tangent is positive definite and a scaled gradient step where it is not: the
     inertia correction of Waechter & Biegler 2006 (IPOPT, sec. 3.1), start from a third of
     the last shift, else 1e-4, and grow it tenfold (IPOPT: eightfold, a shift of the

@@ -1,6 +1,7 @@
 """Multi-part models: several surface meshes joined into one, with named pieces and parts.
 
-A device made of several bodies (the heart and the biosensor glued on it, DESIGN 2) is
+A device made of several bodies (the heart and the biosensor glued on it,
+docs/theory.md#seed-devices) is
 analysed as one :class:`~gelshell.mesh.SurfaceMesh` whose pieces share no vertex: the
 pieces are coupled only through constraints (a tie, :mod:`gelshell.tie`), never by merging
 nodes, so a sensor mesh need not match the heart mesh it sits on.

@@ -1,4 +1,4 @@
-"""The phase field on the mesh graph (seed eq. 4, DESIGN 1.4).
+"""The phase field on the mesh graph (seed eq. 4, docs/theory.md#phase-field).
 
 Nodal values p_i (1 intact, 0 broken) on the vertices of the fracturing parts solve, at
 every vertex i,
@@ -298,7 +298,6 @@ class PhaseField:
         :class:`PhaseFieldParams` for every hydrogel part, or part id -> params or None).
         ``precrack`` names vertex or edge sets where p = 0; ``tied`` (k, 2) vertex pairs
         share one p and one history (a half-turn cut, :func:`gelshell.bcs.tied_vertices`)."""
-        from .bcs import vertex_set
 
         m = mesh.n_triangles
         Gc, ll, K, t = (np.full(m, np.nan) for _ in range(4))
@@ -316,7 +315,7 @@ class PhaseField:
                                  f"fractures (a split W+, e.g. Hydrogel), got "
                                  f"{type(sec.material).__name__}")
             Gc[sel], ll[sel], K[sel] = fp.Gc, fp.l, sec.material.residual_stiffness
-        pre = [vertex_set(mesh, name) for name in precrack]
+        pre = [mesh.vertex_set(name) for name in precrack]
         verts = np.unique(np.concatenate(pre)) if pre else None
         return cls(mesh, Gc, ll, np.nan_to_num(K), t, laplacian=laplacian, area=area,
                    precrack=verts, tied=tied)
@@ -424,15 +423,6 @@ class PhaseField:
         intrinsic construction as round-off of either sign)."""
         w = self.weights
         return int(np.sum(w < -rel_tol * (np.abs(w).max(initial=0.0))))
-
-
-def cracked_apart(edges: np.ndarray, p: np.ndarray, threshold: float, a: np.ndarray,
-                  b: np.ndarray) -> bool:
-    """:func:`gelshell.graph.cracked_apart` (moved to gelshell.graph; callers switch at
-    merge)."""
-    from .graph import cracked_apart as _cracked_apart
-
-    return _cracked_apart(edges, p, threshold, a, b)
 
 
 

@@ -13,7 +13,7 @@ from typing import Mapping, Sequence
 import numpy as np
 import scipy.sparse as sp
 
-from .bcs import BC, build_constraints, vertex_set
+from .bcs import BC, build_constraints
 from .constraints import AffineMap
 from .loads import ExternalWork, Load
 from .mesh import SurfaceMesh
@@ -88,7 +88,7 @@ class StaticSolution:
         tied slaves, are passed to their masters first: see AffineMap.reactions)."""
         s = self.path.steps[step]
         r = self.amap.reactions(self.problem.residual(self.u(step), s.lam))
-        verts = vertex_set(self.model.mesh, set_name)
+        verts = self.model.mesh.vertex_set(set_name)
         return self.model.dofs.displacements(r)[verts].sum(axis=0)
 
     def strain_energy(self, step: int = -1) -> float:

@@ -99,8 +99,7 @@ class Progress:
 
     "left" extrapolates the load rate so far. Until a crack has started it is a lower bound,
     shown as ``>h:mm:ss``: the increments in which a crack starts and runs cost 10-100
-    elastic ones (the seed-size capsule: 312 of 821 s in the one increment of the running
-    crack), and nothing before them predicts that.
+    elastic ones (docs/seed_devices.md#wall-times), and nothing before them predicts that.
     """
 
     lam_end: float

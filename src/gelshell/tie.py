@@ -33,7 +33,8 @@ slave follow a rigid motion of the master exactly).
 
 The slave's edge angles stay free
 ---------------------------------
-The discrete Kirchhoff-Love element (DESIGN 1.3) has no rotational DOF at vertices; its
+The discrete Kirchhoff-Love element (docs/theory.md#shell-kinematics) has no rotational
+DOF at vertices; its
 mid-edge angle phi_e is the deviation of the mid-edge director from the bisector of the two
 adjacent faces, an edge-local DOF of the Morley type. For a Kirchhoff-Love shell the
 director is the normal of the deformed mid-surface (no transverse shear), so once the
@@ -45,7 +46,8 @@ heart because its shape is the heart's. Tying phi_e as well would be an over-con
 the master's director at a foot point is not defined on non-matching meshes (it jumps across
 master edges, and the master's phi live on master edges only), the slave's dihedral angles
 already carry the shape, and phi_e = 0 would turn the slave into the mid-edge-average
-variant that does not converge on irregular meshes (DESIGN 1.3). With every slave vertex
+variant that does not converge on irregular meshes
+(docs/theory.md#shell-kinematics). With every slave vertex
 tied the slave's remaining unknowns are its edge angles, each with positive bending
 stiffness, so the reduced tangent stays non-singular.
 

@@ -22,7 +22,7 @@ A new condition: a module here with a :class:`BoundaryCondition` subclass (its
 """
 
 from .base import (BC, BC_TYPES, BoundaryCondition, ConstraintContext, bc_from_config,
-                   build_constraints, radial_directions, tied_vertices, vertex_set)
+                   build_constraints, radial_directions, tied_vertices)
 from .displacement import Displacement
 from .planes import Antisymmetry, Clamp, Symmetry
 from .tie import Tie
@@ -32,5 +32,5 @@ from .roller import Roller
 
 __all__ = ["Displacement", "Symmetry", "Clamp", "Antisymmetry", "Tie", "RadialDisplacement",
            "HalfTurn", "Roller", "BC", "BoundaryCondition", "BC_TYPES", "ConstraintContext",
-           "bc_from_config", "build_constraints", "vertex_set", "radial_directions",
+           "bc_from_config", "build_constraints", "radial_directions",
            "tied_vertices"]

@@ -29,7 +29,7 @@ from ..mesh import MeshError, SurfaceMesh
 from ..schema import ConfigError, _keys, _str, _table, _vec3
 
 __all__ = ["BoundaryCondition", "BC", "BC_TYPES", "ConstraintContext", "bc_from_config",
-           "build_constraints", "tied_vertices", "vertex_set", "radial_directions"]
+           "build_constraints", "tied_vertices", "radial_directions"]
 
 #: TOML ``type`` -> the class that reads it, in registration order
 BC_TYPES: dict[str, type["BoundaryCondition"]] = {}
@@ -115,16 +115,6 @@ def nonzero_vec3(path: str, v: Any) -> tuple[float, float, float]:
     if not any(n):
         raise ConfigError(f"{path} = {list(n)}: must be non-zero")
     return n
-
-
-def vertex_set(mesh: SurfaceMesh, name: str) -> np.ndarray:
-    """Vertices of a named vertex set, or of an edge set of that name."""
-    if name in mesh.vertex_sets:
-        return mesh.vertex_sets[name]
-    if name in mesh.edge_sets:
-        return mesh.edge_set_vertices(name)
-    known = sorted(set(mesh.vertex_sets) | set(mesh.edge_sets))
-    raise MeshError(f"no vertex or edge set named {name!r}; the mesh has: {', '.join(known)}")
 
 
 def edge_set(mesh: SurfaceMesh, name: str, what: str) -> np.ndarray:

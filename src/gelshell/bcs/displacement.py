@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Mapping
 
 from ..schema import ConfigError, _num, _str
-from .base import BoundaryCondition, ConstraintContext, vertex_set
+from .base import BoundaryCondition, ConstraintContext
 
 __all__ = ["Displacement"]
 
@@ -71,7 +71,7 @@ class Displacement(BoundaryCondition):
                 "scaled": list(self.scaled)}
 
     def apply(self, ctx: ConstraintContext) -> None:
-        verts = vertex_set(ctx.mesh, self.set)
+        verts = ctx.mesh.vertex_set(self.set)
         for c in range(3):
             v0, v1 = self.value[c], self.scaled[c]
             if v0 is None and v1 is None:

@@ -7,8 +7,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Mapping
 
 from ..schema import _num, _str, _vec3
-from .base import BoundaryCondition, ConstraintContext, nonzero_vec3, radial_directions, \
-    vertex_set
+from .base import BoundaryCondition, ConstraintContext, nonzero_vec3, radial_directions
 
 __all__ = ["RadialDisplacement"]
 
@@ -18,7 +17,8 @@ class RadialDisplacement(BoundaryCondition):
     """u_v = lam * amplitude * e_r(v) on a vertex (or edge) set, e_r(v) the unit vector from
     the axis (through ``point`` along ``axis``) to the reference position of v, normal to
     the axis. All three components are prescribed (no axial motion): a uniform dilation of
-    a tube, e.g. the great-vessel wall of the heart (DESIGN 2). A vertex on the axis has no
+    a tube, e.g. the great-vessel wall of the heart (docs/theory.md#seed-devices). A vertex on the
+    axis has no
     radial direction and is an error."""
 
     config_keys: ClassVar[dict[str, tuple[set[str], set[str]]]] = {
@@ -44,7 +44,7 @@ class RadialDisplacement(BoundaryCondition):
                 "axis": list(self.axis), "point": list(self.point)}
 
     def apply(self, ctx: ConstraintContext) -> None:
-        verts = vertex_set(ctx.mesh, self.set)
+        verts = ctx.mesh.vertex_set(self.set)
         er = radial_directions(ctx.mesh.points[verts], self.axis, self.point)  # (k, 3)
         for c in range(3):
             ctx.builder.fix(ctx.dofs.vertex(verts, c), value=0.0,

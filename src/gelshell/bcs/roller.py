@@ -9,7 +9,7 @@ from typing import Any, ClassVar, Mapping
 
 from ..schema import _str, _vec3
 from .base import (BoundaryCondition, ConstraintContext, check_on_plane, nonzero_vec3,
-                   plane_constraint, unit, vertex_set)
+                   plane_constraint, unit)
 
 __all__ = ["Roller"]
 
@@ -41,7 +41,7 @@ class Roller(BoundaryCondition):
 
     def apply(self, ctx: ConstraintContext) -> None:
         what = f"roller on {self.set!r}"
-        verts = vertex_set(ctx.mesh, self.set)
+        verts = ctx.mesh.vertex_set(self.set)
         n = unit(self.normal, what)
         check_on_plane(ctx, verts, self.point, n, what)
         plane_constraint(ctx.builder, ctx.dofs, verts, n, what)

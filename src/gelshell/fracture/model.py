@@ -9,10 +9,11 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..bcs import (BC, Displacement, RadialDisplacement, build_constraints, tied_vertices,
-                   radial_directions, vertex_set)
+                   radial_directions)
+from ..graph import cracked_apart
 from ..loads import Load
 from ..mesh import SurfaceMesh
-from ..phasefield import PhaseField, PhaseFieldParams, cracked_apart
+from ..phasefield import PhaseField, PhaseFieldParams
 from ..problem import ShellProblem
 from ..shell.model import Section, ShellModel
 from .state import FractureOptions, FractureState, StepRecord
@@ -74,7 +75,7 @@ class FractureModel:
                     self.direction = np.array([v or 0.0 for v in bc.scaled], float)
             n = np.linalg.norm(self.direction)
             rad = [bc for bc in radial if bc.set == monitor]
-            pts = mesh.points[vertex_set(mesh, monitor)]
+            pts = mesh.points[mesh.vertex_set(monitor)]
             if n > 0:
                 self.direction /= n
                 self._monitor_dirs = np.broadcast_to(self.direction, pts.shape)
@@ -88,11 +89,11 @@ class FractureModel:
             if monitor not in names:
                 names.append(monitor)
         self.report = names
-        self._report_vertices = {s: vertex_set(mesh, s) for s in names}
+        self._report_vertices = {s: mesh.vertex_set(s) for s in names}
         self.separate = separate
         if separate is not None:
-            self._separate_vertices = (vertex_set(mesh, separate[0]),
-                                       vertex_set(mesh, separate[1]))
+            self._separate_vertices = (mesh.vertex_set(separate[0]),
+                                       mesh.vertex_set(separate[1]))
         self._fs = self.problem.external.force_scale()
         self._p_init: np.ndarray | None = None
 

@@ -171,7 +171,7 @@ class _Stepper:
                 # A staggered iteration that does not contract at two increment sizes
                 # within one increment is an unstable crack ahead (the equilibrium branch
                 # ends within the increment): halving on costs 10-30 iterations per level
-                # (measured on the seed-size matrix: 5 levels, 330 of a 960 s run) and ends
+                # (docs/phasefield.md#2-the-staggered-scheme) and ends
                 # at the smallest increment anyway, so go there at once; also when half
                 # would be < 2 dmin.
                 jump = stuck >= opts.stuck_jump > 0 or 0.5 * step < 2.0 * self.dmin

@@ -1,4 +1,6 @@
-"""The fibred cell-culture matrix (seed device 4, DESIGN 2): a 4.0 x 1.0 sheet of fibres.
+"""The fibred cell-culture matrix (seed device 4): a 4.0 x 1.0 sheet of fibres.
+
+Seed device: docs/theory.md#seed-devices.
 
 Geometry
 --------

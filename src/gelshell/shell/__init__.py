@@ -1,1 +1,4 @@
-"""Discrete Kirchhoff-Love shell: stencil topology and one-element kinematics (DESIGN 1.3)."""
+"""Discrete Kirchhoff-Love shell: stencil topology and one-element kinematics.
+
+Theory: docs/theory.md#shell-kinematics.
+"""

@@ -1,9 +1,10 @@
 """One-element kinematics of the discrete Kirchhoff-Love shell with one angle per edge.
 
-DESIGN 1.3; the family of libshell's MidedgeAngleSin/Tan formulations (Weischedel 2012,
+docs/theory.md#shell-kinematics; the family of libshell's MidedgeAngleSin/Tan formulations
+(Weischedel 2012,
 Grinspun et al. 2006). Pure JAX functions of one triangle's stencil, meant to be vmapped
 over elements. No ``jnp.linalg`` anywhere (jax 0.10.2 hangs on LAPACK custom calls in large
-vmapped batches, DESIGN 5): the 2x2 algebra is written out.
+vmapped batches, docs/theory.md#kernels-and-linear-solvers): the 2x2 algebra is written out.
 
 Element data (one triangle; see :mod:`gelshell.shell.stencil` for the slot kinds):
 
@@ -223,7 +224,7 @@ def reference_forms(qbar: Any, sign: Any, kind: Any, plane_point: Any, plane_nor
 
 def thickness_quadrature(a: Any, b: Any, abar: Any, bbar: Any, thickness: Any,
                          n_gauss: int = 4) -> tuple[Any, Any, Any]:
-    """Gauss-Legendre points through the thickness (DESIGN 1.3).
+    """Gauss-Legendre points through the thickness (docs/theory.md#thickness-integration).
 
     Returns gbar (n_gauss, 2, 2), g (n_gauss, 2, 2) and weights w (n_gauss,) such that
     the element energy is sum_k w_k W(gbar_k, g_k) for a density W per reference volume:
@@ -269,7 +270,7 @@ def energy_from_forms(a: Any, b: Any, abar: Any, bbar: Any, material_fn: Materia
 def element_energy(q: Any, phi: Any, sign: Any, kind: Any, plane_point: Any,
                    plane_normal: Any, qbar: Any, material_fn: MaterialFn, thickness: Any,
                    n_gauss: int = 4, variant: str = "sin", material_args: tuple = ()) -> Any:
-    """Reference implementation of the element energy of DESIGN 1.3.
+    """Reference implementation of the element energy of docs/theory.md#shell-kinematics.
 
     q (6, 3) current and qbar (6, 3) reference stencil positions (reference phi = 0), other
     element data as in :func:`fundamental_forms`; see :func:`energy_from_forms`.

@@ -1,6 +1,7 @@
 """The shell model: a mesh with sections, its DOF layout and its assembled energy.
 
-One element energy is the single source of truth (DESIGN 1.3): the 21-DOF discrete
+One element energy is the single source of truth (docs/theory.md#shell-kinematics):
+the 21-DOF discrete
 Kirchhoff-Love triangle of :mod:`gelshell.shell.kinematics` with a material density
 integrated at ``n_gauss`` points through the thickness. Gradient and Hessian are its JAX
 derivatives, vmapped over elements and assembled through a pattern computed once.
@@ -9,7 +10,8 @@ DOF layout of the full vector ``u`` (n_dof,): :class:`gelshell.dofs.DofLayout`
 (``model.dofs``; vertex displacements, then edge angles). Reference state: u = 0.
 
 Element batches are padded to a few bucket sizes so that meshes of similar size share one
-compiled kernel (JAX compiles once per shape; DESIGN 5); padded elements get weight 0.
+compiled kernel (JAX compiles once per shape; docs/theory.md#kernels-and-linear-solvers);
+padded elements get weight 0.
 """
 
 from __future__ import annotations
@@ -46,7 +48,8 @@ class Section:
         if not (np.isfinite(self.thickness) and self.thickness > 0):
             raise ValueError(f"Section: thickness must be > 0, got {self.thickness!r}")
         if int(self.n_gauss) < 2:
-            raise ValueError(f"Section: n_gauss must be >= 2 (DESIGN asks >= 3), "
+            raise ValueError(f"Section: n_gauss must be >= 2 (>= 3 advised, "
+                             f"docs/theory.md#thickness-integration), "
                              f"got {self.n_gauss!r}")
         if not isinstance(self.material, Material):
             raise TypeError(f"Section: material must be a gelshell.materials.Material "
@@ -189,7 +192,7 @@ class _Group:
 
 
 class ShellModel:
-    """Discrete Kirchhoff-Love shell on a :class:`SurfaceMesh` (DESIGN 1.3).
+    """Discrete Kirchhoff-Love shell on a :class:`SurfaceMesh` (docs/theory.md#shell-kinematics).
 
     Parameters
     ----------
@@ -369,7 +372,8 @@ class ShellModel:
         return out
 
     def driving_energy(self, u: np.ndarray, p_elem: np.ndarray | None = None) -> np.ndarray:
-        """(m,) thickness average of W+ per element (DESIGN 1.3: Wbar+), weighted by the
+        """(m,) thickness average of W+ per element (Wbar+,
+        docs/theory.md#hydrogel), weighted by the
         thickness quadrature (the exact average of the interpolated W+ over the volume)."""
         f = self.point_fields(u, p_elem)
         w = np.nan_to_num(f["weight"])

@@ -1,7 +1,8 @@
 """Topology of the 21-DOF shell stencil (numpy only).
 
 Every triangle sees its 3 vertices, the 3 vertices across its edges and the 3 angles of its
-edges (DESIGN 1.3). This module builds that topology from raw arrays, vectorised (no Python
+edges (docs/theory.md#shell-kinematics).
+This module builds that topology from raw arrays, vectorised (no Python
 loop over triangles), so it can be used with or without :class:`gelshell.mesh.SurfaceMesh`.
 Conventions (the same as ``gelshell.mesh``):
 

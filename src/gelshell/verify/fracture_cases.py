@@ -1,6 +1,7 @@
 """Verification cases of the graph phase field and the staggered fracture solver (issue 4).
 
-References are closed forms of seed eq. 4 (DESIGN 1.4), the semi-analytic homogeneous
+References are closed forms of seed eq. 4 (docs/theory.md#closed-form-checks),
+the semi-analytic homogeneous
 solution of the split model (:func:`gelshell.phasefield.homogeneous_uniaxial_tension`) and,
 for the notched plate, Griffith's energy balance (the running crack dissipates Gc t per
 unit length) and the geometry (a mode-I crack runs straight from the notch tip). Measured

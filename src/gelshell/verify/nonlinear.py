@@ -185,7 +185,7 @@ def balloon_pressure_incompressible(l: float | np.ndarray) -> float | np.ndarray
 
 
 def _equibiaxial_dW(l: np.ndarray, mu: float, chi: float) -> np.ndarray:
-    """dW/dl of the hydrogel (DESIGN 1.1, intact) in equibiaxial plane stress, in-plane
+    """dW/dl of the hydrogel (docs/theory.md#hydrogel, intact) in equibiaxial plane stress, in-plane
     stretch l (any shape). Plane stress dW/dlambda3 = 0 is the quadratic
     (chi l^4 + mu) lambda3^2 - chi l^2 lambda3 - mu = 0 (positive root); by stationarity
     dW/dl = 2 mu (l - 1/l) + 2 chi (J - 1) l lambda3, J = l^2 lambda3."""
@@ -200,7 +200,8 @@ def balloon_pressure_model(l: float, mu: float, chi: float, H: float, R: float,
     """p R / (mu H) of the gelshell model of a sphere (compressible hydrogel, Kirchhoff-Love
     kinematics through the thickness) under uniform inflation to mid-surface radius l R.
 
-    At height z the in-plane stretch is (l R + z)/(R + z) (g(z) = a (1 + z/r)^2, DESIGN 1.3)
+    At height z the in-plane stretch is (l R + z)/(R + z) (g(z) = a (1 + z/r)^2,
+    docs/theory.md#thickness-integration)
     and the reference volume element (1 + z/R)^2 dA dz; from dE/dl = p dV/dl with
     V = 4/3 pi (l R)^3: p = 1/(l^2 R) * int (1 + z/R) W'((l R + z)/(R + z)) dz, integrated
     here by Gauss-Legendre with ``n_points`` points. It tends to the incompressible closed
