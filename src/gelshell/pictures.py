@@ -184,22 +184,11 @@ def _picture_view(mesh: SurfaceMesh, sel: np.ndarray) -> tuple[float, float]:
 
 
 def _series_files(pvd: Path) -> dict[int, Path]:
-    """step -> .vtu file of a ParaView series written by the run (empty if none)."""
-    # switch to gelshell.io.series.read_series after the merge
-    import xml.etree.ElementTree as ET
+    """step -> .vtu file of a ParaView series written by the run (empty if none): the
+    run writes the step number as the series time."""
+    from .io import read_series
 
-    if not pvd.is_file():
-        return {}
-    try:
-        root = ET.parse(pvd).getroot()
-    except ET.ParseError:
-        return {}
-    out = {}
-    for ds in root.iter("DataSet"):
-        f = pvd.parent / ds.get("file", "")
-        if f.is_file():
-            out[int(round(float(ds.get("timestep", "nan"))))] = f
-    return out
+    return {int(round(t)): f for t, f in read_series(pvd)}
 
 
 def _contours(name: str, mesh: SurfaceMesh, disp: np.ndarray, p: np.ndarray,
