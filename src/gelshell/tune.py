@@ -12,7 +12,7 @@ reaches lam* without initiation (without breaking)". Each evaluation is a full r
 (:func:`gelshell.run.run_config` with ``parts[i].Gc`` overridden, or mu, chi, Gc from the
 recipe) that ends exactly at lam* (``solver.lam_end`` = lam*: the stepping lands on it), so
 the outcome is that of the converged state at the target, not of the step grid. Initiation
-is the solver's definition (min p below ``phasefield.initiation_threshold``; see
+is the solver's definition (min p below ``phasefield.crack_threshold``; see
 :mod:`gelshell.fracture`). For (b), an initiation at a displacement u* means the boundary
 Gc between "initiated by u*" and "not yet": larger Gc initiates later, so it is the same
 search with lam* = u* / |u_prescribed| (the monitored displacement is lam times the norm
