@@ -4,8 +4,8 @@ Checks: stencil topology; gradient and Hessian of the 21-DOF element energy vs f
 differences (all three slot kinds); rigid-motion invariance; the edge-angle sign convention
 (both triangles of an edge see one director; sphere b -> -a/R); mesh convergence of the
 bending energy of a cylinder on an irregular mesh, with and without the edge DOFs; the
-mirror slot (symmetry plane, clamp); a large vmapped batch (LAPACK-hang guard; its timing
-is benchmarks/kernels.py).
+mirror slot (symmetry plane, clamp); a large vmapped batch (LAPACK-hang guard; the kernel
+time of the production element at seed sizes is benchmarks/assembly_solve.py).
 
 JAX compiles once per array shape: every phi-only solve is padded to NPAD elements so one
 compiled kernel serves all meshes.
@@ -601,7 +601,7 @@ def _random_batch(m: int, rng: np.random.Generator) -> list[Any]:
 
 def test_large_vmapped_batch() -> None:
     """No LAPACK call in the batched kernel, and a 3000-element batch finishes (a hang fails
-    instead of blocking). Its time at 11,000 elements: benchmarks/kernels.py."""
+    instead of blocking). Kernel time at seed sizes: benchmarks/assembly_solve.py."""
     kern = batch_vgh()
     rng = np.random.default_rng(0)
     args = _random_batch(3000, rng)
