@@ -35,7 +35,7 @@ from meshes import strip_config
 THR, L_PF, K, LENGTH = 0.9, 0.1, 1e-3, 2.0
 
 CONFIG = strip_config(Gc=0.03, x=1.0, steps=4,
-                      tail="[phasefield]\ninitiation_threshold = 0.9\n"
+                      tail="[phasefield]\ncrack_threshold = 0.9\n"
                            "[output]\npictures = false\nvtu = false\n")
 
 
