@@ -25,4 +25,4 @@ def test_stencil_dof_map_uses_the_layout():
     dm = st.dof_map()
     np.testing.assert_array_equal(dm[:, :3], d.vertex(st.triangles[:, 0]))
     np.testing.assert_array_equal(dm[:, 18:], d.edge(st.tri_edges))
-    assert st.n_dofs == d.n_dof == 3 * 4 + 5
+    assert d.n_dof == 3 * 4 + 5

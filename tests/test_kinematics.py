@@ -241,7 +241,7 @@ def test_stencil_topology() -> None:
     s2 = st.edge_sign[st.edge_faces[e2, 1], st.edge_slots[e2, 1]]
     assert np.all(s1 == -s2)
     dm = st.dof_map()
-    assert dm.shape == (len(f), 21) and dm.max() < st.n_dofs
+    assert dm.shape == (len(f), 21) and dm.max() < st.layout.n_dof
     assert np.array_equal(dm[:, 18:] - 3 * st.n_vertices, st.tri_edges)
     assert np.array_equal(dm[:, 3:6] // 3, np.repeat(st.triangles[:, 1:2], 3, 1))
 

@@ -96,11 +96,6 @@ class Stencils:
         return int(self.edges.shape[0])
 
     @property
-    def n_dofs(self) -> int:
-        """3 per vertex + 1 per edge (:class:`gelshell.dofs.DofLayout`)."""
-        return self.layout.n_dof
-
-    @property
     def layout(self) -> DofLayout:
         """The DOF layout of the full vector these stencils index."""
         return DofLayout(self.n_vertices, self.n_edges)
