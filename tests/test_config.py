@@ -161,12 +161,7 @@ def test_deprecated_solver_keys_are_read_with_a_warning(tmp_path, caplog):
      r"phasefield.crack_threshold = 1.5: must be < 1"),
 ])
 def test_each_solver_mistake_gives_one_clear_line(tmp_path, change, message):
-    old, new = change
-    assert old in GOOD
-    p = _write(tmp_path, GOOD.replace(old, new, 1))
-    with pytest.raises(ConfigError, match=message) as err:
-        load_config(p)
-    assert "\n" not in str(err.value) and str(p) in str(err.value)
+    test_each_mistake_gives_one_clear_line(tmp_path, change, message)
 
 
 def test_file_level_errors(tmp_path):
