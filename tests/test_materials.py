@@ -22,6 +22,31 @@ from gelshell import materials as M
 jax = jax_x64()
 import jax.numpy as jnp  # noqa: E402  (after jax_x64: float64 from the first array on)
 
+
+# 3D reference energies (seed eq. 1-3 and 5-6, no plane stress), written out here
+# independently of the plane-stress kernels they check.
+def hydrogel_W3(c, gp, params):
+    """3D hydrogel energy from the three squared principal stretches c (3,): (W, Wplus)."""
+    mu, chi = params[0], params[1]
+    c = jnp.asarray(c)
+    J = jnp.sqrt(c[0] * c[1] * c[2])
+    h = c - 1.0 - jnp.log(c)
+    w_plus = 0.5 * mu * jnp.sum(jnp.where(c > 1.0, h, 0.0)) + 0.5 * chi * jnp.where(
+        J > 1.0, (J - 1.0) ** 2, 0.0)
+    w_minus = 0.5 * mu * jnp.sum(jnp.where(c > 1.0, 0.0, h)) + 0.5 * chi * jnp.where(
+        J > 1.0, 0.0, (J - 1.0) ** 2)
+    return gp * w_plus + w_minus, w_plus
+
+
+def ogden_W3(c, params):
+    """3D Ogden energy from the three squared principal stretches c (3,)."""
+    mu, kappa, alpha = params[0], params[1], params[2]
+    c = jnp.asarray(c)
+    lnJ = 0.5 * jnp.sum(jnp.log(c))
+    J = jnp.exp(lnJ)
+    lbar_a = jnp.exp(alpha * (0.5 * jnp.log(c) - lnJ / 3.0))
+    return 2.0 * mu / (alpha * alpha) * (jnp.sum(lbar_a) - 3.0) + 0.5 * kappa * (J - 1.0) ** 2
+
 HYD = M.Hydrogel()  # mu = 1, chi = 2.17
 OGD = M.Ogden()  # mu = 0.1, kappa = 1, alpha = -20
 HP = HYD.params()
@@ -86,8 +111,8 @@ def kernels() -> dict:
         "ogd_hess": jax.jit(jax.hessian(ogd, argnums=1)),
         "hyd_lam3": jax.jit(M.hydrogel_thickness_stretch),
         "ogd_lam3": jax.jit(M.ogden_thickness_stretch),
-        "hyd_W3": jax.jit(M.hydrogel_W3),
-        "ogd_W3": jax.jit(M.ogden_W3),
+        "hyd_W3": jax.jit(hydrogel_W3),
+        "ogd_W3": jax.jit(ogden_W3),
         "hyd_dWdg": jax.jit(jax.grad(lambda gb, g, gp, p: M.hydrogel_density(gb, g, gp, p)[0], 1)),
         "hyd_vm": jax.jit(M.hydrogel_effective_stress),
         "ogd_vm": jax.jit(M.ogden_effective_stress),

@@ -60,11 +60,9 @@ __all__ = [
     "inplane_stretches",
     "hydrogel_density",
     "hydrogel_thickness_stretch",
-    "hydrogel_W3",
     "hydrogel_effective_stress",
     "ogden_density",
     "ogden_thickness_stretch",
-    "ogden_W3",
     "ogden_effective_stress",
     "ogden_power_sum",
     "mixed_cauchy",
@@ -471,25 +469,6 @@ def hydrogel_thickness_stretch(gbar: Array, g: Array, gp: Array, params: Array) 
     return lam3
 
 
-def hydrogel_W3(c: Array, gp: Array, params: Array) -> tuple[Array, Array]:
-    """3D hydrogel energy from the three squared principal stretches c (3,): (W, Wplus).
-
-    Direct transcription of seed eq. 1-3 (no plane stress): for tests and reference solutions.
-    """
-    jnp = _jnp()
-    mu, chi = params[0], params[1]
-    c = jnp.asarray(c)
-    J = jnp.sqrt(c[0] * c[1] * c[2])
-    h = _h(c)
-    w_plus = 0.5 * mu * jnp.sum(jnp.where(c > 1.0, h, 0.0)) + 0.5 * chi * jnp.where(
-        J > 1.0, (J - 1.0) ** 2, 0.0
-    )
-    w_minus = 0.5 * mu * jnp.sum(jnp.where(c > 1.0, 0.0, h)) + 0.5 * chi * jnp.where(
-        J > 1.0, 0.0, (J - 1.0) ** 2
-    )
-    return gp * w_plus + w_minus, w_plus
-
-
 # ----------------------------------------------------------------------------------------------
 # Ogden
 # ----------------------------------------------------------------------------------------------
@@ -663,17 +642,6 @@ def ogden_thickness_stretch(gbar: Array, g: Array, params: Array) -> Array:
     """Plane-stress thickness stretch lambda3 (scalar) of the Ogden material at one point."""
     _, lam3, _ = _ogden_state(gbar, g, params)
     return lam3
-
-
-def ogden_W3(c: Array, params: Array) -> Array:
-    """3D Ogden energy from the three squared principal stretches c (3,) (seed eq. 5-6)."""
-    jnp = _jnp()
-    mu, kappa, alpha = params[0], params[1], params[2]
-    c = jnp.asarray(c)
-    lnJ = 0.5 * jnp.sum(jnp.log(c))
-    J = jnp.exp(lnJ)
-    lbar_a = jnp.exp(alpha * (0.5 * jnp.log(c) - lnJ / 3.0))
-    return 2.0 * mu / (alpha * alpha) * (jnp.sum(lbar_a) - 3.0) + 0.5 * kappa * (J - 1.0) ** 2
 
 
 # ----------------------------------------------------------------------------------------------

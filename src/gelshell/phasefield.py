@@ -58,7 +58,6 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import brentq
 
 from .materials import degradation
 from .mesh import MeshError, SurfaceMesh
@@ -453,6 +452,8 @@ def homogeneous_uniaxial_tension(stretch: float | np.ndarray, params: np.ndarray
     Returns dict of (k,) arrays (floats for a scalar stretch): P11 (nominal stress),
     p, gp, H, Wplus, lateral, lambda3.
     """
+    from scipy.optimize import brentq  # only this closed form needs it
+
     from .materials import uniaxial_tension_hydrogel
 
     params = np.asarray(params, float)
