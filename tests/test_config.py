@@ -68,6 +68,24 @@ def test_good_config_parses(tmp_path):
     assert cfg.output.contour_levels == (0.01, 0.02)
 
 
+#: mistakes in [solver] and [solver.newton] (the option dataclasses' fields) and in
+#: phasefield.crack_threshold
+SOLVER_MISTAKES = [
+    (("steps = 40", "steps = 40\ntol_p = 2"), r"solver.tol_p = 2: must be < 1"),
+    (("steps = 40", "steps = 40\nanderson = 1.5"), r"solver.anderson = 1.5: must be an integer"),
+    (("steps = 40", "steps = 40\ncrack_threshold = 0.1"),
+     r"'crack_threshold' in \[solver\]; it belongs in \[phasefield\]"),
+    (("steps = 40", "steps = 40\ntol_p = 1e-5\nstaggered_tol = 1e-5"),
+     r"tol_p is given both by its name and by its deprecated key"),
+    (('linear_solver = "superlu"', 'linear_solver = "mumps"'),
+     r"solver.newton.linear_solver = 'mumps': must be one of auto"),
+    (('linear_solver = "superlu"', 'rtol = 1e-3'),
+     r"\[solver\]: FractureOptions: tol_r = 0.0001 is below the Newton tolerance"),
+    (('laplacian = "cotangent"', 'crack_threshold = 1.5'),
+     r"phasefield.crack_threshold = 1.5: must be < 1"),
+]
+
+
 @pytest.mark.parametrize("change, message", [
     (("[solver]", "[solver]\nstep = 3"), r"unknown key 'step' in \[solver\]; allowed: .*steps"),
     (("steps = 40", "steps = -2"), r"solver.steps = -2: must be >= 1"),
@@ -88,7 +106,7 @@ def test_good_config_parses(tmp_path):
     (("chi = 2.17", "chi = 2.17\nalpha = 3"), r"parts\[0\].alpha: not a hydrogel parameter"),
     (("z = -0.05", "z = -0.05\nforce = [0, 0, 1]"), r"unknown key 'force' in \[bc\[1\]\]"),
     (("value = 0.0", "value = 'high'"), r"load\[0\].value = 'high': must be a number"),
-])
+] + SOLVER_MISTAKES)
 def test_each_mistake_gives_one_clear_line(tmp_path, change, message):
     old, new = change
     assert old in GOOD
@@ -144,24 +162,6 @@ def test_deprecated_solver_keys_are_read_with_a_warning(tmp_path, caplog):
     # the old rule: tol_r is the larger of the two old tolerances
     big = old.replace("newton_rtol = 1e-7", "newton_rtol = 1e-5")
     assert load_config(_write(tmp_path, big, "big.toml")).solver.options.tol_r == 1e-5
-
-
-@pytest.mark.parametrize("change, message", [
-    (("steps = 40", "steps = 40\ntol_p = 2"), r"solver.tol_p = 2: must be < 1"),
-    (("steps = 40", "steps = 40\nanderson = 1.5"), r"solver.anderson = 1.5: must be an integer"),
-    (("steps = 40", "steps = 40\ncrack_threshold = 0.1"),
-     r"'crack_threshold' in \[solver\]; it belongs in \[phasefield\]"),
-    (("steps = 40", "steps = 40\ntol_p = 1e-5\nstaggered_tol = 1e-5"),
-     r"tol_p is given both by its name and by its deprecated key"),
-    (('linear_solver = "superlu"', 'linear_solver = "mumps"'),
-     r"solver.newton.linear_solver = 'mumps': must be one of auto"),
-    (('linear_solver = "superlu"', 'rtol = 1e-3'),
-     r"\[solver\]: FractureOptions: tol_r = 0.0001 is below the Newton tolerance"),
-    (('laplacian = "cotangent"', 'crack_threshold = 1.5'),
-     r"phasefield.crack_threshold = 1.5: must be < 1"),
-])
-def test_each_solver_mistake_gives_one_clear_line(tmp_path, change, message):
-    test_each_mistake_gives_one_clear_line(tmp_path, change, message)
 
 
 def test_file_level_errors(tmp_path):
