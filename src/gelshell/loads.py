@@ -283,7 +283,7 @@ class _BoundEndMoment:
         self.w = L / L.sum()
         tri = mesh.triangles[f]
         self.X = mesh.points[tri]  # (k, 3, 3)
-        layout = DofLayout.of(mesh)
+        self.layout = layout = DofLayout.of(mesh)
         self.dofs = np.concatenate([layout.vertex(tri).reshape(-1, 9),
                                     layout.edge(e)[:, None]], axis=1)  # (k, 10)
         # reference directors: the face normals (phi = 0, theta = 0 on a free slot)
@@ -346,7 +346,7 @@ class _BoundEndMoment:
                 self.axis)
 
     def _unwrap(self, u: np.ndarray, raw: np.ndarray) -> np.ndarray:
-        x = self.mesh.points + DofLayout.of(self.mesh).displacements(u)
+        x = self.mesh.points + self.layout.displacements(u)
         est = self._estimate(x)
         return raw + 2.0 * np.pi * np.round((est - raw) / (2.0 * np.pi))
 
@@ -406,6 +406,7 @@ class ExternalWork:
     def __init__(self, mesh: SurfaceMesh, loads: list[Load], n_dof: int) -> None:
         self.mesh = mesh
         self.n_dof = n_dof
+        self.layout = DofLayout.of(mesh)
         #: (n_vertices, 3) dead nodal forces at lam = 1 (point and line loads add to it)
         self.nodal = np.zeros((mesh.n_vertices, 3))
         self.pressures: list[tuple[float, np.ndarray]] = []
@@ -419,7 +420,7 @@ class ExternalWork:
             else:
                 raise TypeError(f"unknown load {ld!r}")
         self.f = np.zeros(n_dof)
-        self.f[:DofLayout.of(mesh).n_displacement] = self.nodal.ravel()
+        self.f[:self.layout.n_displacement] = self.nodal.ravel()
 
     @property
     def is_linear(self) -> bool:
@@ -435,13 +436,13 @@ class ExternalWork:
         g = self.f.copy()
         if not self.pressures and not self.potentials:
             return W, g, None
-        x = self.mesh.points + DofLayout.of(self.mesh).displacements(u)
+        x = self.mesh.points + self.layout.displacements(u)
         rows, cols, vals = [], [], []
         for p, tri in self.pressures:
             V, gv, H = volume_derivatives(x, tri)
             W += p * V
-            np.add.at(g, DofLayout.vertex(tri).reshape(-1), p * gv.reshape(-1))
             d = DofLayout.vertex(tri).reshape(len(tri), 9)
+            np.add.at(g, d.reshape(-1), p * gv.reshape(-1))
             rows.append(np.repeat(d, 9, axis=1).ravel())
             cols.append(np.tile(d, (1, 9)).ravel())
             vals.append(p * H.reshape(len(tri), 81).ravel())

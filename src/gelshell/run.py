@@ -162,13 +162,6 @@ def _initiation_dict(ini: Any) -> dict[str, Any]:
             "driving_H": float(ini.driving_H)}
 
 
-def _state_from(ck: dict[str, np.ndarray]) -> Any:
-    """The FractureState of a checkpoint (:meth:`FractureState.from_arrays`)."""
-    from .fracture import FractureState
-
-    return FractureState.from_arrays(ck)
-
-
 @dataclass
 class RunSummary:
     folder: Path
@@ -235,8 +228,10 @@ def run_config(cfg: SimulationConfig, folder: str | Path | None = None, resume: 
 
 def _resume_state(rf: Any) -> Any:
     """The state to continue from: the checkpoint's; the history is cut to its rows."""
+    from .fracture import FractureState
+
     ck = rf.load_checkpoint()
-    state = _state_from(ck)
+    state = FractureState.from_arrays(ck)
     rf.truncate_history(int(ck["rows"]))
     log.info("resuming %s at step %d, load factor %.6g", rf.path, state.step, state.lam)
     return state

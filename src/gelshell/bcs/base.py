@@ -28,7 +28,7 @@ from ..dofs import DofLayout
 from ..mesh import MeshError, SurfaceMesh
 from ..schema import ConfigError, _keys, _str, _table, _vec3
 
-__all__ = ["BoundaryCondition", "BC", "BC_TYPES", "ConstraintContext", "bc_from_config",
+__all__ = ["BoundaryCondition", "PlaneCondition", "BC", "BC_TYPES", "ConstraintContext", "bc_from_config",
            "build_constraints", "tied_vertices", "radial_directions"]
 
 #: TOML ``type`` -> the class that reads it, in registration order
@@ -67,7 +67,7 @@ class BoundaryCondition:
 
     def __init_subclass__(cls, **kw: Any) -> None:
         super().__init_subclass__(**kw)
-        for name in cls.config_keys:
+        for name in cls.__dict__.get("config_keys", {}):  # its own names, not inherited
             BC_TYPES[name] = cls
 
     @property
@@ -115,6 +115,33 @@ def nonzero_vec3(path: str, v: Any) -> tuple[float, float, float]:
     if not any(n):
         raise ConfigError(f"{path} = {list(n)}: must be non-zero")
     return n
+
+
+#: allowed and required keys of a condition given by a set and a plane (point, normal)
+PLANE_KEYS = ({"type", "set", "normal", "point"}, {"set", "normal"})
+
+
+@dataclass(frozen=True)
+class PlaneCondition(BoundaryCondition):
+    """Base of the conditions given by a set and a plane through ``point`` with normal
+    ``normal``: their fields and TOML table (its ``config_keys`` and ``apply`` are each
+    subclass's own)."""
+
+    set: str
+    normal: tuple[float, float, float]
+    point: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @classmethod
+    def from_config(cls, table: Mapping[str, Any], path: str) -> "PlaneCondition":
+        kw = {"set": _str(f"{path}.set", table["set"]),
+              "normal": nonzero_vec3(f"{path}.normal", table["normal"])}
+        if "point" in table:
+            kw["point"] = _vec3(f"{path}.point", table["point"])
+        return cls(**kw)
+
+    def to_config(self) -> dict[str, Any]:
+        return {"type": self.type, "set": self.set, "normal": list(self.normal),
+                "point": list(self.point)}
 
 
 def edge_set(mesh: SurfaceMesh, name: str, what: str) -> np.ndarray:

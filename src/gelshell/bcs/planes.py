@@ -9,22 +9,11 @@ from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
-from ..schema import _str, _vec3
-from .base import (BoundaryCondition, ConstraintContext, check_on_plane, edge_set,
-                   nonzero_vec3, plane_constraint, unit)
+from ..schema import _str
+from .base import (PLANE_KEYS, BoundaryCondition, ConstraintContext, PlaneCondition,
+                   check_on_plane, edge_set, plane_constraint, unit)
 
 __all__ = ["Symmetry", "Antisymmetry", "Clamp"]
-
-_PLANE_KEYS = ({"type", "set", "normal", "point"}, {"set", "normal"})
-
-
-def _plane_kw(table: Mapping[str, Any], path: str) -> dict[str, Any]:
-    """set, normal and point of a plane condition's table."""
-    kw = {"set": _str(f"{path}.set", table["set"]),
-          "normal": nonzero_vec3(f"{path}.normal", table["normal"])}
-    if "point" in table:
-        kw["point"] = _vec3(f"{path}.point", table["point"])
-    return kw
 
 
 def _plane_set(ctx: ConstraintContext, bc: Any, kind: str
@@ -38,24 +27,12 @@ def _plane_set(ctx: ConstraintContext, bc: Any, kind: str
 
 
 @dataclass(frozen=True)
-class Symmetry(BoundaryCondition):
+class Symmetry(PlaneCondition):
     """An edge set on a symmetry plane (point, normal): the normal displacement of its
     vertices is zero and the mid-edge director stays in the plane (mirror slots of the
     element, edge angle held at 0)."""
 
-    config_keys: ClassVar[dict[str, tuple[set[str], set[str]]]] = {"symmetry": _PLANE_KEYS}
-
-    set: str
-    normal: tuple[float, float, float]
-    point: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-    @classmethod
-    def from_config(cls, table: Mapping[str, Any], path: str) -> "Symmetry":
-        return cls(**_plane_kw(table, path))
-
-    def to_config(self) -> dict[str, Any]:
-        return {"type": self.type, "set": self.set, "normal": list(self.normal),
-                "point": list(self.point)}
+    config_keys: ClassVar[dict[str, tuple[set[str], set[str]]]] = {"symmetry": PLANE_KEYS}
 
     def apply(self, ctx: ConstraintContext) -> None:
         e, n, verts = _plane_set(ctx, self, "symmetry")
@@ -67,24 +44,12 @@ class Symmetry(BoundaryCondition):
 
 
 @dataclass(frozen=True)
-class Antisymmetry(BoundaryCondition):
+class Antisymmetry(PlaneCondition):
     """An edge set on a plane where the displacement is antisymmetric: in-plane
     displacement components zero; the director is left free (free slot)."""
 
     config_keys: ClassVar[dict[str, tuple[set[str], set[str]]]] = {
-        "antisymmetry": _PLANE_KEYS}
-
-    set: str
-    normal: tuple[float, float, float]
-    point: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-    @classmethod
-    def from_config(cls, table: Mapping[str, Any], path: str) -> "Antisymmetry":
-        return cls(**_plane_kw(table, path))
-
-    def to_config(self) -> dict[str, Any]:
-        return {"type": self.type, "set": self.set, "normal": list(self.normal),
-                "point": list(self.point)}
+        "antisymmetry": PLANE_KEYS}
 
     def apply(self, ctx: ConstraintContext) -> None:
         _, n, verts = _plane_set(ctx, self, "antisymmetry")

@@ -44,6 +44,8 @@ def run_fracture(model: FractureModel, lam_end: float = 1.0, n_steps: int = 20,
     run = _Stepper(model, lam_end, n_steps, options, state)
     if state is None and callback is not None and callback(run.history[0], run.st):
         run.reason, run.completed = "stopped by the callback at the start", False
+    if run.completed:
+        run.start()
     while run.completed and run.unfinished():
         att, n_cut, t0 = run.increment()
         if att.status == "failed":
@@ -104,7 +106,7 @@ class _Stepper:
         self.model, self.opts, self.lam_end = model, opts, lam_end
         self.tan = TangentCache(make_solver(opts.newton.linear_solver))
         st = model.initial_state() if state is None else state.copy()
-        self.dy1 = _linear_predictor(model, st, self.tan)
+        self.dy1: np.ndarray | None = None  # the linear predictor, set by start()
         self.y = model.amap.reduce(st.u)
         self.lam0 = st.lam
         self.span = lam_end - self.lam0
@@ -125,6 +127,12 @@ class _Stepper:
         self.reason, self.completed, self.broken = "completed", True, False
         self.step = 0.0      # the size of the last attempted increment
         self.lam_try = st.lam
+
+    def start(self) -> None:
+        """Assemble and factorise the starting tangent for the linear predictor: after
+        step 0 has been handed to the callback, so a run's first row is written before
+        the first (and, on a new mesh, compiling) Hessian assembly."""
+        self.dy1 = _linear_predictor(self.model, self.st, self.tan)
 
     def unfinished(self) -> bool:
         return self.sign * (self.lam_end - self.st.lam) > 1e-12 * max(abs(self.span), 1.0)

@@ -13,8 +13,8 @@ from types import TracebackType
 
 from .._atomic import atomic_write
 from ..mesh import SurfaceMesh
-from ._common import FieldData, MeshFormatError, PathLike, _check_fields, _meshio, _meshio_output
-from .vtk import _to_meshio_vtk
+from ._common import FieldData, MeshFormatError, PathLike, _check_fields, _meshio_output
+from .vtk import _write_vtu
 
 log = logging.getLogger(__name__)
 
@@ -79,11 +79,8 @@ class TimeSeriesWriter:
         pd, cd = _check_fields(mesh, point_data, cell_data)
         name = f"{self.path.stem}_{self._next:05d}.vtu"
         step = self.path.parent / name
-        mm = _to_meshio_vtk(mesh, pd, cd, sets=self.sets)
-        meshio = _meshio()
         with _meshio_output(step):
-            atomic_write(step, lambda tmp: meshio.vtu.write(str(tmp), mm, binary=True,
-                                                             compression="zlib"))
+            atomic_write(step, lambda tmp: _write_vtu(tmp, mesh, pd, cd, sets=self.sets))
         self._steps.append((t, name))
         self._next += 1
         self._write_pvd()

@@ -130,8 +130,8 @@ def _to_meshio_vtk(mesh: SurfaceMesh, point_data: dict[str, np.ndarray],
 
 
 def _write_vtu(path: Path, mesh: SurfaceMesh, pd: dict[str, np.ndarray],
-               cd: dict[str, np.ndarray]) -> None:
-    _meshio().vtu.write(str(path), _to_meshio_vtk(mesh, pd, cd), binary=True,
+               cd: dict[str, np.ndarray], sets: bool = True) -> None:
+    _meshio().vtu.write(str(path), _to_meshio_vtk(mesh, pd, cd, sets=sets), binary=True,
                         compression="zlib")
 
 

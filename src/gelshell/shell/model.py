@@ -25,7 +25,6 @@ import scipy.sparse as sp
 
 from .._jax import jax_x64
 from ..assembly import SparsePattern, assemble_vector
-from ..dofs import DofLayout
 from ..materials import Hydrogel, Material
 from ..mesh import MeshError, SurfaceMesh
 from . import kinematics as kin
@@ -238,7 +237,7 @@ class ShellModel:
             raise AssertionError("stencil and mesh edge numbering differ")
         self.n_vertices = mesh.n_vertices
         self.n_edges = st.n_edges
-        self.dofs = DofLayout(self.n_vertices, self.n_edges)
+        self.dofs = st.layout
         self.n_dof = self.dofs.n_dof
         self.dof_map = st.dof_map()  # (m, 21)
         self.pattern = SparsePattern.from_dofs(self.dof_map, self.n_dof)
