@@ -45,7 +45,7 @@ class ConfigLoad:
 
     def __init_subclass__(cls, **kw: Any) -> None:
         super().__init_subclass__(**kw)
-        if cls.config_type:
+        if cls.__dict__.get("config_type"):  # its own type name, not an inherited one
             LOAD_TYPES[cls.config_type] = cls
 
     @property

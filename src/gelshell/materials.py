@@ -122,7 +122,7 @@ class Material:
 
     def __init_subclass__(cls, **kw: Any) -> None:
         super().__init_subclass__(**kw)
-        if cls.name:
+        if cls.__dict__.get("name"):  # its own name, not an inherited one
             MATERIALS[cls.name] = cls
 
     @property
