@@ -64,26 +64,44 @@ from .mesh import MeshError, SurfaceMesh
 
 log = logging.getLogger(__name__)
 
-__all__ = ["PhaseFieldParams", "PhaseField", "LAPLACIANS", "cotangent_weights",
+__all__ = ["PhaseFieldParams", "PhaseField", "LAPLACIANS", "MODELS", "AT1_GRADIENT", "cotangent_weights",
            "cotangent_laplacian", "intrinsic_laplacian", "triangle_vertex_areas",
-           "vertex_areas", "homogeneous_phase_field", "homogeneous_uniaxial_tension"]
+           "vertex_areas", "homogeneous_phase_field", "homogeneous_uniaxial_tension",
+           "at1_threshold", "critical_stress", "length_from_strength",
+           "hydrogel_split_modulus"]
 
 LAPLACIANS = ("intrinsic", "cotangent")
+
+
+#: The phase-field models (docs/phasefield.md#6-at1-an-elastic-threshold): "AT2" (the
+#: seed's, the default) and "AT1" (linear local dissipation, an elastic threshold).
+MODELS = ("AT2", "AT1")
+
+#: AT1's share of the AT2 coefficients at the same l: the AT1 density
+#: 3 Gc/(16 l) [(1 - p) + 4 l^2 |grad p|^2] (Gc/(c_w ell) (d + ell^2 |grad d|^2) with
+#: c_w = 8/3, ell = 2 l, d = 1 - p) has its gradient coefficient 3/4 of AT2's Gc l.
+AT1_GRADIENT = 0.75
 
 
 @dataclass(frozen=True)
 class PhaseFieldParams:
     """Fracture properties of a part: critical energy release rate Gc (energy per crack
-    area) and regularisation length l (> 0 both)."""
+    area), regularisation length l (> 0 both) and the model, "AT2" (default, seed eq. 4)
+    or "AT1" (elastic threshold). The same l means the same ell = 2 l in both models
+    (docs/phasefield.md#6-at1-an-elastic-threshold)."""
 
     Gc: float
     l: float
+    model: str = "AT2"
 
     def __post_init__(self) -> None:
         for name in ("Gc", "l"):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"PhaseFieldParams: {name} must be finite and > 0, got {v!r}")
+        if self.model not in MODELS:
+            raise ValueError(f"PhaseFieldParams: model must be one of {MODELS}, "
+                             f"got {self.model!r}")
 
 
 # ----------------------------------------------------------------------------- geometry
@@ -211,6 +229,11 @@ class PhaseField:
         two sides of a half-turn symmetry cut). The system is reduced by P (free vertices to
         unknowns, a pair one column): P^T S P. With H spread as the pair's area-weighted
         mean, Psi of the reduced model is exactly half that of the model it stands for.
+    model : "AT2" (default) or "AT1", one for all triangles or (m,) per triangle; a vertex
+        takes the model of the triangle it takes its parameters from. AT1 vertices have
+        the local term e_i (1 - p_i) instead of d_i (1 - p_i)^2 (``d`` is 0 there, ``e`` is
+        0 on AT2 vertices), gradient coefficient c_i = 3/4 Gc l t, and the bounds
+        0 <= p_i <= p_prev,i in :meth:`solve` (a bound-constrained solve, :mod:`gelshell.boxqp`).
 
     Use :meth:`for_parts` to build it from sections and per-part :class:`PhaseFieldParams`.
     """
@@ -218,10 +241,15 @@ class PhaseField:
     def __init__(self, mesh: SurfaceMesh, Gc: np.ndarray, l: np.ndarray, K: np.ndarray,
                  thickness: np.ndarray, laplacian: str = "intrinsic",
                  area: str = "barycentric", precrack: np.ndarray | None = None,
-                 tied: np.ndarray | None = None) -> None:
+                 tied: np.ndarray | None = None, model: str | Sequence[str] = "AT2") -> None:
         if laplacian not in LAPLACIANS:
             raise ValueError(f"laplacian must be one of {LAPLACIANS}, got {laplacian!r}")
         m, n = mesh.n_triangles, mesh.n_vertices
+        kinds = np.broadcast_to(np.asarray(model, dtype=object), (m,))
+        bad = sorted({str(k) for k in kinds} - set(MODELS))
+        if bad:
+            raise ValueError(f"PhaseField: model must be one of {MODELS}, got {bad[0]!r}")
+        at1_tri = kinds == "AT1"  # (m,)
         arrs = [np.broadcast_to(np.asarray(v, float), (m,)).copy()
                 for v in (Gc, l, K, thickness)]
         Gc, l, K, t = arrs
@@ -254,6 +282,8 @@ class PhaseField:
         self.t = np.zeros(n)
         for dst, src in ((self.Gc, Gc), (self.l, l), (self.K, K), (self.t, t)):
             dst[first_v] = src[active][pick]
+        self.at1 = np.zeros(n, bool)  # (n,) vertices of the AT1 model
+        self.at1[first_v] = at1_tri[active][pick]
         # history spreading: H_i = sum_T a_iT W_T / a_i over fracturing triangles
         rows = tri.ravel()
         cols = np.repeat(self.active_triangles, 3)
@@ -277,13 +307,19 @@ class PhaseField:
             Lap = cotangent_laplacian(mesh.points, tri)
         self.L = Lap  # (n, n) unweighted, L_ij = -w_ij
         c = np.where(self.active, np.nan_to_num(self.Gc) * np.nan_to_num(self.l) * self.t, 0.0)
+        c = np.where(self.at1, AT1_GRADIENT * c, c)
         W = -sp.triu(Lap, k=1).tocoo()  # w_ij for i < j
         cw = W.data * np.sqrt(c[W.row] * c[W.col])
         self.Lc = _laplacian_from_weights(n, np.column_stack([W.row, W.col]), cw)
-        self.d = np.where(self.active,
-                          self.a * self.t * np.nan_to_num(self.Gc) / (4.0 * np.where(
-                              self.active, self.l, 1.0)), 0.0)
+        d = np.where(self.active,
+                     self.a * self.t * np.nan_to_num(self.Gc) / (4.0 * np.where(
+                         self.active, self.l, 1.0)), 0.0)
+        # AT2: d_i (1 - p_i)^2 with d = a t Gc/(4 l); AT1: e_i (1 - p_i), e = a t 3 Gc/(16 l)
+        self.d = np.where(self.at1, 0.0, d)
+        self.e = np.where(self.at1, AT1_GRADIENT * d, 0.0)
+        self.rhs = self.d + 0.5 * self.e  # (n,) right-hand side of S p = rhs (= d for AT2)
         self.weights = W.data  # (k,) edge weights of the chosen Laplacian (for reports)
+        self.last_box = None  # the BoxQPResult of the last bound-constrained solve
         self.set_precrack(precrack)
 
     # ------------------------------------------------------------------ building
@@ -300,6 +336,7 @@ class PhaseField:
 
         m = mesh.n_triangles
         Gc, ll, K, t = (np.full(m, np.nan) for _ in range(4))
+        kinds = np.full(m, "AT2", dtype=object)
         for pid, sec in sections.items():
             if isinstance(fracture, PhaseFieldParams):
                 fp = fracture if sec.material.fractures else None
@@ -314,10 +351,11 @@ class PhaseField:
                                  f"fractures (a split W+, e.g. Hydrogel), got "
                                  f"{type(sec.material).__name__}")
             Gc[sel], ll[sel], K[sel] = fp.Gc, fp.l, sec.material.residual_stiffness
+            kinds[sel] = fp.model
         pre = [mesh.vertex_set(name) for name in precrack]
         verts = np.unique(np.concatenate(pre)) if pre else None
         return cls(mesh, Gc, ll, np.nan_to_num(K), t, laplacian=laplacian, area=area,
-                   precrack=verts, tied=tied)
+                   precrack=verts, tied=tied, model=kinds)
 
     def _check_tied(self, tied: np.ndarray | None) -> np.ndarray:
         if tied is None or not len(tied):
@@ -377,37 +415,96 @@ class PhaseField:
         return np.maximum(H, self.nodal_driving(w_elem))
 
     def system(self, H: np.ndarray) -> tuple[sp.csr_matrix, np.ndarray]:
-        """S (n, n) and d (n,) of the full system S p = d (rows of vertices without phase
-        field are zero). For tests and inspection; :meth:`solve` eliminates fixed values."""
+        """S (n, n) and rhs (n,) of the full system S p = rhs (rhs = d for AT2, e/2 for AT1;
+        rows of vertices without phase field are zero): half the Hessian and minus half
+        the gradient at p = 0 of Psi. For tests and inspection; :meth:`solve` eliminates
+        fixed values (and bounds AT1)."""
         diag = self.d + self.a * self.t * (1.0 - self.K) * np.asarray(H, float)
-        return (sp.diags(diag) + self.Lc).tocsr(), self.d.copy()
+        return (sp.diags(diag) + self.Lc).tocsr(), self.rhs.copy()
 
-    def solve(self, H: np.ndarray) -> np.ndarray:
-        """(n,) p solving S(H) p = d with p = 0 on the pre-crack and p = 1 where there is
-        no phase field. One sparse LU of the SPD system on the free vertices (SuperLU in
-        symmetric mode: its diagonal pivots are the Cholesky ones for an SPD matrix)."""
-        from scipy.sparse.linalg import splu
+    @property
+    def has_bounds(self) -> bool:
+        """True when some vertex is AT1 (then :meth:`solve` is bound-constrained)."""
+        return bool(self.at1[self.free].any())
 
+    def bounds(self, p_prev: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, up) (n_q,) bounds of the reduced unknowns: 0 <= p <= min(1, p_prev) on AT1
+        vertices (p_prev (n,) the last accepted phase field: irreversibility), unbounded on
+        AT2 ones (their maximum principle keeps them in [0, 1] with the intrinsic Laplacian;
+        bounding them would change the seed's AT2). A tied pair takes its tighter bound."""
+        f, P = self.free, self._P.tocoo()
+        up_v = np.where(self.at1[f], 1.0, np.inf)
+        if p_prev is not None:
+            pp = np.asarray(p_prev, float)
+            if pp.shape != (self.n,):
+                raise ValueError(f"p_prev must have shape ({self.n},), got {pp.shape}")
+            up_v = np.where(self.at1[f], np.minimum(up_v, pp[f]), up_v)
+        lo_v = np.where(self.at1[f], 0.0, -np.inf)
+        n_q = P.shape[1]
+        up, lo = np.full(n_q, np.inf), np.full(n_q, -np.inf)
+        np.minimum.at(up, P.col, up_v[P.row])
+        np.maximum.at(lo, P.col, lo_v[P.row])
+        return lo, np.maximum(up, lo)
+
+    def reduced_system(self, H: np.ndarray) -> tuple[sp.csc_matrix, np.ndarray]:
+        """(S_red (n_q, n_q), rhs_red (n_q,)): the system on the reduced unknowns (free
+        vertices, a tied pair one unknown), P^T S_ff P and P^T rhs_f (the pre-crack's
+        p = 0 adds nothing to the rhs)."""
         H = np.asarray(H, float)
         if H.shape != (self.n,):
             raise ValueError(f"H must have shape ({self.n},), got {H.shape}")
         f, P = self.free, self._P
         diag = self.d[f] + self.a[f] * self.t[f] * (1.0 - self.K[f]) * H[f]
         S = (self._Lff + sp.diags(P.T @ diag, format="csc")).tocsc()
-        lu = splu(S, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                  options={"SymmetricMode": True})
+        return S, P.T @ self.rhs[f]
+
+    def solve(self, H: np.ndarray, p_prev: np.ndarray | None = None) -> np.ndarray:
+        """(n,) p minimising Psi(p; H) with p = 0 on the pre-crack and p = 1 where there
+        is no phase field.
+
+        AT2 only: S(H) p = d, one sparse LU of the SPD system on the free vertices
+        (SuperLU in symmetric mode: its diagonal pivots are the Cholesky ones for an SPD
+        matrix); ``p_prev`` is not used (the maximum principle makes p non-increasing).
+        With AT1 vertices: the bound-constrained minimisation with 0 <= p <= min(1,
+        p_prev) on them (:meth:`bounds`), by the primal-dual active set method
+        (:func:`gelshell.boxqp.box_qp`) warm-started at p_prev (why:
+        docs/phasefield.md#6-at1-an-elastic-threshold)."""
+        from scipy.sparse.linalg import splu
+
+        S, b = self.reduced_system(H)
+        f, P = self.free, self._P
         p = np.ones(self.n)
         p[self.precrack] = 0.0
-        p[f] = P @ lu.solve(P.T @ self.d[f])  # the pre-crack's p = 0 adds nothing to the rhs
+        if not self.has_bounds:
+            lu = splu(S, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                      options={"SymmetricMode": True})
+            p[f] = P @ lu.solve(b)
+            return p
+        from .boxqp import box_qp
+
+        lo, up = self.bounds(p_prev)
+        count = np.asarray(P.sum(axis=0)).ravel()
+        x0 = None if p_prev is None else (P.T @ np.asarray(p_prev, float)[f]) / count
+        res = box_qp(S, b, lo, up, x0=x0)
+        self.last_box = res
+        p[f] = P @ res.x
         return p
 
     def crack_energy(self, p: np.ndarray) -> float:
-        """Gamma(p) = sum_i d_i (1 - p_i)^2 + p^T L_c p: the regularised crack energy
-        Gc/(4 l) integral[(1 - p)^2 + 4 l^2 |grad p|^2] dA * t (lumped mass a_i for the
-        first term, the graph Laplacian for the gradient term)."""
+        """Gamma(p) = sum_i [d_i (1 - p_i)^2 + e_i (1 - p_i)] + p^T L_c p: the regularised
+        crack energy Gc/(4 l) integral[(1 - p)^2 + 4 l^2 |grad p|^2] dA * t of AT2 (d) and
+        3 Gc/(16 l) integral[(1 - p) + 4 l^2 |grad p|^2] dA * t of AT1 (e; L_c carries the
+        3/4 on AT1 vertices), with the lumped mass a_i for the local term and the graph
+        Laplacian for the gradient term."""
         p = np.asarray(p, float)
         q = 1.0 - p
-        return float(self.d @ (q * q) + p @ (self.Lc @ p))
+        return float(self.d @ (q * q) + self.e @ q + p @ (self.Lc @ p))
+
+    def vertex_crack_energy(self, p: np.ndarray) -> np.ndarray:
+        """(n,) per-vertex shares of :meth:`crack_energy` (they sum to it)."""
+        p = np.asarray(p, float)
+        q = 1.0 - p
+        return self.d * q * q + self.e * q + p * (self.Lc @ p)
 
     def energy(self, p: np.ndarray, H: np.ndarray) -> float:
         """The functional Psi(p) whose minimiser :meth:`solve` returns (crack energy plus the
@@ -426,15 +523,68 @@ class PhaseField:
 
 
 # ----------------------------------------------------------------------------- closed forms
-def homogeneous_phase_field(H: float | np.ndarray, Gc: float, l: float, K: float
-                            ) -> float | np.ndarray:
-    """p = 1 / (1 + 4 l (1 - K) H / Gc): the solution of seed eq. 4 for uniform H (the
-    Laplacian term vanishes on a constant field, on any mesh and any closed surface)."""
-    return 1.0 / (1.0 + 4.0 * l * (1.0 - K) * np.asarray(H, float) / Gc)
+def at1_threshold(Gc: float, l: float, K: float) -> float:
+    """H_c = 3 Gc / (32 l (1 - K)): the driving energy below which a homogeneous AT1 field
+    stays at p = 1 (the slope of Psi at p = 1, -3 Gc/(16 l) + 2 (1 - K) H, is <= 0); in
+    ell = 2 l the standard 3 Gc / (16 ell) (Pham et al. 2011) divided by (1 - K)."""
+    return 3.0 * Gc / (32.0 * l * (1.0 - K))
+
+
+def homogeneous_phase_field(H: float | np.ndarray, Gc: float, l: float, K: float,
+                            model: str = "AT2") -> float | np.ndarray:
+    """The minimiser of Psi for uniform H (the Laplacian term vanishes on a constant field,
+    on any mesh and any closed surface). AT2: p = 1 / (1 + 4 l (1 - K) H / Gc) (seed
+    eq. 4); AT1: p = min(1, H_c / H), H_c = :func:`at1_threshold` (the stationary point
+    3 Gc / (32 l (1 - K) H) of the local term when it lies below the bound p <= 1)."""
+    H = np.asarray(H, float)
+    if model == "AT2":
+        return 1.0 / (1.0 + 4.0 * l * (1.0 - K) * H / Gc)
+    if model != "AT1":
+        raise ValueError(f"model must be one of {MODELS}, got {model!r}")
+    Hc = at1_threshold(Gc, l, K)
+    with np.errstate(divide="ignore"):
+        return np.minimum(1.0, Hc / H)
+
+
+def critical_stress(Gc: float, l: float, E_eff: float, model: str = "AT2") -> float:
+    """Peak stress of a homogeneous bar in the small-strain limit, with ell = 2 l and
+    E_eff = E / r, r = W+/W the tensile share of the energy in uniaxial tension (0.8254
+    for the hydrogel mu 1, chi 2.17; ``E_eff`` of the hydrogel: :func:`hydrogel_split_modulus`),
+    K neglected: AT1 sqrt(3 Gc E_eff / (8 ell)) (the elastic limit, also the peak),
+    AT2 sqrt(27 Gc E_eff / (256 ell)) (reached at p = 3/4)
+    (docs/phasefield.md#6-at1-an-elastic-threshold)."""
+    ell = 2.0 * l
+    if model == "AT1":
+        return math.sqrt(3.0 * Gc * E_eff / (8.0 * ell))
+    if model == "AT2":
+        return math.sqrt(27.0 * Gc * E_eff / (256.0 * ell))
+    raise ValueError(f"model must be one of {MODELS}, got {model!r}")
+
+
+def length_from_strength(Gc: float, sigma_c: float, E_eff: float, model: str = "AT1"
+                         ) -> float:
+    """The l (= ell / 2) whose :func:`critical_stress` is the measured strength sigma_c:
+    AT1 l = 3 Gc E_eff / (16 sigma_c^2), AT2 l = 27 Gc E_eff / (512 sigma_c^2)."""
+    if not (sigma_c > 0 and Gc > 0 and E_eff > 0):
+        raise ValueError("length_from_strength: Gc, sigma_c and E_eff must be > 0")
+    return {"AT1": 3.0 / 16.0, "AT2": 27.0 / 512.0}[model] * Gc * E_eff / sigma_c ** 2
+
+
+def hydrogel_split_modulus(mu: float, chi: float) -> float:
+    """E_eff = E / r of the hydrogel at small strain: E = mu (3 chi + 2 mu)/(chi + mu)
+    (chi the Lame constant), and r = W+/W in uniaxial tension = [mu + chi/2 (1 - 2 nu)^2]
+    / (E/2), nu = chi / (2 (chi + mu)): the split puts the stretched direction and the
+    volume growth (J > 1 for nu < 1/2) into W+ and the lateral contraction into W-, so
+    E_eff = E^2 / (2 mu + chi (1 - 2 nu)^2). For mu 1, chi 2.17: E = 2.6845, r = 0.8254,
+    E_eff = 3.2523."""
+    E = mu * (3.0 * chi + 2.0 * mu) / (chi + mu)
+    nu = chi / (2.0 * (chi + mu))
+    return E * E / (2.0 * mu + chi * (1.0 - 2.0 * nu) ** 2)
 
 
 def homogeneous_uniaxial_tension(stretch: float | np.ndarray, params: np.ndarray,
-                                 Gc: float, l: float, H0: float = 0.0) -> dict[str, Any]:
+                                 Gc: float, l: float, H0: float = 0.0,
+                                 model: str = "AT2") -> dict[str, Any]:
     """Semi-analytic homogeneous solution of the split model in uniaxial plane-stress
     tension, for a monotone (ascending) sequence of stretches.
 
@@ -443,10 +593,11 @@ def homogeneous_uniaxial_tension(stretch: float | np.ndarray, params: np.ndarray
     the degradation gp = g(p) (both are computed by
     :func:`gelshell.materials.uniaxial_tension_hydrogel` at that gp), the history is
     H = max(H_prev, W+(lambda1; gp)) with W+ the undegraded tensile energy at that state,
-    and p = 1 / (1 + 4 l (1 - K) H / Gc) (the uniform solution of seed eq. 4). The scalar
-    equation for p is solved by Brent's method on [0, 1]. H_prev is the history of the
-    previous stretch of the sequence (``H0`` before the first), so the sequence must be
-    the loading path.
+    and p = 1 / (1 + 4 l (1 - K) H / Gc) (the uniform solution of seed eq. 4; ``model``
+    "AT1": p = min(1, H_c / H), :func:`homogeneous_phase_field`, so p = 1 exactly while
+    W+ <= H_c). The scalar equation for p is solved by Brent's method on [0, 1]. H_prev is
+    the history of the previous stretch of the sequence (``H0`` before the first), so the
+    sequence must be the loading path (on it H grows, so p <= p_prev holds by itself).
 
     Parameters: stretch (k,) ascending; params (3,) [mu, chi, K]; Gc, l.
     Returns dict of (k,) arrays (floats for a scalar stretch): P11 (nominal stress),
@@ -462,6 +613,9 @@ def homogeneous_uniaxial_tension(stretch: float | np.ndarray, params: np.ndarray
     if np.any(np.diff(lam) < 0):
         raise ValueError("homogeneous_uniaxial_tension: stretches must be ascending "
                          "(a monotone loading path)")
+    if model not in MODELS:
+        raise ValueError(f"model must be one of {MODELS}, got {model!r}")
+    at1, Hc = model == "AT1", at1_threshold(Gc, l, K)
     keys = ("P11", "p", "gp", "H", "Wplus", "lateral", "lambda3")
     out: dict[str, list[float]] = {k: [] for k in keys}
     H_prev = float(H0)
@@ -474,6 +628,8 @@ def homogeneous_uniaxial_tension(stretch: float | np.ndarray, params: np.ndarray
 
         def resid(p: float) -> float:
             _, _, H = state(p)
+            if at1:
+                return p * H / Hc - 1.0
             return p * (1.0 + 4.0 * l * (1.0 - K) * H / Gc) - 1.0
 
         p = 1.0 if resid(1.0) <= 0.0 else brentq(resid, 0.0, 1.0, xtol=1e-15, maxiter=200)

@@ -336,7 +336,7 @@ class Monolithic:
         with the accepted state (u, p* = solve(H), H) and its residual at p*."""
         cs = self.system
         assert cs is not None
-        p_star = cs.pf.solve(pt.H)
+        p_star = cs.pf.solve(pt.H, st.p)
         if not float(np.max(np.abs(p_star - pt.p))) <= opts.tol_p:
             return False
         E, r, level = cs.model.forces(pt.u, p_star, pt.lam)

@@ -148,7 +148,7 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
         y = mech.y
         u = amap.expand(y, lam)
         H = pf.update_history(st.H, model.shell.driving_energy(u, problem.p_elem))
-        p_new = pf.solve(H)  # G(p): the phase field of the mechanics at frozen p
+        p_new = pf.solve(H, st.p)  # G(p): the phase field of the mechanics at frozen p
         f_new = p_new - p    # fixed-point residual
         dp = float(np.max(np.abs(f_new)))
         hist.append(dp)
@@ -157,6 +157,8 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
         if watch is not None and out.first_crack is None:
             _watch(out, watch, p_new, k, opts)
         p = _next_p(p, p_new, f_new, dp, can_cut, accel, opts, pf.precrack)
+        if pf.has_bounds:  # AT1: a mixed or over-relaxed iterate stays within its bounds
+            p = np.where(pf.at1, np.clip(p, 0.0, st.p), p)
         if can_cut and out.dp > opts.dp_cut:
             out.status = "cut"
             out.reason = f"p changes by {out.dp:.3g} > dp_cut = {opts.dp_cut}"

@@ -88,6 +88,8 @@ CASES: dict[str, str] = {
     "phasefield-bounds": "fracture_cases:phasefield_bounds",
     "homogeneous-tension": "fracture_cases:homogeneous_tension",
     "notched-plate": "fracture_cases:notched_plate",
+    "phasefield-profile-at1": "fracture_cases:phasefield_profile_at1",
+    "homogeneous-tension-at1": "fracture_cases:homogeneous_tension_at1",
 }
 
 

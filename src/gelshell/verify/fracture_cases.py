@@ -17,15 +17,16 @@ from ..fracture import FractureModel, FractureOptions, FractureResult, run_fract
 from ..materials import Hydrogel
 from ..mesh import SurfaceMesh
 from ..newton import NewtonOptions
-from ..phasefield import (PhaseField, PhaseFieldParams, homogeneous_phase_field,
-                          homogeneous_uniaxial_tension)
+from ..phasefield import (PhaseField, PhaseFieldParams, at1_threshold,
+                          homogeneous_phase_field, homogeneous_uniaxial_tension)
 from ..shell.model import Section
 from ..geometry.simple import rectangle
 from .cases import Check
 
 __all__ = ["phasefield_sphere", "phasefield_profile", "phasefield_bounds",
            "homogeneous_tension", "notched_plate_model", "notched_plate_checks",
-           "notched_plate", "icosphere", "NOTCH"]
+           "notched_plate", "icosphere", "NOTCH", "at1_profile", "phasefield_profile_at1",
+           "homogeneous_tension_at1", "notched_plate_at1", "bound_violation"]
 
 
 # ----------------------------------------------------------------------------- meshes
@@ -174,6 +175,116 @@ def homogeneous_tension(fine: bool = False) -> list[Check]:
     err = float(np.abs(P - ref["P11"]).max() / peak)
     return [Check("homogeneous-tension", "1 + max|P - P_ref|", 1.0, 1.0 + err, 1e-6),
             Check("homogeneous-tension", "peak stress", peak, float(P.max()), 0.01)]
+
+
+def at1_profile(x: np.ndarray, l: float) -> np.ndarray:
+    """AT1's profile across a fully broken line at x = 0: 1 - p = (1 - |x|/D)^2 for
+    |x| <= D = 2 ell = 4 l, p = 1 beyond (the minimiser of Gc/(c_w ell) int(d + ell^2 d'^2)
+    with d(0) = 1, c_w = 8/3, ell = 2 l; its energy is Gc per unit crack length)."""
+    D = 4.0 * l
+    r = np.abs(np.asarray(x, float))
+    return np.where(r < D, 1.0 - (1.0 - r / D) ** 2, 1.0)
+
+
+def bound_violation(res: FractureResult, mask: np.ndarray | None = None) -> float:
+    """The largest violation of 0 <= p <= 1 and of p_k <= p_k-1 over the recorded states of
+    a run (at the vertices ``mask`` (n,), all by default): 0.0 when AT1's bounds hold
+    exactly in every step."""
+    worst = 0.0
+    prev = None
+    for st in res.states:
+        p = st.p if mask is None else st.p[mask]
+        worst = max(worst, float(np.max(-p, initial=0.0)), float(np.max(p - 1.0, initial=0.0)))
+        if prev is not None:
+            worst = max(worst, float(np.max(p - prev, initial=0.0)))
+        prev = p
+    return worst
+
+
+def phasefield_profile_at1(fine: bool = False) -> list[Check]:
+    """AT1 across a fully broken straight line (p = 0 on a vertex column) of a jittered
+    strip, intrinsic Laplacian, h = l/4 (--fine: l/8): the closed form :func:`at1_profile`
+    within 1 % (max norm), the support's edge (the farthest vertex with p < 1) within one
+    mesh size of D = 4 l, and the crack energy Gc x length x t within 2 %."""
+    l, Gc, t, w = 0.1, 1.3, 0.05, 0.5
+    h = l / 8 if fine else l / 4
+    mesh = _strip(h, 20 * l, w, 0.25, 7)
+    pf = PhaseField(mesh, Gc, l, 1e-3, t, precrack=mesh.vertex_sets["crack"], model="AT1")
+    p = pf.solve(np.zeros(mesh.n_vertices))
+    x = np.abs(mesh.points[:, 0])
+    err = float(np.abs(p - at1_profile(x, l)).max())
+    edge = float(x[p < 1.0].max())
+    return [Check("phasefield-profile-at1", "1 + max|p - p_ex|", 1.0, 1.0 + err, 0.01),
+            Check("phasefield-profile-at1", "support edge", 4 * l, edge, h / (4 * l)),
+            Check("phasefield-profile-at1", "crack energy", Gc * w * t, pf.crack_energy(p),
+                  0.02)]
+
+
+def _homogeneous_strip(fine: bool, model: str, smax: float,
+                       legs: tuple[tuple[float, float], ...] = ((1.0, 0.1),)
+                       ) -> tuple[FractureModel, list[FractureResult], Hydrogel,
+                                  PhaseFieldParams, float, float]:
+    """The strip of :func:`homogeneous_tension` (2 x 0.5 x 0.05, jittered) pulled to
+    stretch ``smax`` in ``legs`` (lam_end, dlam_max) run one after the other (each from
+    the last state of the previous), tight tolerances; (model, results, material, params,
+    W, t)."""
+    L, W, t = 2.0, 0.5, 0.05
+    mat, fp = Hydrogel(1.0, 2.17, 1e-3), PhaseFieldParams(0.15, 0.1, model)
+    mesh = rectangle(16 if fine else 8, 4 if fine else 2, L, W, jitter=0.3, seed=1)
+    bcs = [Displacement.fixed("left", "x"), Displacement.fixed("corner", "y"),
+           Displacement.fixed("all", "z"), Displacement.prescribed("right", x=(smax - 1) * L)]
+    model_ = FractureModel(mesh, Section(t, mat), fp, bcs)
+    out: list[FractureResult] = []
+    state = None
+    for lam_end, dlam_max in legs:
+        opts = FractureOptions(newton=NewtonOptions(rtol=1e-11), tol_p=1e-9, tol_r=1e-9,
+                               dlam_max=dlam_max)
+        out.append(run_fracture(model_, lam_end, n_steps=8, options=opts, state=state))
+        state = out[-1].state
+        if not out[-1].completed:
+            break
+    return model_, out, mat, fp, W, t
+
+
+def homogeneous_tension_at1(fine: bool = False) -> list[Check]:
+    """Uniaxial tension of the :func:`homogeneous_tension` strip with AT1 (Gc 0.15, l 0.1)
+    to stretch 1.385, past the elastic limit (W+ = H_c = 3 Gc/(32 l (1-K)) at stretch
+    1.3830, where the stress peaks): p = 1 exactly at every vertex in every step below the
+    limit and p < 1 beyond it, every step equal to the semi-analytic homogeneous solution
+    (max error / peak stress), the sampled peak stress within 1 % of the semi-analytic one,
+    and the bounds 0 <= p <= 1, p non-increasing, exactly (shown as 1 + violation)."""
+    from scipy.optimize import brentq
+
+    smax = 1.385
+    # elastic up to stretch 1.37 in four steps, then increments of 1e-3 in stretch so
+    # that the kinked peak is sampled; the homogeneous softening state is unstable in a
+    # bar this long (L = 5 ell) and the jittered mesh localises it at stretch 1.3854
+    model, legs, mat, fp, W, t = _homogeneous_strip(fine, "AT1", smax,
+                                                    ((0.96, 0.24), (1.0, 0.0025)))
+    Hc = at1_threshold(fp.Gc, fp.l, mat.K)
+    s_c = brentq(lambda s: float(homogeneous_uniaxial_tension(s, mat.params(), fp.Gc, fp.l,
+                                                              model="AT1")["Wplus"]) - Hc,
+                 1.0 + 1e-9, smax)
+    peak = float(homogeneous_uniaxial_tension(s_c, mat.params(), fp.Gc, fp.l,
+                                              model="AT1")["P11"])
+    name = "homogeneous-tension-at1"
+    if not all(r.completed for r in legs) or len(legs) < 2:
+        return [Check(name, "peak stress", peak, np.nan, 0.01)]
+    history = legs[0].history + legs[1].history[1:]
+    states = legs[0].states + legs[1].states[1:]
+    s = 1.0 + (smax - 1.0) * np.array([r.lam for r in history])
+    P = np.array([r.force for r in history]) / (W * t)
+    ref = homogeneous_uniaxial_tension(s, mat.params(), fp.Gc, fp.l, model="AT1")
+    err = float(np.abs(P - ref["P11"]).max() / peak)
+    below = s <= s_c
+    intact = all(bool(np.all(st.p == 1.0)) for st, b in zip(states, below) if b)
+    damaged = all(bool(np.all(st.p < 1.0)) for st, b in zip(states, below) if not b)
+    viol = max(bound_violation(r) for r in legs)
+    viol = max(viol, float(np.max(legs[1].states[0].p - legs[0].state.p)))
+    return [Check(name, "1 + max|P - P_ref|", 1.0, 1.0 + err, 1e-6),
+            Check(name, "peak stress", peak, float(P.max()), 0.01),
+            Check(name, "p == 1 up to s_c, < 1 beyond", 1.0, float(intact and damaged), 0.0),
+            Check(name, "1 + bound violation", 1.0, 1.0 + viol, 0.0)]
 
 
 #: The notched plate of the verification and the benchmark (nondimensional): plate W x H,
