@@ -90,12 +90,22 @@ def box_qp(A: sp.spmatrix, b: np.ndarray, lo: np.ndarray, up: np.ndarray,
     mu = b - A @ x
     seen: set[bytes] = set()
     prev: bytes | None = None
+    # a component at its bound with a zero multiplier (to round-off) is degenerate: it may
+    # be called active or inactive with the same x. Without a margin round-off flips it
+    # from one step to the next and the sets never repeat (measured: a warm start at the
+    # previous solution, where most components are such, ran into max_iter); with it
+    # such components count as active.
+    margin = 1e-12 * np.maximum(1.0, np.maximum(np.where(np.isfinite(up), np.abs(up), 0.0),
+                                                np.where(np.isfinite(lo), np.abs(lo), 0.0)))
     for it in range(1, max_iter + 1):
-        U = ((mu + dg * (x - up) > 0) | fixed) & np.isfinite(up)
-        L = (mu + dg * (x - lo) < 0) & ~U & np.isfinite(lo)
+        U = ((mu / dg + (x - up) > -margin) | fixed) & np.isfinite(up)
+        L = (mu / dg + (x - lo) < margin) & ~U & np.isfinite(lo)
         key = np.packbits(U).tobytes() + np.packbits(L).tobytes()
-        if key == prev:  # the sets repeat: KKT holds
-            return BoxQPResult(x, mu, it - 1, 0, kkt_residual(A, b, lo, up, x))
+        if key == prev or (it > 1 and kkt_residual(A, b, lo, up, x) <= tol):
+            # the sets repeat (KKT holds) or KKT holds to ``tol``: x is within tol of
+            # its box, clipping it makes the bounds exact
+            x = np.clip(x, lo, up)
+            return BoxQPResult(x, b - A @ x, it - 1, 0, kkt_residual(A, b, lo, up, x))
         if key in seen:  # a cycle (no M-matrix): finish with the monotone method
             log.info("box_qp: active sets cycle after %d steps; projected Gauss-Seidel", it)
             break

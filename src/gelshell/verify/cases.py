@@ -90,6 +90,7 @@ CASES: dict[str, str] = {
     "notched-plate": "fracture_cases:notched_plate",
     "phasefield-profile-at1": "fracture_cases:phasefield_profile_at1",
     "homogeneous-tension-at1": "fracture_cases:homogeneous_tension_at1",
+    "notched-plate-at1": "fracture_cases:notched_plate_at1",
 }
 
 

@@ -295,11 +295,11 @@ NOTCH = dict(width=1.0, height=1.0, a=0.5, t=0.01, Gc=0.01, l=0.05, delta=0.12)
 
 
 def notched_plate_model(h_ratio: float = 2.0, l: float | None = None,
-                        laplacian: str = "intrinsic", **overrides: float
-                        ) -> tuple[FractureModel, dict[str, float]]:
+                        laplacian: str = "intrinsic", model: str = "AT2",
+                        **overrides: float) -> tuple[FractureModel, dict[str, float]]:
     """The notched plate (:data:`NOTCH`) with element size l / h_ratio in a band of
-    half-width 3 l around the ligament (gmsh, slit=True) and size 2 l elsewhere.
-    Returns the model and the parameters used."""
+    half-width 3 l around the ligament (gmsh, slit=True) and size 2 l elsewhere, phase-field
+    ``model`` "AT2" or "AT1". Returns the model and the parameters used."""
     from ..geometry.plate import notched_plate as plate_mesh
 
     prm = dict(NOTCH)
@@ -315,7 +315,8 @@ def notched_plate_model(h_ratio: float = 2.0, l: float | None = None,
     bcs = [Displacement.fixed("bottom", "xy"), Displacement.fixed("all", "z"),
            Displacement.fixed("top", "x"), Displacement.prescribed("top", y=prm["delta"])]
     model = FractureModel(mesh, Section(prm["t"], Hydrogel(1.0, 2.17, 1e-3)),
-                          PhaseFieldParams(prm["Gc"], prm["l"]), bcs, laplacian=laplacian,
+                          PhaseFieldParams(prm["Gc"], prm["l"], model), bcs,
+                          laplacian=laplacian,
                           separate=("bottom", "top"))
     return model, prm
 
@@ -331,9 +332,7 @@ def notched_plate_checks(model: FractureModel, res: FractureResult,
     if not res.broken or res.initiation is None or not cracked.any():
         return [Check(name, "broken", 1.0, np.nan, 0.0)]
     dev = float(np.abs(x[cracked, 1] - Hh / 2).max())
-    pf = model.phasefield
-    q = 1.0 - p
-    e = pf.d * q * q + p * (pf.Lc @ p)  # per-vertex share of Gamma (sums to Gamma)
+    e = model.phasefield.vertex_crack_energy(p)  # per-vertex share of Gamma
     x0, x1 = a + 4 * l, W - 2 * l
     band = (np.abs(x[:, 1] - Hh / 2) < 6 * l) & (x[:, 0] >= x0) & (x[:, 0] < x1)
     per_length = float(e[band].sum() / (x1 - x0))
@@ -353,3 +352,19 @@ def notched_plate(fine: bool = False) -> list[Check]:
     model, prm = notched_plate_model(4.0 if fine else 2.0)
     res = run_fracture(model, 1.0, n_steps=10, options=FractureOptions(dlam_max=0.1))
     return notched_plate_checks(model, res, prm)
+
+
+def notched_plate_at1(fine: bool = False) -> list[Check]:
+    """The notched plate of :func:`notched_plate` with AT1 (b/l = 10, h = l/2; --fine:
+    l/4): the checks of :func:`notched_plate_checks`, the total dissipated energy within
+    10 % of Gc t b (AT1 has no diffuse bulk damage below its elastic limit), and the
+    bounds 0 <= p <= 1, p non-increasing, in every step (shown as 1 + violation)."""
+    model, prm = notched_plate_model(4.0 if fine else 2.0, model="AT1")
+    res = run_fracture(model, 1.0, n_steps=10, options=FractureOptions(dlam_max=0.1))
+    out = notched_plate_checks(model, res, prm, name="notched-plate-at1")
+    b = prm["width"] - prm["a"]
+    out.append(Check("notched-plate-at1", "dissipated", prm["Gc"] * prm["t"] * b,
+                     res.dissipated, 0.10))
+    out.append(Check("notched-plate-at1", "1 + bound violation", 1.0,
+                     1.0 + bound_violation(res), 0.0))
+    return out

@@ -1,0 +1,210 @@
+"""The AT1 phase field (docs/phasefield.md#6-at1-an-elastic-threshold): the
+bound-constrained solve (gelshell.boxqp), AT1's closed forms (uniform field, broken-line
+profile, homogeneous tension), its bounds in fracture runs, AT2 unchanged beside it, and
+the configuration key."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from gelshell.boxqp import box_qp, kkt_residual
+from gelshell.materials import Hydrogel, uniaxial_tension_hydrogel
+from gelshell.phasefield import (PhaseField, PhaseFieldParams, at1_threshold,
+                                 critical_stress, homogeneous_phase_field,
+                                 homogeneous_uniaxial_tension, hydrogel_split_modulus,
+                                 length_from_strength)
+from gelshell.shell.model import Section
+from gelshell.verify.fracture_cases import (at1_profile, homogeneous_tension_at1,
+                                            phasefield_profile_at1)
+from test_phasefield import bumpy_sphere, flat_triangle_mesh, strip_mesh
+
+
+# ----------------------------------------------------------------------------- box QP
+def _m_matrix(n: int, seed: int) -> sp.csr_matrix:
+    """A random sparse SPD M-matrix: a weighted path-plus-random-edges Laplacian plus a
+    positive diagonal on some rows."""
+    rng = np.random.default_rng(seed)
+    i = np.concatenate([np.arange(n - 1), rng.integers(0, n, 2 * n)])
+    j = np.concatenate([np.arange(1, n), rng.integers(0, n, 2 * n)])
+    keep = i != j
+    i, j = i[keep], j[keep]
+    w = rng.uniform(0.1, 2.0, len(i))
+    W = sp.coo_matrix((w, (i, j)), shape=(n, n))
+    W = W + W.T
+    L = sp.diags(np.asarray(W.sum(axis=1)).ravel()) - W
+    return (L + sp.diags(rng.uniform(0, 1, n) * (rng.uniform(size=n) < 0.3) + 1e-3)).tocsr()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_box_qp_satisfies_kkt_and_minimises(seed: int) -> None:
+    """The active-set result is a KKT point (feasible, multiplier signs, exact bounds)
+    and no feasible perturbation lowers the energy; the projected Gauss-Seidel fallback
+    (forced by max_iter=1) reaches the same minimiser."""
+    n = 200
+    A = _m_matrix(n, seed)
+    rng = np.random.default_rng(seed + 10)
+    b = rng.normal(size=n)
+    lo = np.where(rng.uniform(size=n) < 0.8, -0.3, -np.inf)
+    up = np.where(rng.uniform(size=n) < 0.8, rng.uniform(0.0, 0.5, n), np.inf)
+    res = box_qp(A, b, lo, up)
+    x, mu = res.x, res.mu
+    assert res.sweeps == 0 and res.iterations < 30
+    assert np.all(x >= lo) and np.all(x <= up)
+    at_up, at_lo = x == up, x == lo
+    assert at_up.any() and at_lo.any()  # both bounds active somewhere
+    inside = ~(at_up | at_lo)
+    assert np.all(mu[at_up] >= 0) and np.all(mu[at_lo] <= 0)
+    assert np.abs(mu[inside]).max() < 1e-10
+    assert kkt_residual(A, b, lo, up, x) < 1e-10
+    E = lambda z: 0.5 * z @ (A @ z) - b @ z  # noqa: E731
+    for _ in range(20):
+        z = np.clip(x + 1e-3 * rng.normal(size=n), lo, up)
+        assert E(z) >= E(x) - 1e-14
+    fb = box_qp(A, b, lo, up, max_iter=1, tol=1e-11)
+    assert fb.sweeps > 0
+    assert np.abs(fb.x - x).max() < 1e-8
+
+
+def test_box_qp_rejects_an_empty_box() -> None:
+    with pytest.raises(ValueError, match="lower bound exceeds"):
+        box_qp(sp.identity(3, format="csr"), np.ones(3), np.ones(3), np.zeros(3))
+
+
+# ----------------------------------------------------------------------------- closed forms
+def test_uniform_history_on_closed_surface() -> None:
+    """Uniform H on a closed bumpy sphere: p = min(1, H_c / H) to round-off, p = 1
+    exactly below the threshold (the bound is active, not approached)."""
+    mesh = bumpy_sphere(3, seed=2)
+    Gc, l, K = 0.3, 0.1, 1e-3
+    Hc = at1_threshold(Gc, l, K)
+    assert Hc == pytest.approx(3 * Gc / (16 * 2 * l * (1 - K)))  # 3 Gc/(16 ell), ell = 2 l
+    for kind in ("intrinsic", "cotangent"):
+        pf = PhaseField(mesh, Gc, l, K, 0.02, laplacian=kind, model="AT1")
+        for H in (0.0, 0.5 * Hc, Hc, 1.7 * Hc, 40 * Hc):
+            p = pf.solve(np.full(mesh.n_vertices, H))
+            ref = float(homogeneous_phase_field(H, Gc, l, K, model="AT1"))
+            if H < Hc:
+                assert np.all(p == 1.0)
+            assert np.abs(p - ref).max() < 1e-12
+
+
+@pytest.mark.parametrize("jitter", [0.0, 0.25])
+def test_profile_across_a_broken_line(jitter: float) -> None:
+    """AT1 across a fully broken line: 1 - p = (1 - |x|/D)^2, D = 4 l, p = 1 beyond. On
+    the structured mesh the discrete solution is the closed form at the vertices to
+    round-off (the quadratic is reproduced by the graph Laplacian and the lumped linear
+    term); jittered at h = l/4 within 1 %, the support's edge within one mesh size,
+    the crack energy Gc w t within 2 %."""
+    l, Gc, t, w = 0.1, 1.3, 0.05, 0.5
+    h = l / 4
+    mesh = strip_mesh(h, 20 * l, w, jitter=jitter, seed=7)
+    pf = PhaseField(mesh, Gc, l, 1e-3, t, precrack=mesh.vertex_sets["crack"], model="AT1")
+    p = pf.solve(np.zeros(mesh.n_vertices))
+    x = np.abs(mesh.points[:, 0])
+    err = np.abs(p - at1_profile(x, l)).max()
+    assert err < (1e-12 if jitter == 0 else 0.01)
+    edge = x[p < 1.0].max()
+    hmax = h * (1 + jitter) * (1 + 1e-9)  # the largest spacing across x (round-off)
+    assert abs(edge - 4 * l) <= hmax
+    assert np.all(p[x > 4 * l + hmax] == 1.0)
+    assert abs(pf.crack_energy(p) / (Gc * w * t) - 1) < 0.02
+    assert 0.0 <= p.min() and p.max() <= 1.0
+
+
+def test_verify_case_profile() -> None:
+    checks = phasefield_profile_at1()
+    assert all(c.passed for c in checks), checks
+
+
+def test_critical_stress_and_length() -> None:
+    """sigma_c = sqrt(3 Gc E_eff / (8 ell)) is the small-strain limit of the exact
+    elastic limit of the split hydrogel (W+ = H_c), and length_from_strength inverts it;
+    E_eff = E / (W+/W) measured from the uniaxial solution."""
+    mu, chi, K = 1.0, 2.17, 0.0
+    eps = 1e-5
+    ref = uniaxial_tension_hydrogel(1 + eps, 1.0, np.array([mu, chi, K]))
+    E = ref["P11"] / eps
+    assert hydrogel_split_modulus(mu, chi) == pytest.approx(E / (ref["Wplus"] / ref["W"]),
+                                                            rel=1e-4)
+    Eeff = hydrogel_split_modulus(mu, chi)
+    # a large l puts the elastic limit at a small strain: the formula becomes exact
+    Gc, l = 1e-6, 0.1
+    hom = homogeneous_uniaxial_tension(np.linspace(1.0, 1.01, 4001), np.array([mu, chi, K]),
+                                       Gc, l, model="AT1")
+    peak = hom["P11"].max()
+    assert peak == pytest.approx(critical_stress(Gc, l, Eeff, "AT1"), rel=2e-3)
+    assert hom["p"][np.argmax(hom["P11"])] > 0.999  # the peak is the elastic limit
+    hom2 = homogeneous_uniaxial_tension(np.linspace(1.0, 1.01, 4001),
+                                        np.array([mu, chi, K]), Gc, l)
+    # AT2 peaks at p = 3/4, where the split (only W+ degraded) has changed the lateral
+    # contraction: the linear formula with the undamaged E_eff is 5.9 % low (measured)
+    ratio = hom2["P11"].max() / critical_stress(Gc, l, Eeff, "AT2")
+    assert 1.05 < ratio < 1.07
+    for model in ("AT1", "AT2"):
+        s = critical_stress(0.3, 0.07, Eeff, model)
+        assert length_from_strength(0.3, s, Eeff, model) == pytest.approx(0.07, rel=1e-12)
+
+
+# ----------------------------------------------------------------------------- bounds
+def test_bounds_and_irreversibility_on_an_obtuse_mesh() -> None:
+    """With the cotangent Laplacian on flat obtuse triangles (no M-matrix, no maximum
+    principle) AT1's bounds still hold exactly: 0 <= p <= 1 and p <= p_prev when H grows
+    and when it does not."""
+    mesh, idx = flat_triangle_mesh(16, 40, ratio=0.1)
+    H1 = np.zeros(mesh.n_vertices)
+    H1[idx[:, 3]] = 5.0
+    H2 = H1.copy()
+    H2[idx[:, 3:5].ravel()] += 40.0
+    for kind in ("intrinsic", "cotangent"):
+        pf = PhaseField(mesh, 1.0, 0.5, 1e-3, 1.0, laplacian=kind, precrack=idx[:, 8],
+                        model="AT1")
+        p0 = pf.solve(np.zeros(mesh.n_vertices))
+        p1 = pf.solve(H1, p0)
+        p2 = pf.solve(H2, p1)
+        p3 = pf.solve(H1, p2)  # H lower than before: the bound keeps the damage
+        for a, b in ((p0, None), (p1, p0), (p2, p1), (p3, p2)):
+            assert a.min() >= 0.0 and a.max() <= 1.0
+            if b is not None:
+                assert np.all(a <= b)
+        assert np.array_equal(p3, p2)
+        assert (p2 < p1).any() and (p1 < p0).any()  # the bounds are not all active
+        assert pf.last_box.sweeps == 0  # the active set method alone (no fallback)
+
+
+def test_at2_unchanged_and_mixed_parts() -> None:
+    """AT2 is the default and its solve does not depend on p_prev (bit-identical); in a
+    two-part strip (AT2 left, AT1 right) under the same uniform H each part has its own
+    uniform solution away from the interface."""
+    mesh = strip_mesh(0.05, 2.0, 0.3, jitter=0.2, seed=4)
+    H = np.full(mesh.n_vertices, 3.0)
+    pf = PhaseField(mesh, 0.3, 0.1, 1e-3, 0.05)
+    assert not pf.has_bounds and not pf.e.any()
+    p = pf.solve(H)
+    assert np.array_equal(p, pf.solve(H, np.zeros(mesh.n_vertices)))
+    cent = mesh.points[mesh.triangles].mean(axis=1)
+    kinds = np.where(cent[:, 0] < 0, "AT2", "AT1")
+    pm = PhaseField(mesh, 0.3, 0.1, 1e-3, 0.05, model=kinds).solve(H)
+    x = mesh.points[:, 0]
+    far_l, far_r = x < -1.5, x > 1.5  # 7.5 decay lengths 2 l from the interface
+    assert np.abs(pm[far_l] - homogeneous_phase_field(3.0, 0.3, 0.1, 1e-3)).max() < 1e-4
+    assert np.abs(pm[far_r] - homogeneous_phase_field(3.0, 0.3, 0.1, 1e-3, "AT1")).max() \
+        < 1e-4
+
+
+def test_params_and_parts() -> None:
+    with pytest.raises(ValueError, match="model must be one of"):
+        PhaseFieldParams(1.0, 0.1, "AT3")
+    mesh = strip_mesh(0.1, 1.0, 0.3)
+    secs = {0: Section(0.05, Hydrogel())}
+    pf = PhaseField.for_parts(mesh, secs, {0: PhaseFieldParams(0.3, 0.1, "AT1")})
+    assert pf.at1.all() and not pf.d.any()
+
+
+# ----------------------------------------------------------------------------- coupled
+def test_homogeneous_tension() -> None:
+    """The verify case: p = 1 exactly up to the elastic limit, then the semi-analytic
+    homogeneous solution (1e-6 of the peak), sampled peak within 1 %, bounds exact."""
+    checks = homogeneous_tension_at1()
+    assert all(c.passed for c in checks), checks
