@@ -208,3 +208,11 @@ def test_homogeneous_tension() -> None:
     homogeneous solution (1e-6 of the peak), sampled peak within 1 %, bounds exact."""
     checks = homogeneous_tension_at1()
     assert all(c.passed for c in checks), checks
+
+
+def test_homogeneous_tension_monolithic() -> None:
+    """The same by the monolithic scheme: the bounds enter its Newton as an active set
+    (the semismooth form of the primal-dual active set method) and every increment is
+    solved by it (no staggered fallback)."""
+    checks = homogeneous_tension_at1(scheme="monolithic")
+    assert all(c.passed for c in checks), checks

@@ -69,6 +69,7 @@ class CoupledPoint:
     H: np.ndarray
     Rp: np.ndarray
     diag: np.ndarray
+    at_bound: np.ndarray | None = None  # (n_q,) AT1 unknowns held at a bound (see _finish)
 
     @property
     def rn(self) -> float:
@@ -110,6 +111,17 @@ class CoupledSystem:
         self._pattern: tuple[np.ndarray, np.ndarray] | None = None
         # (indptr, indices) of the last assembled J and its entries' positions in the pattern
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.bounded = pf.has_bounds  # AT1 vertices: bounds 0 <= p <= p_n on q
+        self.Lc_diag = self.Lff.diagonal()  # (n_free_vertices,)
+        self.set_bounds(None)
+
+    def set_bounds(self, p_prev: np.ndarray | None) -> None:
+        """The bounds of the unknowns q for an increment from the accepted p_prev (n,)
+        (:meth:`PhaseField.bounds`; AT2 unknowns unbounded) and the box of the line search:
+        the bounds where finite, [0, 1] elsewhere (the seed's projection, unchanged for AT2)."""
+        self.lo, self.up = self.pf.bounds(p_prev)
+        self.box = (np.where(np.isfinite(self.lo), self.lo, 0.0),
+                    np.where(np.isfinite(self.up), self.up, 1.0))
 
     # ------------------------------------------------------------------ fields
     def p_of(self, q: np.ndarray) -> np.ndarray:
@@ -140,9 +152,21 @@ class CoupledSystem:
         pf, f = self.pf, self.free
         H = pf.update_history(Hn, W)
         half_diag = pf.d[f] + 0.5 * self.c * H[f]
-        Rp_f = 2.0 * (half_diag * p[f] - pf.d[f] + pf.Lc[f] @ p)
+        Rp_f = 2.0 * (half_diag * p[f] - pf.rhs[f] + pf.Lc[f] @ p)
+        if self.bounded:  # AT1 has no d: scale its rows by the whole diagonal of S(H)
+            half_diag = np.where(pf.at1[f], half_diag + self.Lc_diag, half_diag)
+        Rp, dg = self.P.T @ Rp_f, self.P.T @ half_diag
+        at_bound = None
+        if self.bounded:
+            # AT1: the complementarity conditions of the bounds as the semismooth equation
+            # q - clip(q - R_p / (2 diag), lo, up) = 0 times 2 diag (the projected form of
+            # the primal-dual active set method, HIK 2002): R_p where the clip is inactive,
+            # 2 diag (q - bound) where it holds q at a bound
+            z = np.clip(q - Rp / (2.0 * dg), self.lo, self.up)
+            at_bound = (z == self.lo) | (z == self.up)
+            Rp = np.where(at_bound, 2.0 * dg * (q - z), Rp)
         return CoupledPoint(lam, Hn, y, q, u, p, pe, E, r, self.model.amap.reduce_vector(r),
-                            level, W, H, self.P.T @ Rp_f, self.P.T @ half_diag)
+                            level, W, H, Rp, dg, at_bound)
 
     def jacobian(self, pt: CoupledPoint) -> sp.csr_matrix:
         """The coupled Jacobian (n_y + n_q square, CSR) at ``pt``, in a pattern kept across
@@ -163,6 +187,10 @@ class CoupledSystem:
         Jpp = (self.P.T @ ((sp.diags(2.0 * (pf.d[f] + 0.5 * self.c * pt.H[f])) + 2.0 * self.Lff)
                            @ self.P)
                + self.P.T @ (Wd @ (sp.diags(ct.dW_dpe) @ self.Mq)))
+        if pt.at_bound is not None:  # rows of q held at a bound: d(2 diag (q - bound))/dq
+            free_rows = sp.diags((~pt.at_bound).astype(float))
+            Jpu = free_rows @ Jpu
+            Jpp = free_rows @ Jpp + sp.diags(np.where(pt.at_bound, 2.0 * pt.diag, 0.0))
         J = sp.bmat([[Juu, Jup], [Jpu, Jpp]], format="csr")
         return self._kept(J)
 
@@ -275,6 +303,8 @@ class Monolithic:
         cs = self.system
         assert cs is not None and self.solver is not None
         out = Attempt("failed")
+        if cs.bounded:
+            cs.set_bounds(st.p)
         pt = cs.point(st.H, lam, np.array(y0, float), cs.q_of(st.p))
         tol_u = opts.tol_r * pt.level + opts.newton.atol
         merits: list[float] = []
@@ -379,7 +409,7 @@ class Monolithic:
         alpha = 1.0
         for _ in range(opts.newton.max_backtracks + 1):
             y = pt.y + alpha * dx[:ny]
-            q = np.clip(pt.q + alpha * dx[ny:], 0.0, 1.0)
+            q = np.clip(pt.q + alpha * dx[ny:], *cs.box)
             trial = cs.point(pt.Hn, pt.lam, y, q)
             if np.isfinite(trial.E) and np.all(np.isfinite(trial.rr)):
                 phi = self._merit(trial, pt, opts)

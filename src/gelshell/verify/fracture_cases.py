@@ -221,13 +221,14 @@ def phasefield_profile_at1(fine: bool = False) -> list[Check]:
 
 
 def _homogeneous_strip(fine: bool, model: str, smax: float,
-                       legs: tuple[tuple[float, float], ...] = ((1.0, 0.1),)
+                       legs: tuple[tuple[float, float], ...] = ((1.0, 0.1),),
+                       scheme: str = "staggered"
                        ) -> tuple[FractureModel, list[FractureResult], Hydrogel,
                                   PhaseFieldParams, float, float]:
     """The strip of :func:`homogeneous_tension` (2 x 0.5 x 0.05, jittered) pulled to
     stretch ``smax`` in ``legs`` (lam_end, dlam_max) run one after the other (each from
-    the last state of the previous), tight tolerances; (model, results, material, params,
-    W, t)."""
+    the last state of the previous), tight tolerances, by ``scheme``; (model, results,
+    material, params, W, t)."""
     L, W, t = 2.0, 0.5, 0.05
     mat, fp = Hydrogel(1.0, 2.17, 1e-3), PhaseFieldParams(0.15, 0.1, model)
     mesh = rectangle(16 if fine else 8, 4 if fine else 2, L, W, jitter=0.3, seed=1)
@@ -238,7 +239,7 @@ def _homogeneous_strip(fine: bool, model: str, smax: float,
     state = None
     for lam_end, dlam_max in legs:
         opts = FractureOptions(newton=NewtonOptions(rtol=1e-11), tol_p=1e-9, tol_r=1e-9,
-                               dlam_max=dlam_max)
+                               dlam_max=dlam_max, scheme=scheme)
         out.append(run_fracture(model_, lam_end, n_steps=8, options=opts, state=state))
         state = out[-1].state
         if not out[-1].completed:
@@ -246,13 +247,14 @@ def _homogeneous_strip(fine: bool, model: str, smax: float,
     return model_, out, mat, fp, W, t
 
 
-def homogeneous_tension_at1(fine: bool = False) -> list[Check]:
+def homogeneous_tension_at1(fine: bool = False, scheme: str = "staggered") -> list[Check]:
     """Uniaxial tension of the :func:`homogeneous_tension` strip with AT1 (Gc 0.15, l 0.1)
     to stretch 1.385, past the elastic limit (W+ = H_c = 3 Gc/(32 l (1-K)) at stretch
     1.3830, where the stress peaks): p = 1 exactly at every vertex in every step below the
     limit and p < 1 beyond it, every step equal to the semi-analytic homogeneous solution
     (max error / peak stress), the sampled peak stress within 1 % of the semi-analytic one,
-    and the bounds 0 <= p <= 1, p non-increasing, exactly (shown as 1 + violation)."""
+    and the bounds 0 <= p <= 1, p non-increasing, exactly (shown as 1 + violation).
+    ``scheme`` "monolithic": the same by Newton on (u, p) with the bounds as an active set."""
     from scipy.optimize import brentq
 
     smax = 1.385
@@ -260,14 +262,14 @@ def homogeneous_tension_at1(fine: bool = False) -> list[Check]:
     # that the kinked peak is sampled; the homogeneous softening state is unstable in a
     # bar this long (L = 5 ell) and the jittered mesh localises it at stretch 1.3854
     model, legs, mat, fp, W, t = _homogeneous_strip(fine, "AT1", smax,
-                                                    ((0.96, 0.24), (1.0, 0.0025)))
+                                                    ((0.96, 0.24), (1.0, 0.0025)), scheme)
     Hc = at1_threshold(fp.Gc, fp.l, mat.K)
     s_c = brentq(lambda s: float(homogeneous_uniaxial_tension(s, mat.params(), fp.Gc, fp.l,
                                                               model="AT1")["Wplus"]) - Hc,
                  1.0 + 1e-9, smax)
     peak = float(homogeneous_uniaxial_tension(s_c, mat.params(), fp.Gc, fp.l,
                                               model="AT1")["P11"])
-    name = "homogeneous-tension-at1"
+    name = "homogeneous-tension-at1" + ("" if scheme == "staggered" else f" ({scheme})")
     if not all(r.completed for r in legs) or len(legs) < 2:
         return [Check(name, "peak stress", peak, np.nan, 0.01)]
     history = legs[0].history + legs[1].history[1:]
@@ -281,10 +283,14 @@ def homogeneous_tension_at1(fine: bool = False) -> list[Check]:
     damaged = all(bool(np.all(st.p < 1.0)) for st, b in zip(states, below) if not b)
     viol = max(bound_violation(r) for r in legs)
     viol = max(viol, float(np.max(legs[1].states[0].p - legs[0].state.p)))
-    return [Check(name, "1 + max|P - P_ref|", 1.0, 1.0 + err, 1e-6),
-            Check(name, "peak stress", peak, float(P.max()), 0.01),
-            Check(name, "p == 1 up to s_c, < 1 beyond", 1.0, float(intact and damaged), 0.0),
-            Check(name, "1 + bound violation", 1.0, 1.0 + viol, 0.0)]
+    out = [Check(name, "1 + max|P - P_ref|", 1.0, 1.0 + err, 1e-6),
+           Check(name, "peak stress", peak, float(P.max()), 0.01),
+           Check(name, "p == 1 up to s_c, < 1 beyond", 1.0, float(intact and damaged), 0.0),
+           Check(name, "1 + bound violation", 1.0, 1.0 + viol, 0.0)]
+    if scheme == "monolithic":  # every increment by Newton on (u, p), no fallback
+        out.append(Check(name, "1 + staggered iterations", 1.0,
+                         1.0 + sum(r.stagger_iterations for r in legs), 0.0))
+    return out
 
 
 #: The notched plate of the verification and the benchmark (nondimensional): plate W x H,
