@@ -39,6 +39,7 @@ Schema (all sections but ``geometry`` and ``parts`` optional)::
     K = 1e-3
     Gc = 3e-4                             # fracture energy (hydrogel parts; omit: no fracture)
     l = 0.06                              # phase-field length scale
+    phasefield_model = "AT1"              # this part's model (default: [phasefield] model)
     n_gauss = 4
 
     [[bc]]                                # type = fixed | displacement | symmetry | clamp |
@@ -61,6 +62,7 @@ Schema (all sections but ``geometry`` and ``parts`` optional)::
     linear_solver = "auto"                # auto | pardiso | superlu
 
     [phasefield]                          # Laplacian, pre-crack, separated sets, and
+    model = "AT2"                         # AT2 (default) | AT1 (docs/phasefield.md#6)
     crack_threshold = 0.05                # FractureOptions.crack_threshold
     [output]                              # folder, fields, contour levels
 
@@ -122,6 +124,7 @@ class PartConfig:
     Gc: float | None = None
     l: float | None = None
     n_gauss: int = 4
+    phasefield_model: str | None = None  # "AT2" | "AT1"; None: the [phasefield] model
 
     def to_config(self) -> dict[str, Any]:
         """Its [[parts]] table (None entries left out, as in TOML)."""
@@ -129,7 +132,9 @@ class PartConfig:
         if self.name is not None:
             out["name"] = self.name
         out.update(self.material.to_config())
-        out.update({k: v for k, v in (("Gc", self.Gc), ("l", self.l)) if v is not None})
+        out.update({k: v for k, v in (("Gc", self.Gc), ("l", self.l),
+                                      ("phasefield_model", self.phasefield_model))
+                    if v is not None})
         out["n_gauss"] = self.n_gauss
         return out
 
@@ -149,6 +154,7 @@ class PhaseFieldConfig:
     """[phasefield]; its key ``crack_threshold`` is kept in ``SolverConfig.options``."""
 
     laplacian: str = "intrinsic"
+    model: str = "AT2"  # the phase-field model of parts without their own phasefield_model
     precrack: str | None = None
     separate: tuple[str, str] | None = None  # broken when the crack separates these sets
 
@@ -209,7 +215,8 @@ def _geometry(raw: Any) -> GeometryConfig:
     return GeometryConfig(file=_str("geometry.file", t["file"]))
 
 
-_PART_KEYS = {"id", "thickness", "material", "name", "Gc", "l", "n_gauss"}
+_PART_KEYS = {"id", "thickness", "material", "name", "Gc", "l", "n_gauss",
+              "phasefield_model"}
 
 
 def _part(i: int, raw: Any) -> PartConfig:
@@ -230,6 +237,12 @@ def _part(i: int, raw: Any) -> PartConfig:
         if "Gc" in t:
             kw["Gc"] = _num(f"{path}.Gc", t["Gc"], gt=0)
             kw["l"] = _num(f"{path}.l", t["l"], gt=0)
+    if "phasefield_model" in t:
+        if "Gc" not in kw:
+            raise ConfigError(f"{path}.phasefield_model: only for a part that can fracture "
+                              f"(give Gc and l)")
+        kw["phasefield_model"] = _str(f"{path}.phasefield_model", t["phasefield_model"],
+                                      ("AT2", "AT1"))
     kw["n_gauss"] = _num(f"{path}.n_gauss", t.get("n_gauss", 4), ge=3, le=12, integer=True)
     return PartConfig(**kw)
 
@@ -272,6 +285,7 @@ def _section(name: str, raw: Any, cls: type, checks: dict[str, dict[str, Any]],
 _SOLVER = {"lam_end": {"gt": 0}, "steps": {"ge": 1, "integer": True},
            "max_steps": {"ge": 1, "integer": True}}
 _PHASE = {"laplacian": {"choices": ("intrinsic", "cotangent")}, "precrack": {"kind": "str"},
+          "model": {"choices": ("AT2", "AT1")},
           "separate": {"kind": "pair"}}
 # ranges of option fields beyond their type (ints >= 0, finite numbers); see _option_checks
 _OPTION_RANGES = {"tol_p": {"gt": 0, "lt": 1}, "tol_r": {"gt": 0, "lt": 1},

@@ -68,7 +68,9 @@ def build_model(cfg: SimulationConfig, mesh: SurfaceMesh) -> Any:
             raise ConfigError(f"parts[{i}].id = {p.id}: the mesh has no part {p.id} "
                               f"(parts: {sorted(present)})")
         sections[p.id] = Section(p.thickness, p.material, p.n_gauss)
-        fracture[p.id] = PhaseFieldParams(p.Gc, p.l) if p.Gc is not None else None
+        fracture[p.id] = (PhaseFieldParams(p.Gc, p.l, p.phasefield_model
+                                           or cfg.phasefield.model)
+                          if p.Gc is not None else None)
     missing = sorted(present - set(sections))
     if missing:
         raise ConfigError(f"parts: the mesh has part {missing[0]} but no [[parts]] entry "
