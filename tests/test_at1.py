@@ -216,3 +216,31 @@ def test_homogeneous_tension_monolithic() -> None:
     solved by it (no staggered fallback)."""
     checks = homogeneous_tension_at1(scheme="monolithic")
     assert all(c.passed for c in checks), checks
+
+
+# ----------------------------------------------------------------------------- configuration
+def test_config_model_keys() -> None:
+    """[phasefield] model sets every fracturing part, a part's phasefield_model overrides
+    it; the named AT1 configs build AT1 models; bad values are one-line errors."""
+    from gelshell.config import ConfigError, apply_overrides, load_config, parse_config, read_toml
+    from gelshell.examples import example_path
+    from gelshell.run import build_mesh, build_model
+
+    raw = read_toml(example_path("notched-plate-at1"))
+    cfg = parse_config(apply_overrides(raw, ["geometry.params.size=0.2",
+                                             "geometry.params.refine_size=0.1"]))
+    assert cfg.phasefield.model == "AT1"
+    model = build_model(cfg, build_mesh(cfg))
+    assert model.phasefield.at1[model.phasefield.free].all()
+    cfg2 = parse_config(apply_overrides(raw, ["phasefield.model=AT2",
+                                              "parts[0].phasefield_model=AT1"]))
+    assert cfg2.parts[0].phasefield_model == "AT1"
+    assert cfg2.parts[0].to_config()["phasefield_model"] == "AT1"
+    bio = load_config(example_path("biosensor-gc0.6-at1"))
+    assert [p.phasefield_model for p in bio.parts] == [None, None, None, "AT1"]
+    with pytest.raises(ConfigError, match="phasefield.model = 'AT3': must be one of"):
+        parse_config(apply_overrides(raw, ["phasefield.model=AT3"]))
+    bad = apply_overrides(read_toml(example_path("biosensor-gc0.6")),
+                          ["parts[0].phasefield_model=AT1"])
+    with pytest.raises(ConfigError, match=r"parts\[0\].phasefield_model: only for a part"):
+        parse_config(bad)
