@@ -244,3 +244,16 @@ def test_config_model_keys() -> None:
                           ["parts[0].phasefield_model=AT1"])
     with pytest.raises(ConfigError, match=r"parts\[0\].phasefield_model: only for a part"):
         parse_config(bad)
+
+
+# ----------------------------------------------------------------------------- notched plate
+def test_notched_plate_coarse() -> None:
+    """The notched plate with AT1 at b/l = 10, h = l/2 (the verify case): the crack starts
+    at the notch and runs straight through the ligament, no diffuse bulk damage, the
+    dissipated energy is the crack plus AT1's tip cap and core (closed forms), and the
+    bounds hold exactly in every step. (Three meshes: docs/phasefield.md.)"""
+    from gelshell.verify.fracture_cases import notched_plate_at1
+
+    checks = notched_plate_at1()
+    assert len(checks) == 6
+    assert all(c.passed for c in checks), checks
