@@ -45,6 +45,14 @@ Choices (see docs/phasefield.md for the measurements behind them):
 * Tied pairs: the two sides of a half-turn symmetry cut (:class:`gelshell.bcs.HalfTurn`)
   take one p and one history, so the reduced model is exactly the part of the full one
   it stands for (the full model's vertex on the cut sees the triangles of both sides).
+* Models (per part, :class:`PhaseFieldParams` ``model``): "AT2" above (the seed's, the
+  default) or "AT1" (docs/phasefield.md#6-at1-an-elastic-threshold): the local term
+  e_i (1 - p_i), e_i = a_i t_i 3 Gc_i/(16 l_i), instead of d_i (1 - p_i)^2 and gradient
+  coefficients c_i = 3/4 Gc_i l_i t_i, i.e. 3 Gc/(16 l) [(1 - p) + 4 l^2 |grad p|^2]: the
+  standard AT1 Gc/(c_w ell) (d + ell^2 |grad d|^2), c_w = 8/3, with the same ell = 2 l as
+  the seed's AT2. Its step is bound-constrained, 0 <= p <= p_prev on AT1 vertices, by
+  the primal-dual active set method (:mod:`gelshell.boxqp`): elastic (p = 1 exactly)
+  while H <= 3 Gc/(32 l (1 - K)). AT2 vertices keep the plain solve.
 
 Shapes: n vertices, m triangles of the mesh; all nodal arrays are (n,), element arrays (m,).
 """
