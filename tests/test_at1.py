@@ -257,3 +257,17 @@ def test_notched_plate_coarse() -> None:
     checks = notched_plate_at1()
     assert len(checks) == 6
     assert all(c.passed for c in checks), checks
+
+
+# ----------------------------------------------------------------------------- slow versions
+@pytest.mark.slow
+def test_fine_versions() -> None:
+    """The verify cases at their --fine sizes: profile at h = l/8, the homogeneous strip
+    on a 16 x 4 mesh (both schemes), the notched plate at h = l/4 (~2 min alone; the
+    three-mesh table is in docs/phasefield.md 6.6)."""
+    from gelshell.verify.fracture_cases import notched_plate_at1
+
+    checks = (phasefield_profile_at1(fine=True) + homogeneous_tension_at1(fine=True)
+              + homogeneous_tension_at1(fine=True, scheme="monolithic")
+              + notched_plate_at1(fine=True))
+    assert all(c.passed for c in checks), [c for c in checks if not c.passed]

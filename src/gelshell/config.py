@@ -62,7 +62,7 @@ Schema (all sections but ``geometry`` and ``parts`` optional)::
     linear_solver = "auto"                # auto | pardiso | superlu
 
     [phasefield]                          # Laplacian, pre-crack, separated sets, and
-    model = "AT2"                         # AT2 (default) | AT1 (docs/phasefield.md#6)
+    model = "AT2"                         # AT2 (default) | AT1 (docs/phasefield.md, 6)
     crack_threshold = 0.05                # FractureOptions.crack_threshold
     [output]                              # folder, fields, contour levels
 

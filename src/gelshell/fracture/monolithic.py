@@ -18,7 +18,9 @@ element mean in the mechanics but on the vertex in the phase-field functional, a
 max), so the Jacobian is not symmetric: it is factorised by a general sparse LU
 (:func:`gelshell.linsolve.make_general_solver`) and the line search uses a residual merit
 function instead of an energy. The reasons, the alternatives and the measurements are in
-docs/phasefield.md.
+docs/phasefield.md. AT1 unknowns (bounds 0 <= p <= p_n) replace R_p by its semismooth
+active-set form (R_p where the bound is inactive, 2 diag (q - bound) where it holds q;
+docs/phasefield.md#65-the-monolithic-scheme-with-at1).
 """
 
 from __future__ import annotations
@@ -243,7 +245,9 @@ class Monolithic:
         phi = |R_u|^2 / (tol_r level)^2 + |R_p / (2 diag)|^2 / tol_p^2
 
     (each residual in units of its own acceptance tolerance, R_p scaled by the diagonal of
-    S(H) so that it reads as a change of p); q is projected on [0, 1] after each step. An
+    S(H) so that it reads as a change of p); q is projected on [0, 1] after each step (on
+    its bounds 0 <= q <= q_n for AT1 unknowns, whose R_p is the semismooth active-set
+    residual of :meth:`CoupledSystem._finish`, see the module docstring). An
     increment is accepted as the staggered scheme would accept it: at the last iterate,
     p* = solve(H(u)), max |p* - p| <= tol_p and the mechanics residual at (u, p*) <= tol_r
     times the force level; the accepted state is (u, p*, H). Status "cut" when Newton does
@@ -401,7 +405,8 @@ class Monolithic:
                      opts: FractureOptions) -> tuple[CoupledPoint, float] | None:
         """Backtracking (halving) along dx from ``pt`` until the merit satisfies Armijo,
         phi <= (1 - 2 c alpha) phi0 (its slope along an exact Newton direction is -2 phi0);
-        q projected on [0, 1]. None when ``max_backtracks`` halvings do not do."""
+        q projected on [0, 1] (AT1 unknowns on their bounds). None when ``max_backtracks``
+        halvings do not do."""
         cs = self.system
         assert cs is not None
         ny = cs.n_y
