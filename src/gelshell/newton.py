@@ -49,7 +49,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Protocol
+from typing import Any, Callable, Protocol
 
 import numpy as np
 import scipy.sparse as sp
@@ -710,11 +710,14 @@ def solve_arclength(problem: EnergyProblem, amap: AffineMap, dlam0: float,
 class TangentCache:
     """A factorised reduced tangent kept across calls of :func:`modified_newton` (and the
     caller's own solves): ``fac`` is None when it must be re-assembled; ``count`` counts the
-    tangent assemblies made through it."""
+    tangent assemblies made through it; ``origin`` = (problem, y, lam) where ``fac`` was
+    assembled, so that a resumed fracture run can re-assemble the very same tangent
+    (:mod:`gelshell.fracture.stepping`: a cached tangent is part of the stepping's state)."""
 
     solver: LinearSolver
     fac: Factorization | None = None
     count: int = 0
+    origin: "tuple[Any, np.ndarray, float] | None" = None
 
     def factorize(self, amap: AffineMap, K: sp.spmatrix) -> Factorization:
         """Factorise the reduced tangent of the full Hessian K (n, n), keep and return it."""
@@ -776,6 +779,7 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
                 if rn <= tol:
                     break
             cache.factorize(amap, K)
+            cache.origin = (problem, y.copy(), lam)
             fresh = True
         dy = -cache.fac.solve(r)  # type: ignore[union-attr]
         slope = float(r @ dy)

@@ -23,6 +23,7 @@ import io
 import json
 import math
 import platform
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -166,18 +167,30 @@ class ResultsFolder:
 
 
 def read_history(path: str | Path) -> list[dict[str, Any]]:
-    """Rows of a history.csv as dicts of floats (non-numeric cells kept as strings)."""
+    """Rows of a history.csv as dicts of numbers: a cell written as an integer is read as
+    an int, any other number as a float (non-numeric cells kept as strings). Both read back
+    to the same text (floats are written as ``repr``), so a resumed run rewrites the rows
+    of the interrupted one digit for digit."""
     path = Path(path)
     if not path.exists():
         return []
     rows = []
     with open(path, newline="") as fh:
         for r in csv.DictReader(fh):
-            row: dict[str, Any] = {}
-            for k, v in r.items():
-                try:
-                    row[k] = float(v)
-                except (TypeError, ValueError):
-                    row[k] = v
-            rows.append(row)
+            rows.append({k: _parse_cell(v) for k, v in r.items()})
     return rows
+
+
+def _parse_cell(v: Any) -> Any:
+    """A history.csv cell as int, float or (not a number) the text itself."""
+    if not isinstance(v, str):
+        return v
+    if _INT.fullmatch(v):
+        return int(v)
+    try:
+        return float(v)
+    except ValueError:
+        return v
+
+
+_INT = re.compile(r"[+-]?\d+")

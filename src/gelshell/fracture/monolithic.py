@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import Mapping
 
 import numpy as np
 import scipy.sparse as sp
@@ -144,6 +145,16 @@ class CoupledSystem:
         return CoupledPoint(lam, Hn, y, q, u, p, pe, E, r, self.model.amap.reduce_vector(r),
                             level, W, H, self.P.T @ Rp_f, self.P.T @ half_diag)
 
+    def keep_pattern(self, keys: np.ndarray) -> None:
+        """Keep the Jacobian pattern of the sorted entry keys (row * n + column); a resumed
+        run restores the interrupted run's, whose explicit zeros change PARDISO's rounding."""
+        n = self.n_y + self.n_q
+        self._keys = np.asarray(keys, np.int64)
+        indptr = np.zeros(n + 1, np.int64)
+        np.add.at(indptr, self._keys // n + 1, 1)
+        self._pattern = (np.cumsum(indptr), (self._keys % n).astype(np.int64))
+        self._last = None
+
     def jacobian(self, pt: CoupledPoint) -> sp.csr_matrix:
         """The coupled Jacobian (n_y + n_q square, CSR) at ``pt``, in a pattern kept across
         calls so that PARDISO keeps its symbolic analysis."""
@@ -187,11 +198,8 @@ class CoupledSystem:
                 if not np.array_equal(self._keys[pos], keys):
                     pos = None
             if pos is None:  # new entries: grow the kept pattern (PARDISO re-analyses once)
-                self._keys = keys if self._keys is None else np.union1d(self._keys, keys)
-                indptr = np.zeros(J.shape[0] + 1, np.int64)
-                np.add.at(indptr, self._keys // n + 1, 1)
-                self._pattern = (np.cumsum(indptr), (self._keys % n).astype(np.int64))
-                pos = np.searchsorted(self._keys, keys)
+                self.keep_pattern(keys if self._keys is None else np.union1d(self._keys, keys))
+                pos = np.searchsorted(self._keys, keys)  # type: ignore[arg-type]
             self._last = (J.indptr.copy(), J.indices.copy(), pos)
             last = self._last
         data = np.zeros(len(self._keys))  # type: ignore[arg-type]
@@ -230,8 +238,45 @@ class Monolithic:
         self.solver: LinearSolver | None = None
         self.fac: Factorization | None = None
         self.system: CoupledSystem | None = None
+        self.fac_at: CoupledPoint | None = None  # where fac was assembled
+        # where the solver analysed the current pattern: PARDISO's nonsymmetric analysis
+        # (matching and scaling) depends on the values, so an exact resume redoes it there
+        self._analysed: tuple[CoupledPoint | None, np.ndarray | None] = (None, None)
         self.fallbacks = 0
         self.jacobians = 0
+
+    def snapshot(self) -> dict[str, np.ndarray]:
+        """The ``mono_*`` entries of an exact resume
+        (:meth:`gelshell.fracture.stepping._Stepper.snapshot`): the kept Jacobian pattern
+        and where the cached Jacobian was assembled (if one is cached)."""
+        out: dict[str, np.ndarray] = {}
+        if self.system is not None and self.system._keys is not None:  # noqa: SLF001
+            out["mono_pattern"] = self.system._keys  # noqa: SLF001
+        for tag, pt in (("", self.fac_at if self.fac is not None else None),
+                        ("a", self._analysed[0])):
+            if pt is not None:
+                out.update({f"mono{tag}_H": pt.Hn, f"mono{tag}_lam": np.asarray(pt.lam),
+                            f"mono{tag}_y": pt.y, f"mono{tag}_q": pt.q})
+        return out
+
+    def restore(self, model: FractureModel, opts: FractureOptions,
+                r: Mapping[str, np.ndarray]) -> None:
+        """Rebuild the kept pattern and the cached Jacobian of :meth:`snapshot`'s entries."""
+        if "mono_pattern" not in r and "mono_y" not in r:
+            return
+        self.system, self.solver = CoupledSystem(model), make_general_solver(
+            opts.newton.linear_solver)
+        if "mono_pattern" in r:
+            self.system.keep_pattern(np.array(r["mono_pattern"], np.int64))
+        cs = self.system
+        for tag in ("a", ""):  # the analysis first, then the cached factors
+            if f"mono{tag}_y" in r:
+                pt = cs.point(np.array(r[f"mono{tag}_H"], float), float(r[f"mono{tag}_lam"]),
+                              np.array(r[f"mono{tag}_y"], float),
+                              np.array(r[f"mono{tag}_q"], float))
+                fac = self._factorize(pt, Attempt("failed"))
+                if tag == "":
+                    self.fac, self.fac_at = fac, pt
 
     def __call__(self, model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
                  y_fallback: np.ndarray | None, opts: FractureOptions, tan: TangentCache,
@@ -307,6 +352,7 @@ class Monolithic:
                 return out
             if self.fac is None:
                 self.fac = self._factorize(pt, out)
+                self.fac_at = pt
                 fresh = True
                 if self.fac is None:
                     return out
@@ -352,6 +398,8 @@ class Monolithic:
         cs = self.system
         assert cs is not None and self.solver is not None
         J = cs.jacobian(pt)
+        if cs._keys is not self._analysed[1]:  # noqa: SLF001 - a new pattern: PARDISO
+            self._analysed = (pt, cs._keys)  # noqa: SLF001 - analyses J (its values too)
         out.tangents += 1
         self.jacobians += 1
         try:

@@ -97,28 +97,40 @@ class FractureState:
     initiated: bool = False
     peak_force: float = 0.0       # largest monitored force so far, and its load factor
     peak_lam: float = 0.0
+    # the stepping's own state after this step (predictor history, force level, counters,
+    # where the cached tangents were assembled), so that a run continued from this state
+    # takes bit for bit the steps the uninterrupted run takes (filled by run_fracture;
+    # keys and meaning: gelshell.fracture.stepping._Stepper.snapshot)
+    restart: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
     def copy(self) -> "FractureState":
-        return dataclasses.replace(self, u=self.u.copy(), p=self.p.copy(), H=self.H.copy())
+        return dataclasses.replace(self, u=self.u.copy(), p=self.p.copy(), H=self.H.copy(),
+                                   restart=dict(self.restart))
 
     def to_arrays(self) -> dict[str, np.ndarray | float]:
         """The state as the named arrays and numbers of a checkpoint file: lam, u, p, H,
-        step, dlam (NaN for None), initiated, peak_force, peak_lam."""
-        return {"lam": self.lam, "u": self.u, "p": self.p, "H": self.H, "step": self.step,
-                "dlam": np.nan if self.dlam is None else self.dlam,
-                "initiated": self.initiated, "peak_force": self.peak_force,
-                "peak_lam": self.peak_lam}
+        step, dlam (NaN for None), initiated, peak_force, peak_lam, and the stepping's
+        ``restart.<key>`` entries."""
+        out: dict[str, np.ndarray | float] = {
+            "lam": self.lam, "u": self.u, "p": self.p, "H": self.H, "step": self.step,
+            "dlam": np.nan if self.dlam is None else self.dlam,
+            "initiated": self.initiated, "peak_force": self.peak_force,
+            "peak_lam": self.peak_lam}
+        out.update({f"restart.{k}": v for k, v in self.restart.items()})
+        return out
 
     @classmethod
     def from_arrays(cls, d: Mapping[str, np.ndarray]) -> "FractureState":
         """The state of :meth:`to_arrays`' keys (e.g. a loaded checkpoint; other keys are
         ignored); the arrays are copied."""
         dlam = float(d["dlam"])
+        restart = {k[len("restart."):]: np.array(v, copy=True) for k, v in d.items()
+                   if k.startswith("restart.")}
         return cls(lam=float(d["lam"]), u=np.array(d["u"], copy=True),
                    p=np.array(d["p"], copy=True), H=np.array(d["H"], copy=True),
                    step=int(d["step"]), dlam=None if np.isnan(dlam) else dlam,
                    initiated=bool(d["initiated"]), peak_force=float(d["peak_force"]),
-                   peak_lam=float(d["peak_lam"]))
+                   peak_lam=float(d["peak_lam"]), restart=restart)
 
 
 @dataclass

@@ -86,6 +86,7 @@ def _linear_predictor(model: FractureModel, st: FractureState, tan: TangentCache
     _, _, K0 = problem.energy_gradient_hessian(st.u, st.lam)
     fac = tan.factorize(amap, K0)
     y = amap.reduce(st.u)
+    tan.origin = (problem, y, st.lam)
     g1 = amap.expand(y, st.lam + 1.0) - amap.expand(y, st.lam)
     return -fac.solve(amap.reduce_vector(K0 @ g1)) if np.any(g1) else None
 
@@ -110,9 +111,13 @@ class _Stepper:
         # the increment solver (FractureOptions.scheme); both return an Attempt
         self.solve = Monolithic(opts) if opts.scheme == "monolithic" else stagger
         st = model.initial_state() if state is None else state.copy()
+        self.restart = st.restart  # the stepping's state saved with st (empty: a new run)
+        st.restart = {}
         self.dy1: np.ndarray | None = None  # the linear predictor, set by start()
         self.y = model.amap.reduce(st.u)
-        self.lam0 = st.lam
+        # the load path's start: a resumed run keeps the uninterrupted run's, so that its
+        # increment bounds and tolerances are the same
+        self.lam0 = float(self.restart["lam0"]) if "lam0" in self.restart else st.lam
         self.span = lam_end - self.lam0
         self.sign = 1.0 if self.span >= 0 else -1.0
         self.dmin = opts.dlam_min if opts.dlam_min is not None else 1e-3 * abs(self.span)
@@ -131,11 +136,69 @@ class _Stepper:
         self.reason, self.completed, self.broken = "completed", True, False
         self.step = 0.0      # the size of the last attempted increment
         self.lam_try = st.lam
+        if self.restart:
+            self._restore(self.restart, rec)
+
+    def snapshot(self, rec: StepRecord) -> dict[str, np.ndarray]:
+        """What the stepping carries from the accepted step ``rec`` to the next increment,
+        as plain arrays (kept in ``FractureState.restart``, so in a checkpoint):
+
+        lam0 (the run's start), prev_lam / prev_y (the step before: the secant predictor),
+        prev_smooth, fnorm (the force level), stalls (unconverged steps in a row),
+        before_force (``rec.force``: the break test compares the next step with it),
+        tan_y / tan_lam / tan_pe (where the cached mechanics tangent was assembled, if one
+        is cached) and the monolithic solver's ``mono_*`` (its cached Jacobian's point).
+
+        Why: a run continued from a state without these starts with another predictor and
+        another tangent, so its Newton iterations and its last digits differ from the
+        uninterrupted run's (docs/results.md#exact-resume)."""
+        out: dict[str, object] = {"lam0": self.lam0, "prev_smooth": self.prev_smooth,
+                                  "fnorm": self.fnorm, "stalls": self.stalls,
+                                  "before_force": rec.force}
+        if self.prev is not None:
+            out["prev_lam"], out["prev_y"] = self.prev
+        org = self.tan.origin
+        if self.tan.fac is not None and org is not None:
+            out["tan_y"], out["tan_lam"] = org[1], org[2]
+            pe = getattr(org[0], "p_elem", None)
+            if pe is not None:
+                out["tan_pe"] = pe
+        if isinstance(self.solve, Monolithic):
+            out.update(self.solve.snapshot())
+        return {k: np.array(v, copy=True) for k, v in out.items()}
+
+    def _restore(self, r: dict[str, np.ndarray], rec: StepRecord) -> None:
+        """The inverse of :meth:`snapshot` (the cached tangents are rebuilt by start())."""
+        if "prev_y" in r:
+            self.prev = (float(r["prev_lam"]), np.array(r["prev_y"], float))
+        self.prev_smooth = bool(r["prev_smooth"])
+        self.fnorm = float(r["fnorm"])
+        self.stalls = int(r["stalls"])
+        # the record of the starting state stands for the step it was saved at
+        rec.force = float(r["before_force"])
+
+    def _restore_tangents(self) -> None:
+        """Re-assemble and factorise the cached tangents where the interrupted run had
+        them (the assembly is deterministic: the same factors)."""
+        r, model = self.restart, self.model
+        if "tan_y" in r:
+            pe = np.array(r["tan_pe"], float) if "tan_pe" in r else None
+            problem = model.problem.with_phase(pe)
+            y, lam = np.array(r["tan_y"], float), float(r["tan_lam"])
+            _, _, K = problem.energy_gradient_hessian(model.amap.expand(y, lam), lam)
+            self.tan.factorize(model.amap, K)
+            self.tan.origin = (problem, y, lam)
+        if isinstance(self.solve, Monolithic):
+            self.solve.restore(model, self.opts, r)
 
     def start(self) -> None:
         """Assemble and factorise the starting tangent for the linear predictor: after
         step 0 has been handed to the callback, so a run's first row is written before
-        the first (and, on a new mesh, compiling) Hessian assembly."""
+        the first (and, on a new mesh, compiling) Hessian assembly. A resumed run instead
+        rebuilds the tangents it had cached when it was saved."""
+        if self.restart:
+            self._restore_tangents()
+            return
         self.dy1 = _linear_predictor(self.model, self.st, self.tan)
 
     def unfinished(self) -> bool:
@@ -214,6 +277,9 @@ class _Stepper:
         if self.initiation is None and not st.initiated and att.first_crack is not None:
             self._initiate(st, rec, att.first_crack)
         st.dlam = self.sign * self._next_size(att)
+        # unconverged steps in a row (stop_after ends the run after max_unconverged)
+        self.stalls = 0 if rec.broken or att.status != "stalled" else self.stalls + 1
+        st.restart = self.snapshot(rec)
         self.st = st
         self.history.append(rec)
         if opts.keep_states:
@@ -254,20 +320,15 @@ class _Stepper:
         """Whether the run ends after this accepted step (broken, or too many unconverged
         steps in a row); sets the reason."""
         opts = self.opts
-        if rec.broken:
-            self.stalls = 0
-        elif att.status == "stalled":
+        if not rec.broken and att.status == "stalled":
             # the crack is still moving after max_stagger_running iterations at a fixed
             # load: keep the state (recorded as not converged) and load on, but give up
-            # after max_unconverged such steps in a row
-            self.stalls += 1
+            # after max_unconverged such steps in a row (counted by accept)
             log.warning("step %d not converged: %s", rec.step, att.reason)
             if self.stalls >= opts.max_unconverged:
                 self.reason = f"{att.reason}; {self.stalls} unconverged steps in a row"
                 self.completed = False
                 return True
-        else:
-            self.stalls = 0
         if rec.broken:
             self.broken = True
             if opts.stop_when_broken:
