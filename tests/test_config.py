@@ -241,17 +241,19 @@ def test_bc_and_load_tables_round_trip_through_their_classes():
     assert [b.to_config() for b in cfg.bcs] == _TABLES["bc"]
     assert [ld.to_config() for ld in cfg.loads] == _TABLES["load"]
     d = cfg.to_dict()
-    assert d["bcs"] == _TABLES["bc"] and d["loads"] == _TABLES["load"]
+    assert d["bc"] == _TABLES["bc"] and d["load"] == _TABLES["load"]
     assert d["parts"] == [
         {"id": 0, "thickness": 0.01, "material": "hydrogel", "mu": 1.0, "chi": 2.17,
          "K": 1e-3, "Gc": 1e-3, "l": 0.1, "n_gauss": 4},
         {"id": 1, "thickness": 0.02, "material": "ogden", "mu": 0.1, "kappa": 1.0,
          "alpha": 5.0, "n_gauss": 4}]
     assert d["solver"]["steps"] == cfg.solver.steps and d["geometry"]["device"] == "plate"
-    again = parse_config({"geometry": raw["geometry"], "parts": d["parts"], "bc": d["bcs"],
-                          "load": d["loads"]})
+    again = parse_config({"geometry": raw["geometry"], "parts": d["parts"], "bc": d["bc"],
+                          "load": d["load"]})
     assert again.bcs == cfg.bcs and again.loads == cfg.loads and again.parts == cfg.parts
     json.dumps(d)  # plain data
+    # the whole dict is the TOML layout: it parses back to the same configuration
+    assert parse_config(json.loads(json.dumps(d))) == cfg
 
 
 def test_sweep_paths_act_on_the_raw_tables():

@@ -31,11 +31,49 @@ def test_history_manifest_and_checkpoint_round_trip(tmp_path):
 
 
 def test_existing_run_is_not_overwritten(tmp_path):
-    ResultsFolder(tmp_path / "r").update_manifest(a=1)
+    rf = ResultsFolder(tmp_path / "r")
+    rf.update_manifest(a=1)
+    rf.save_checkpoint(step=0, rows=0)
     with pytest.raises(FileExistsError, match="already holds a run"):
         ResultsFolder(tmp_path / "r")
     with pytest.raises(FileNotFoundError, match="nothing to resume"):
         ResultsFolder(tmp_path / "empty", resume=True)
+
+
+def test_a_folder_without_checkpoint_starts_again(tmp_path):
+    """A run that never reached its first commit point holds nothing: a new run or a
+    resume starts it from the beginning (issue: such folders were stuck)."""
+    rf = ResultsFolder(tmp_path / "r")
+    rf.update_manifest(status="running")
+    rf.add_row({"step": 0})
+    (tmp_path / "r" / ".history.0123456789ab.tmp.csv").write_text("half")
+    for resume in (False, True):
+        again = ResultsFolder(tmp_path / "r", resume=resume)
+        assert again.committed is None and again.rows == [] and again.manifest == {}
+        assert sorted(p.name for p in (tmp_path / "r").iterdir()) == ["manifest.json"]
+
+
+def test_lock_refuses_a_second_run_and_takes_over_a_stale_one(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from gelshell._lock import FolderLock, FolderLocked
+
+    first = ResultsFolder(tmp_path / "r", lock=True)
+    with pytest.raises(FolderLocked, match=f"in use by another run: pid {os.getpid()}"):
+        ResultsFolder(tmp_path / "r", lock=True)
+    first.close()
+    assert not (tmp_path / "r" / ".lock").exists()
+    # a lock file left by a process that died (SIGKILL: no clean-up) is stale
+    code = ("import os, signal, sys; from gelshell._lock import FolderLock; "
+            "FolderLock(sys.argv[1]).acquire(); os.kill(os.getpid(), signal.SIGKILL)")
+    subprocess.run([sys.executable, "-c", code, str(tmp_path / "r")], check=False,
+                   env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    assert (tmp_path / "r" / ".lock").exists()
+    with FolderLock(tmp_path / "r") as lock:
+        assert lock.held
+        assert f'"pid": {os.getpid()}' in (tmp_path / "r" / ".lock").read_text()
 
 
 def test_failed_write_leaves_the_old_file(tmp_path, monkeypatch):

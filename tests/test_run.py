@@ -180,8 +180,17 @@ def test_last_step_is_in_the_series_and_the_manifest_has_the_monitor(tmp_path):
     last = int(rows[-1]["step"])
     assert last % 4 != 0, "the test needs a last step that 'every' skips"
     root = ET.parse(tmp_path / "out" / "fields.pvd").getroot()
-    steps = [int(round(float(d.get("timestep")))) for d in root.iter("DataSet")]
-    assert steps == sorted({s for s in range(0, last + 1, 4)} | {last})
+    want = sorted({s for s in range(0, last + 1, 4)} | {last})
+    # the .pvd time is the load factor; each step file names its step in its field data
+    times = [float(d.get("timestep")) for d in root.iter("DataSet")]
+    assert times == [rows[s]["lam"] for s in want]
+    import meshio
+
+    files = [tmp_path / "out" / d.get("file") for d in root.iter("DataSet")]
+    fd = [meshio.read(f).field_data for f in files]
+    assert [int(f["step"][0]) for f in fd] == want
+    assert [float(f["monitored_displacement"][0]) for f in fd] == \
+        [rows[s]["displacement"] for s in want]
     man = json.loads((tmp_path / "out" / "manifest.json").read_text())
     assert man["monitor"] == {"set": "right", "kind": "direction",
                               "direction": [1.0, 0.0, 0.0]}

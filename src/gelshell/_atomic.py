@@ -7,6 +7,19 @@ appends ``.npz`` otherwise), which is flushed to disk, moved over the target wit
 neither a crash of the process nor one of the machine leaves a half-written file under the
 target's name. The temporary file is removed whatever happens.
 
+Files are created with the mode ``0o666`` less the user's umask (as any file a program
+creates), the same for every file gelshell writes.
+
+A kill between the temporary file and the rename leaves the temporary file behind (no
+process can remove it): :func:`stale_temporaries` finds them, and a results folder removes
+them when it is opened (:mod:`gelshell.results`).
+
+Test hook (for the crash-consistency tests only, docs/results.md#testing-a-kill): with the
+environment variable ``GELSHELL_TEST_KILL_AT=k`` set, the process kills itself with SIGKILL
+at the k-th write event (1-based) of its life; each write has three events: its start, its
+temporary file written, its rename done. ``GELSHELL_TEST_WRITE_LOG=FILE`` appends one line
+per event (number, event, file name) to FILE, to count a run's events.
+
 A low layer: no gelshell imports. Every writer of result or mesh files goes through here.
 """
 
@@ -14,15 +27,43 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
+import signal
 import uuid
 from pathlib import Path
 from typing import Callable
 
-__all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text"]
+__all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text", "stale_temporaries"]
+
+_TMP = re.compile(r"\..*\.[0-9a-f]{12}\.tmp(\.[^.]*)?")
+_events = 0  # write events of this process (the test hook)
 
 
 def _temporary_name(path: Path) -> Path:
     return path.with_name(f".{path.stem}.{uuid.uuid4().hex[:12]}.tmp{path.suffix}")
+
+
+def stale_temporaries(folder: str | os.PathLike[str]) -> list[Path]:
+    """The temporary files of interrupted atomic writes in ``folder`` (not recursive)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    return sorted(p for p in folder.iterdir() if _TMP.fullmatch(p.name) and p.is_file())
+
+
+def _event(what: str, path: Path) -> None:
+    """The test hook of the module docstring (two environment lookups when unused)."""
+    kill_at = os.environ.get("GELSHELL_TEST_KILL_AT")
+    log = os.environ.get("GELSHELL_TEST_WRITE_LOG")
+    if not kill_at and not log:
+        return
+    global _events
+    _events += 1
+    if log:
+        with open(log, "a", encoding="utf-8") as fh:
+            fh.write(f"{_events} {what} {path.name}\n")
+    if kill_at and _events == int(kill_at):
+        os.kill(os.getpid(), signal.SIGKILL)
 
 
 def _fsync_folder(folder: Path) -> None:
@@ -43,15 +84,18 @@ def atomic_write(path: str | os.PathLike[str], write: Callable[[Path], None]) ->
     """
     path = Path(path)
     tmp = _temporary_name(path)
+    _event("start", path)
     try:
         write(tmp)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
+        _event("written", path)
         os.replace(tmp, path)
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
     _fsync_folder(path.parent)
+    _event("renamed", path)
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:

@@ -176,15 +176,34 @@ class SimulationConfig:
     source: str | None = None  # the file it was read from
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain nested dicts (the manifest's "config"): the sections as dataclass dicts,
-        parts, BCs and loads as their TOML tables."""
-        out = {f.name: getattr(self, f.name) for f in fields(self)}
-        for key in ("geometry", "solver", "phasefield", "output"):
-            out[key] = asdict(out[key])
-        out["parts"] = [p.to_config() for p in self.parts]
-        out["bcs"] = [b.to_config() for b in self.bcs]
-        out["loads"] = [ld.to_config() for ld in self.loads]
-        return out
+        """The configuration as the tables of its TOML file (the manifest's "config"): the
+        same sections and keys ([[bc]], [[load]], [solver.newton], crack_threshold in
+        [phasefield]), unset keys left out, so that a config copied out of a manifest
+        parses to this one (``source``, the file it came from, is not part of it)."""
+        opts = self.solver.options
+        solver: dict[str, Any] = {"lam_end": self.solver.lam_end, "steps": self.solver.steps,
+                                  "max_steps": self.solver.max_steps}
+        solver.update({f.name: getattr(opts, f.name) for f in fields(opts)
+                       if f.name not in ("newton", "crack_threshold")})
+        solver["newton"] = asdict(opts.newton)
+        phase = asdict(self.phasefield)
+        phase["crack_threshold"] = opts.crack_threshold
+        out: dict[str, Any] = {
+            "name": self.name, "description": self.description or None,
+            "geometry": asdict(self.geometry), "parts": [p.to_config() for p in self.parts],
+            "bc": [b.to_config() for b in self.bcs], "load": [ld.to_config() for ld in self.loads],
+            "solver": solver, "phasefield": phase, "output": asdict(self.output)}
+        return _plain(out)
+
+
+def _plain(x: Any) -> Any:
+    """TOML-able values: None entries (and empty tables, as ``geometry.params`` of a mesh
+    file) dropped (TOML has no null), tuples as lists."""
+    if isinstance(x, Mapping):
+        return {k: _plain(v) for k, v in x.items() if v is not None and v != {}}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    return x
 
 
 def _geometry(raw: Any) -> GeometryConfig:
@@ -364,9 +383,11 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
     _keys("", raw, {"name", "description", "geometry", "parts", "bc", "load", "solver",
                     "phasefield", "output"}, {"geometry", "parts"})
     name = _str("name", raw.get("name", Path(source).stem if source else "run"))
-    if not re.fullmatch(r"[A-Za-z0-9_.+-]+", name):
-        raise ConfigError(f"name = {name!r}: use letters, digits and _ . + - only "
-                          f"(it names the results folder)")
+    # a plain folder name: no separator, and no leading dot ("." and ".." would put the
+    # results into the working folder or its parent, ".x" would hide them)
+    if not re.fullmatch(r"[A-Za-z0-9_+-][A-Za-z0-9_.+-]*", name):
+        raise ConfigError(f"name = {name!r}: use letters, digits and _ . + - only, not "
+                          f"starting with '.' (it names the results folder)")
     parts_raw = raw["parts"]
     if not isinstance(parts_raw, list) or not parts_raw:
         raise ConfigError("parts: must be a non-empty list of tables ([[parts]])")

@@ -25,6 +25,7 @@ import numpy as np
 
 from .config import ConfigError, SimulationConfig
 from .mesh import SurfaceMesh
+from .results import to_json
 
 log = logging.getLogger(__name__)
 
@@ -174,6 +175,12 @@ class RunSummary:
     peak_displacement: float
 
 
+#: configuration keys a resumed run may change (what is written, not what is computed);
+#: a change is accepted and recorded in the manifest's "resumed" list
+RESUME_HARMLESS = ("description", "output.every", "output.vtu", "output.pictures",
+                   "output.contour_levels", "output.folder")
+
+
 def run_config(cfg: SimulationConfig, folder: str | Path | None = None, resume: bool = False,
                quiet: bool = False, pictures: bool | None = None,
                on_step: Callable[[Any], None] | None = None) -> RunSummary:
@@ -181,82 +188,218 @@ def run_config(cfg: SimulationConfig, folder: str | Path | None = None, resume: 
 
     ``on_step(record)`` is called after each step has been written (a hook for tests and
     front ends; raising KeyboardInterrupt there behaves like Ctrl-C).
+
+    A new run creates its folder only once the mesh and the model are built, so a
+    configuration that fails there leaves no folder; the folder is locked while the run
+    lives (:mod:`gelshell._lock`). ``resume=True`` continues from the folder's checkpoint
+    (from the start if the run never reached one) and refuses a configuration or mesh
+    that differs from the checkpoint's, but for :data:`RESUME_HARMLESS` keys.
     """
-    from .fracture import run_fracture
-    from .results import ResultsFolder, versions
+    from .results import ResultsFolder
 
     folder = Path(folder if folder is not None else
                   (cfg.output.folder or Path("results") / cfg.name))
-    rf = ResultsFolder(folder, resume=resume)
+    rf = ResultsFolder(folder, resume=resume, lock=True, deferred=not resume)
+    try:
+        return _run(cfg, rf, quiet, pictures, on_step)
+    finally:
+        rf.close()
+
+
+def _run(cfg: SimulationConfig, rf: Any, quiet: bool, pictures: bool | None,
+         on_step: Callable[[Any], None] | None) -> RunSummary:
+    """:func:`run_config` in its (possibly not yet opened) results folder ``rf``."""
+    from .fracture import run_fracture
+    from .results import mesh_fingerprint, versions
+
     t_start = time.perf_counter()
+    config = _canonical(cfg)
+    if rf.committed is not None:
+        _check_resume(rf, config)
     t0 = time.perf_counter()
     mesh = build_mesh(cfg)
     t_mesh = time.perf_counter() - t0
     t0 = time.perf_counter()
     model = build_model(cfg, mesh)
     t_model = time.perf_counter() - t0
+    mesh_sha = mesh_fingerprint(mesh)
     state = None
-    if resume:
+    if rf.committed is not None:
+        old = str(rf.committed["mesh_sha256"]) if "mesh_sha256" in rf.committed else mesh_sha
+        if old != mesh_sha:
+            raise ConfigError(f"{rf.path}: --resume with a different mesh than the run's "
+                              f"(mesh fingerprint {old[:12]} -> {mesh_sha[:12]}); resume with "
+                              f"the run's mesh or start a new run")
         state = _resume_state(rf)
     else:
-        rf.update_manifest(name=cfg.name, description=cfg.description, config=cfg.to_dict(),
-                           versions=versions(), mesh=mesh.summary(), status="running",
-                           timings={"mesh": t_mesh, "model": t_model},
+        if rf.deferred:
+            rf.open()
+        rf.update_manifest(name=cfg.name, description=cfg.description, config=config,
+                           source=cfg.source, versions=versions(), mesh=mesh.summary(),
+                           status="running", timings={"mesh": t_mesh, "model": t_model},
                            dofs=int(model.amap.n_free))
         rf.update_manifest(monitor=model.describe_monitor(),
                            fracturing_parts=model.fracturing_parts())
-    writer = _StepWriter(cfg, rf, model, state, quiet, on_step)
-    status, reason, result = "failed", "", None
+    stamp = {"config": to_json(config, indent=None, sort_keys=True), "mesh_sha256": mesh_sha}
+    writer = _StepWriter(cfg, rf, model, state, quiet, on_step, stamp)
+    status, reason, result, error = "failed", "", None, None
+    ended = _ended(rf, cfg) if state is not None else None
     try:
-        result = run_fracture(model, lam_end=cfg.solver.lam_end, n_steps=cfg.solver.steps,
-                              options=_options(cfg), state=state, callback=writer)
-        status = "broken" if result.broken else ("completed" if result.completed else "stopped")
-        reason = result.reason
+        if ended is not None:
+            status, reason = ended
+        else:
+            result = run_fracture(model, lam_end=cfg.solver.lam_end, n_steps=cfg.solver.steps,
+                                  options=_options(cfg), state=state, callback=writer)
+            status = "broken" if result.broken else ("completed" if result.completed
+                                                     else "stopped")
+            reason = result.reason
     except KeyboardInterrupt:
         status, reason = "interrupted", "interrupted by the user (resume with --resume)"
-    finally:
-        writer.close()
+    except Exception as exc:  # noqa: BLE001 - recorded in the manifest, then raised
+        error, status, reason = exc, "failed", _error_text(exc)
+    if error is None:
+        try:
+            writer.close()
+        except Exception as exc:  # noqa: BLE001 - as above
+            error, status, reason = exc, "failed", _error_text(exc)
     wall = time.perf_counter() - t_start
     summary = _finish(rf, result, status, reason, wall)
+    if error is not None:
+        raise error
     draw = cfg.output.pictures if pictures is None else pictures
     if draw and rf.rows and writer.last_state is not None:
         from .pictures import draw_pictures
 
-        draw_pictures(rf.path, cfg.output.contour_levels)
+        try:
+            draw_pictures(rf.path, cfg.output.contour_levels)
+        except OSError as exc:
+            rf.update_manifest(status="failed", reason=f"drawing the pictures: "
+                                                       f"{_error_text(exc)}")
+            raise
     return summary
 
 
+def _error_text(exc: BaseException) -> str:
+    """One line for the manifest's reason."""
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")
+
+
+def _canonical(cfg: SimulationConfig) -> dict[str, Any]:
+    """The configuration's TOML tables as plain JSON values (what is stored and compared)."""
+    import json
+
+    return json.loads(to_json(cfg.to_dict(), indent=None, sort_keys=True))
+
+
+def _check_resume(rf: Any, config: dict[str, Any]) -> None:
+    """Refuse a resume whose configuration differs from the checkpoint's, except in
+    :data:`RESUME_HARMLESS` keys (accepted and recorded in the manifest)."""
+    import json
+
+    from .results import changed_keys
+
+    ck = rf.committed
+    if "config" not in ck:
+        log.warning("%s: the checkpoint does not record its configuration (an older "
+                    "gelshell); the resumed run's cannot be compared with it", rf.path)
+        return
+    old = json.loads(str(ck["config"]))
+    changed = changed_keys(old, config)
+    bad = [k for k in changed
+           if not any(k == h or k.startswith(h + ".") or k.startswith(h + "[")
+                      for h in RESUME_HARMLESS)]
+    if bad:
+        shown = "; ".join(f"{k}: {_value_at(old, k)} -> {_value_at(config, k)}"
+                          for k in bad[:4])
+        more = f" and {len(bad) - 4} more" if len(bad) > 4 else ""
+        raise ConfigError(f"{rf.path}: --resume with a changed configuration ({shown}{more});"
+                          f" resume with the run's configuration (manifest.json, \"config\") "
+                          f"or start a new run")
+    if changed:
+        log.warning("%s: resuming with changed %s (harmless)", rf.path, ", ".join(changed))
+        resumed = list(rf.manifest.get("resumed", []))
+        resumed.append({"step": int(ck["step"]),
+                        "changed": {k: [_value_at(old, k), _value_at(config, k)]
+                                    for k in changed}})
+        rf.update_manifest(resumed=resumed)
+
+
+def _value_at(d: Any, key: str) -> Any:
+    """The value at a dotted / indexed key of :func:`gelshell.results.changed_keys`
+    (``None`` where absent)."""
+    import re
+
+    for part in re.findall(r"[^.\[\]]+|\[\d+\]", key):
+        if part.startswith("["):
+            i = int(part[1:-1])
+            d = d[i] if isinstance(d, list) and i < len(d) else None
+        else:
+            d = d.get(part) if isinstance(d, dict) else None
+    return d
+
+
+def _ended(rf: Any, cfg: SimulationConfig) -> tuple[str, str] | None:
+    """(status, reason) when the checkpointed run had already ended (it broke, or gave up
+    after too many unconverged steps) but its end was not recorded (a kill just after the
+    last checkpoint): resuming must not step on. None otherwise."""
+    ck = rf.committed
+    opts = cfg.solver.options
+    if bool(ck.get("broken", False)) and opts.stop_when_broken:
+        return "broken", f"broken at step {int(ck['step'])} (lam = {float(ck['lam']):.6g})"
+    if "restart.stalls" in ck and int(ck["restart.stalls"]) >= opts.max_unconverged:
+        return "stopped", f"{int(ck['restart.stalls'])} unconverged steps in a row"
+    return None
+
+
 def _resume_state(rf: Any) -> Any:
-    """The state to continue from: the checkpoint's; the history is cut to its rows."""
+    """The state to continue from: the checkpoint's (the folder was rolled back to it)."""
     from .fracture import FractureState
 
-    ck = rf.load_checkpoint()
-    state = FractureState.from_arrays(ck)
-    rf.truncate_history(int(ck["rows"]))
+    state = FractureState.from_arrays(rf.committed)
     log.info("resuming %s at step %d, load factor %.6g", rf.path, state.step, state.lam)
     return state
 
 
 class _StepWriter:
-    """The run's callback: writes each accepted step at once (history row, checkpoint,
-    ParaView step every ``output.every`` steps and when broken, initiation into the
-    manifest), prints its progress line. :meth:`close` also writes the last step into the
-    series if ``every`` skipped it, so the folder alone has the final state."""
+    """The run's callback: writes each accepted step at once, with one commit point.
+
+    Per step: the ParaView step file (every ``output.every`` steps and when broken) under
+    its final name but not yet in the .pvd, the history row, the initiation into the
+    manifest, then the checkpoint (the commit point: state, number of rows, the series'
+    entries, the configuration and mesh fingerprints), then the .pvd that names the new
+    step file. A kill anywhere leaves a checkpoint and files that are its own or later;
+    opening the folder for a resume cuts the history to the checkpoint's rows and the
+    series to its entries (:class:`~gelshell.io.TimeSeriesWriter` ``steps``), so nothing
+    past the commit point survives. :meth:`close` also writes the last step into the
+    series if ``every`` skipped it (with a new commit), so the folder alone has the final
+    state. The .pvd time is the load factor (its magnitude, for a decreasing load path);
+    each step file carries the load factor, the monitored displacement and force as
+    field data."""
 
     def __init__(self, cfg: SimulationConfig, rf: Any, model: Any, state: Any, quiet: bool,
-                 on_step: Callable[[Any], None] | None) -> None:
+                 on_step: Callable[[Any], None] | None, stamp: dict[str, str]) -> None:
+        import json
+
         from .io import TimeSeriesWriter
 
         self.cfg, self.rf, self.model, self.on_step = cfg, rf, model, on_step
-        resume = state is not None
-        self.series = TimeSeriesWriter(rf.path / "fields.pvd", append=resume) \
-            if cfg.output.vtu else None
+        self.stamp = stamp
+        ck = rf.committed if state is not None else None
+        steps = [tuple(e) for e in json.loads(str(ck["series"]))] \
+            if ck is not None and "series" in ck else []
+        if ck is not None and "series" not in ck:  # an older checkpoint: keep the .pvd's
+            series = TimeSeriesWriter(rf.path / "fields.pvd", append=True)
+        else:  # rolled back to the commit point (or a new series)
+            series = TimeSeriesWriter(rf.path / "fields.pvd", steps=steps)  # type: ignore[arg-type]
+        self.series = series if cfg.output.vtu else None
         self.progress = Progress(cfg.solver.lam_end, quiet=quiet,
                                  lam0=state.lam if state is not None else 0.0)
         self.progress.header()
         self.n_rows = len(rf.rows)
         self.last_state = state
-        self.unwritten: tuple[int, Any] | None = None  # (step, state) not in the series
+        self.checkpoint: dict[str, Any] | None = None  # the last commit's entries
+        self.unwritten: tuple[Any, Any] | None = None  # (record, state) not in the series
 
     def __call__(self, rec: Any, st: Any) -> bool | None:
         if getattr(rec, "initiation", None) is not None:
@@ -264,29 +407,47 @@ class _StepWriter:
             self.rf.update_manifest(initiation=_initiation_dict(rec.initiation))
         self.rf.add_row(_row(rec))
         self.n_rows += 1
+        wrote = False
         if self.series is not None:
             if rec.step % self.cfg.output.every == 0 or rec.broken:
-                self._write(rec.step, st)
+                self._write(rec, st)
+                wrote = True
             else:
-                self.unwritten = (rec.step, st)
-        self.rf.save_checkpoint(**st.to_arrays(), rows=self.n_rows)
+                self.unwritten = (rec, st)
+        self.checkpoint = {**st.to_arrays(), "rows": self.n_rows, "broken": bool(rec.broken)}
+        self._commit()
+        if wrote:
+            self.series.publish()  # type: ignore[union-attr]
         self.last_state = st
         self.progress.step(rec)
         if self.on_step is not None:
             self.on_step(rec)
         return None
 
-    def _write(self, step: int, st: Any) -> None:
+    def _commit(self) -> None:
+        import json
+
+        entries = self.series.entries if self.series is not None else []
+        self.rf.save_checkpoint(**self.checkpoint, series=json.dumps(entries), **self.stamp)
+
+    def _write(self, rec: Any, st: Any) -> None:
         point, cell = self.model.output_fields(st)
-        self.series.write(float(step), self.model.mesh,  # type: ignore[union-attr]
-                          point_data=point, cell_data=cell)
+        fields = {"load_factor": rec.lam, "monitored_displacement": rec.displacement_monitor,
+                  "monitored_force": rec.force, "step": rec.step}
+        self.series.write(abs(float(rec.lam)), self.model.mesh,  # type: ignore[union-attr]
+                          point_data=point, cell_data=cell, publish=False,
+                          field_data={k: float(v) for k, v in fields.items()
+                                      if np.isfinite(v)})
         self.unwritten = None
 
     def close(self) -> None:
         if self.series is None:
             return
-        if self.unwritten is not None and self.unwritten[1] is self.last_state:
+        if self.unwritten is not None and self.unwritten[1] is self.last_state \
+                and self.checkpoint is not None:
             self._write(*self.unwritten)
+            self._commit()
+            self.series.publish()
         self.series.close()
 
 

@@ -10,6 +10,7 @@ import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from types import TracebackType
+from typing import Mapping, Sequence
 
 from .._atomic import atomic_write
 from ..mesh import SurfaceMesh
@@ -26,11 +27,16 @@ class TimeSeriesWriter:
     that after a crash the .pvd names only complete step files. Times must increase strictly
     (ParaView shows one frame per time value). ``append=True`` continues an existing series
     (after a restart) instead of starting a new one; step files of an older, longer series
-    that the new .pvd does not name are left alone. ``sets=False`` leaves the named sets and
-    part ids out of the step files (geometry and fields only).
+    that the new .pvd does not name are left alone. ``steps`` = the (time, file name) list
+    of a series to continue exactly (a results folder's last commit point,
+    :mod:`gelshell.run`): the .pvd is rewritten to name only those, and this series' step
+    files that it does not name (written after the commit point) are removed.
+    ``sets=False`` leaves the named sets and part ids out of the step files (geometry and
+    fields only).
     """
 
-    def __init__(self, path_pvd: PathLike, *, append: bool = False, sets: bool = True) -> None:
+    def __init__(self, path_pvd: PathLike, *, append: bool = False, sets: bool = True,
+                 steps: Sequence[tuple[float, str]] | None = None) -> None:
         self.path = Path(path_pvd)
         if self.path.suffix.lower() != ".pvd":
             raise ValueError(f"{self.path}: a time series needs a .pvd file name")
@@ -38,12 +44,33 @@ class TimeSeriesWriter:
         self.sets = sets
         self._steps: list[tuple[float, str]] = []
         self._closed = False
-        if append and self.path.exists():
+        if steps is not None:
+            self._steps = [(float(t), str(f)) for t, f in steps]
+            self._prune()
+        elif append and self.path.exists():
             self._steps = self._load()
         self._next = len(self._steps)
         if self._steps:
             self._next = 1 + max(int(f.rsplit("_", 1)[1].split(".")[0]) for _, f in self._steps)
         self._write_pvd()
+
+    def _pattern(self) -> re.Pattern[str]:
+        return re.compile(re.escape(self.path.stem) + r"_\d+\.vtu\Z")
+
+    def _prune(self) -> None:
+        """Remove this series' step files that the steps do not name."""
+        keep = {f for _, f in self._steps}
+        pattern = self._pattern()
+        for f in self.path.parent.iterdir():
+            if pattern.match(f.name) and f.name not in keep:
+                log.info("%s: removed %s (written after the last commit point)", self.path,
+                         f.name)
+                f.unlink()
+
+    @property
+    def entries(self) -> list[tuple[float, str]]:
+        """(time, file name) of every step written so far (what ``steps`` takes)."""
+        return list(self._steps)
 
     def _load(self) -> list[tuple[float, str]]:
         try:
@@ -51,7 +78,7 @@ class TimeSeriesWriter:
         except ET.ParseError as exc:
             raise MeshFormatError(f"{self.path}: not a readable .pvd ({exc})") from exc
         steps = []
-        pattern = re.compile(re.escape(self.path.stem) + r"_\d+\.vtu\Z")
+        pattern = self._pattern()
         for ds in root.iter("DataSet"):
             t, f = float(ds.get("timestep", "nan")), ds.get("file", "")
             if not pattern.match(f) or not (self.path.parent / f).exists():
@@ -66,8 +93,11 @@ class TimeSeriesWriter:
         return [(t, self.path.parent / f) for t, f in self._steps]
 
     def write(self, time: float, mesh: SurfaceMesh, point_data: FieldData | None = None,
-              cell_data: FieldData | None = None) -> Path:
-        """Write one step (fields as in :func:`write_mesh`); returns the step file."""
+              cell_data: FieldData | None = None, *,
+              field_data: Mapping[str, float] | None = None, publish: bool = True) -> Path:
+        """Write one step (fields as in :func:`write_mesh`, ``field_data`` one number per
+        name for the whole step); returns the step file. ``publish=False`` leaves the .pvd
+        as it was until :meth:`publish` (a caller's commit point between the two)."""
         if self._closed:
             raise ValueError(f"{self.path}: the time series is closed")
         t = float(time)
@@ -80,11 +110,17 @@ class TimeSeriesWriter:
         name = f"{self.path.stem}_{self._next:05d}.vtu"
         step = self.path.parent / name
         with _meshio_output(step):
-            atomic_write(step, lambda tmp: _write_vtu(tmp, mesh, pd, cd, sets=self.sets))
+            atomic_write(step, lambda tmp: _write_vtu(tmp, mesh, pd, cd, sets=self.sets,
+                                                      field_data=field_data))
         self._steps.append((t, name))
         self._next += 1
-        self._write_pvd()
+        if publish:
+            self._write_pvd()
         return step
+
+    def publish(self) -> None:
+        """Rewrite the .pvd to name every step written so far."""
+        self._write_pvd()
 
     def _write_pvd(self) -> None:
         root = ET.Element("VTKFile", type="Collection", version="0.1",

@@ -18,8 +18,9 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Mapping
 from urllib.parse import unquote
+from xml.sax.saxutils import escape
 
 import numpy as np
 
@@ -130,9 +131,31 @@ def _to_meshio_vtk(mesh: SurfaceMesh, point_data: dict[str, np.ndarray],
 
 
 def _write_vtu(path: Path, mesh: SurfaceMesh, pd: dict[str, np.ndarray],
-               cd: dict[str, np.ndarray], sets: bool = True) -> None:
+               cd: dict[str, np.ndarray], sets: bool = True,
+               field_data: Mapping[str, float] | None = None) -> None:
+    """Write a .vtu; ``field_data`` (name -> number) become the file's FieldData (one
+    value per name: ParaView shows them in the spreadsheet and over time)."""
     _meshio().vtu.write(str(path), _to_meshio_vtk(mesh, pd, cd, sets=sets), binary=True,
                         compression="zlib")
+    if field_data:
+        _add_field_data(path, field_data)
+
+
+def _add_field_data(path: Path, values: Mapping[str, float]) -> None:
+    """Insert a VTK XML <FieldData> block (ASCII, ``repr`` digits: exact) into the .vtu
+    meshio wrote (its writer has none)."""
+    arrays = "".join(
+        f'<DataArray type="Float64" Name="{escape(k, {chr(34): "&quot;"})}" '
+        f'NumberOfTuples="1" format="ascii">{float(v)!r}</DataArray>\n'
+        for k, v in values.items())
+    data = path.read_bytes()
+    tag = b"<UnstructuredGrid>"
+    i = data.find(tag)
+    if i < 0:
+        raise MeshFormatError(f"{path}: no <UnstructuredGrid> to put field data into")
+    i += len(tag)
+    path.write_bytes(data[:i] + b"\n<FieldData>\n" + arrays.encode("utf-8")
+                     + b"</FieldData>" + data[i:])
 
 
 def _check_vtk(path: Path, mesh: SurfaceMesh, pd: dict[str, np.ndarray],
