@@ -15,10 +15,13 @@ process can remove it): :func:`stale_temporaries` finds them, and a results fold
 them when it is opened (:mod:`gelshell.results`).
 
 Test hook (for the crash-consistency tests only, docs/results.md#testing-a-kill): with the
-environment variable ``GELSHELL_TEST_KILL_AT=k`` set, the process kills itself with SIGKILL
-at the k-th write event (1-based) of its life; each write has three events: its start, its
-temporary file written, its rename done. ``GELSHELL_TEST_WRITE_LOG=FILE`` appends one line
-per event (number, event, file name) to FILE, to count a run's events.
+environment variable ``GELSHELL_TEST_KILL_AT`` set, the process kills itself with SIGKILL at
+a write event. Each write has three events: ``start``, ``written`` (its temporary file
+complete and flushed, not yet renamed) and ``renamed``. ``GELSHELL_TEST_KILL_AT=k`` kills at
+the k-th event (1-based) of the process's life, ``GELSHELL_TEST_KILL_AT=NAME:EVENT:n`` at the
+n-th ``EVENT`` of a write of the file ``NAME`` (e.g. ``checkpoint.npz:written:3``).
+``GELSHELL_TEST_WRITE_LOG=FILE`` appends one line per event (number, event, file name) to
+FILE, to count and name a run's events.
 
 A low layer: no gelshell imports. Every writer of result or mesh files goes through here.
 """
@@ -36,7 +39,7 @@ from typing import Callable
 __all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text", "stale_temporaries"]
 
 _TMP = re.compile(r"\..*\.[0-9a-f]{12}\.tmp(\.[^.]*)?")
-_events = 0  # write events of this process (the test hook)
+_events: dict[str, int] = {}  # write events of this process (the test hook), by kind
 
 
 def _temporary_name(path: Path) -> Path:
@@ -57,12 +60,13 @@ def _event(what: str, path: Path) -> None:
     log = os.environ.get("GELSHELL_TEST_WRITE_LOG")
     if not kill_at and not log:
         return
-    global _events
-    _events += 1
+    kind = f"{path.name}:{what}"
+    n = _events[""] = _events.get("", 0) + 1
+    _events[kind] = _events.get(kind, 0) + 1
     if log:
         with open(log, "a", encoding="utf-8") as fh:
-            fh.write(f"{_events} {what} {path.name}\n")
-    if kill_at and _events == int(kill_at):
+            fh.write(f"{n} {what} {path.name}\n")
+    if kill_at and (kill_at == str(n) or kill_at == f"{kind}:{_events[kind]}"):
         os.kill(os.getpid(), signal.SIGKILL)
 
 

@@ -36,6 +36,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ._atomic import atomic_write_bytes, atomic_write_text
+from ._lock import LOCK_NAME
 
 log = logging.getLogger(__name__)
 
@@ -148,7 +149,9 @@ class ResultsFolder:
         if committed and not self.resume:
             raise FileExistsError(f"{self.path} already holds a run; choose another folder "
                                   f"or resume it (--resume)")
-        if self.resume and not committed and not (self.path / MANIFEST).is_file():
+        # a folder whose run was killed before its manifest still has that run's lock file
+        started = (self.path / MANIFEST).is_file() or (self.path / LOCK_NAME).is_file()
+        if self.resume and not committed and not started:
             raise FileNotFoundError(f"{self.path}: nothing to resume (no {MANIFEST})")
 
     def open(self) -> None:
