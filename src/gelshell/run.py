@@ -24,7 +24,7 @@ from typing import Any, Callable, TextIO
 import numpy as np
 
 from .config import ConfigError, SimulationConfig
-from .mesh import SurfaceMesh
+from .mesh import MeshError, SurfaceMesh
 from .results import to_json
 
 log = logging.getLogger(__name__)
@@ -49,7 +49,11 @@ def build_mesh(cfg: SimulationConfig) -> SurfaceMesh:
         path = Path(g.file)  # type: ignore[arg-type]
         if not path.is_absolute() and cfg.source:
             path = Path(cfg.source).parent / path
-        checked, report = validate(read_mesh(path))
+        raw = read_mesh(path)  # its errors name the file
+        try:
+            checked, report = validate(raw)
+        except MeshError as exc:  # one line naming the entity: name the file too
+            raise MeshError(f"{path}: {exc}") from None
         for f in report.repairs:
             log.warning("mesh %s: %s", path, f.message)
     assert checked is not None

@@ -51,6 +51,10 @@ __all__ = ["Finding", "ValidationReport", "validate_mesh", "validate", "triangle
 
 log = logging.getLogger(__name__)
 
+#: the largest coordinate magnitude accepted: squared triangle areas (|e1 x e2|^2 ~ x^4)
+#: stay finite below ~1e77; far beyond any physical size in any unit
+COORDINATE_MAX = 1e60
+
 Severity = Literal["error", "repaired", "warning"]
 
 #: Quality at or below which a triangle counts as having zero area (rather than as a needle):
@@ -404,6 +408,14 @@ def _check_input(fx: _Findings, points: object, triangles: object,
         v = np.nonzero(bad_p)[0]
         fx.add("non_finite", "error",
                f"vertex {v[0]} has non-finite coordinates {_xyz(p[v[0]])}" + _more(len(v)),
+               v, p[v], entity="vertex")
+    with np.errstate(invalid="ignore"):
+        huge = np.isfinite(p).all(axis=1) & (np.abs(p) >= COORDINATE_MAX).any(axis=1)
+    if huge.any():  # squared areas and distances of such points overflow
+        v = np.nonzero(huge)[0]
+        fx.add("out_of_range", "error",
+               f"vertex {v[0]} has coordinates out of range {_xyz(p[v[0]])}; each must be "
+               f"below {COORDINATE_MAX:.0e} in magnitude" + _more(len(v)),
                v, p[v], entity="vertex")
     oor = ((tri < 0) | (tri >= n)).any(axis=1)
     if oor.any():

@@ -16,6 +16,7 @@ from .._atomic import atomic_write
 from ..mesh import MeshError, SurfaceMesh
 from ._common import (FieldData, MeshFileNotFoundError, MeshFormatError, PathLike, _check_fields,
                       _meshio_output, _Read)
+from ._limits import check_declared_counts, check_regular_file
 from ._registry import _format_of
 
 log = logging.getLogger(__name__)
@@ -28,6 +29,15 @@ def _read(path: PathLike) -> _Read:
         raise MeshFileNotFoundError(p)
     if p.is_dir():
         raise MeshFormatError(f"{p}: is a directory, not a mesh file")
+    # before any reader opens it: no FIFO or device (a read may never end), and no count
+    # the file declares may make a reader allocate more than the file can hold
+    try:
+        size = check_regular_file(p)
+        check_declared_counts(p, size)
+    except OSError as exc:
+        raise MeshFormatError(f"{p}: cannot read ({exc.strerror or exc})") from None
+    except RecursionError:
+        raise MeshFormatError(f"{p}: nested too deeply to read") from None
     try:
         with _meshio_output(p):
             return fmt.reader(p)
@@ -35,6 +45,9 @@ def _read(path: PathLike) -> _Read:
         raise
     except ImportError:
         raise
+    except MemoryError:
+        raise MeshFormatError(f"{p}: too large to read as {fmt.name} in the memory of this "
+                              f"machine") from None
     except Exception as exc:  # meshio raises anything on a corrupt file: make it one line
         reason = " ".join(str(exc).split())[:200]
         why = f"{type(exc).__name__}: {reason}" if reason else type(exc).__name__
