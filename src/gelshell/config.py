@@ -99,7 +99,7 @@ from .schema import ConfigError, _fmt, _keys, _num, _str, _table
 
 __all__ = ["ConfigError", "SimulationConfig", "GeometryConfig", "PartConfig", "SolverConfig",
            "PhaseFieldConfig", "OutputConfig", "load_config", "parse_config",
-           "apply_overrides"]
+           "apply_overrides", "check_sets", "blame"]
 
 
 # --------------------------------------------------------------------------- schema
@@ -198,15 +198,62 @@ def _geometry(raw: Any) -> GeometryConfig:
         from .geometry import DEVICES
 
         dev = _str("geometry.device", t["device"], tuple(DEVICES))
-        allowed = set(DEVICES[dev].parameters()) if params else set()
-        bad = sorted(set(params) - allowed)
+        signature = DEVICES[dev].parameters() if params else {}
+        bad = sorted(set(params) - set(signature))
         if bad:
             raise ConfigError(f"geometry.params: device {dev!r} has no parameter {bad[0]!r}; "
-                              f"it takes: {', '.join(sorted(allowed))}")
-        return GeometryConfig(device=dev, params=params)
+                              f"it takes: {', '.join(sorted(signature))}")
+        checked = {k: device_param(f"geometry.params.{k}", k, v,
+                                   str(signature[k].annotation), signature[k].default)
+                   for k, v in params.items()}
+        return GeometryConfig(device=dev, params=checked)
     if params:
         raise ConfigError("geometry.params only applies to a built-in device")
     return GeometryConfig(file=_str("geometry.file", t["file"]))
+
+
+#: ranges of device generator parameters beyond their type, by parameter name (the same
+#: name means the same quantity in every generator); the generator checks what depends on
+#: several of them (e.g. sensor_size <= size) and run.build_mesh names the device with it
+DEVICE_PARAM_RANGES: dict[str, dict[str, float]] = {
+    **{k: {"gt": 0} for k in ("size", "hole_size", "refine_size", "sensor_size", "heart_size",
+                              "sensor_site_size", "radius", "length", "width", "height",
+                              "fibre_width", "cross_fibre_width", "notch_length",
+                              "sensor_length", "sensor_width", "vessel_radius",
+                              "vessel_length", "margin", "clearance", "transition",
+                              "snap_tol", "load_cap")},
+    **{k: {"ge": 0} for k in ("refine_distance", "refine_width", "corner_radius")},
+    "hole_radius": {"gt": 0, "lt": 0.2},
+    **{k: {"ge": 2} for k in ("n_fibres_x", "n_fibres_y")},
+}
+
+
+def device_param(path: str, key: str, value: Any, annotation: str, default: Any) -> Any:
+    """One device generator parameter checked against the generator's signature: its type
+    from the annotation (``float``, ``int``, ``bool``, ``str``, ``... | None``, ``Sequence``;
+    a string annotation, as the generators use ``from __future__ import annotations``) or
+    its default, and its range from :data:`DEVICE_PARAM_RANGES`. Why here: a bad value must
+    be a one-line error naming the key before gmsh is started (issue 18 item 10)."""
+    kinds = {k.strip() for k in annotation.replace("Optional[", "").rstrip("]").split("|")} \
+        if annotation not in ("", "<class 'inspect._empty'>") else set()
+    if not kinds and default is not None:
+        kinds = {type(default).__name__}
+    rng = DEVICE_PARAM_RANGES.get(key, {})
+    if "bool" in kinds:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{path} = {_fmt(value)}: must be true or false")
+        return value
+    if "str" in kinds and isinstance(value, str):
+        return _str(path, value)
+    if "int" in kinds and "float" not in kinds:
+        return _num(path, value, integer=True, **rng)
+    sequence = any(k.startswith("Sequence") for k in kinds)
+    if sequence and isinstance(value, list):
+        return [_num(f"{path}[{j}]", v) for j, v in enumerate(value)]
+    if "float" in kinds and not sequence:
+        return _num(path, value, **rng)
+    allowed = " or ".join(sorted(k for k in kinds if k != "None")) or "a value"
+    raise ConfigError(f"{path} = {_fmt(value)}: must be {allowed}")
 
 
 _PART_KEYS = {"id", "thickness", "material", "name", "Gc", "l", "n_gauss"}
@@ -394,6 +441,34 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
     )
 
 
+def check_sets(cfg: SimulationConfig, mesh: Any) -> None:
+    """Every set name the configuration uses exists in ``mesh`` (a SurfaceMesh): the
+    ``set`` (tie: ``slave``, ``master``) of each [[bc]] and [[load]], ``phasefield.precrack``
+    and ``phasefield.separate``. Why here and before the model is built: the message can
+    then name the table the user wrote (``bc[2].set``) and the file, which the constraint
+    builder, seeing only a set name, cannot (issue 19 item 6). Whether a set is of the
+    right kind (an edge set for a symmetry plane) is checked by the condition itself."""
+    known = set(mesh.vertex_sets) | set(mesh.edge_sets) | set(mesh.triangle_sets)
+    uses: list[tuple[str, Any]] = []
+    for key, items in (("bc", cfg.bcs), ("load", cfg.loads)):
+        for i, item in enumerate(items):
+            for attr in ("set", "slave", "master"):
+                if isinstance(getattr(item, attr, None), str):
+                    uses.append((f"{key}[{i}].{attr}", getattr(item, attr)))
+    pc = cfg.phasefield
+    if pc.precrack:
+        uses.append(("phasefield.precrack", pc.precrack))
+    for j, name in enumerate(pc.separate or ()):
+        uses.append((f"phasefield.separate[{j}]", name))
+    where = f"{cfg.source}: " if cfg.source else ""
+    for path, name in uses:
+        if name not in known and not (path.endswith(("slave", "master")) and name.isdigit()):
+            listing = "; ".join(f"{kind} sets: {', '.join(names) or 'none'}"
+                                for kind, names in mesh.set_names().items())
+            raise ConfigError(f"{where}{path} = {name!r}: the mesh has no set {name!r} "
+                              f"({listing})")
+
+
 def read_toml(path: str | Path) -> dict[str, Any]:
     """Parse a TOML file; a syntax error becomes a one-line ConfigError naming the file."""
     import tomllib
@@ -418,7 +493,34 @@ def load_config(path: str | Path, overrides: list[str] | None = None) -> Simulat
     try:
         return parse_config(raw, source=str(path))
     except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
+        raise ConfigError(blame(f"{path}: {exc}", overrides or [], str(path))) from None
+
+
+def blame(message: str, overrides: list[str], source: str | None = None) -> str:
+    """A configuration error message that names the ``--set`` whose path it is about
+    instead of the file ``source`` (a leading ``source: `` is replaced), else ``message``
+    unchanged. Why: a bad value typed on the command line is not the file's fault (issue
+    19 item 6); the runner's checks against the mesh (:func:`check_sets`) are blamed the
+    same way by the command line."""
+    body = message[len(source) + 2:] if source and message.startswith(f"{source}: ") \
+        else message
+    return _blame(body, overrides) or message
+
+
+def _blame(message: str, overrides: list[str]) -> str | None:
+    """``message`` prefixed by the ``--set`` it is about, or None."""
+    for item in reversed(overrides):  # the last override of a path is the one in force
+        key = item.partition("=")[0].strip()
+        if not key:
+            continue
+        parent, _, last = key.rpartition(".")
+        where = f"in [{parent}]" if parent else "at the top level"
+        if message.startswith(f"{key} = "):  # "path = value: reason": the reason is enough
+            return f"--set {item.strip()}: {message.partition(': ')[2]}"
+        if re.match(re.escape(key) + r"(\[|\.|:)", message) \
+                or message.startswith(f"unknown key {last!r} {where}"):
+            return f"--set {item.strip()}: {message}"
+    return None
 
 
 _PATH = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)")

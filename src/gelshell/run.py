@@ -40,7 +40,12 @@ def build_mesh(cfg: SimulationConfig) -> SurfaceMesh:
     if g.device is not None:
         from .geometry import generate
 
-        mesh = generate(g.device, **g.params)
+        try:
+            mesh = generate(g.device, **g.params)
+        except ValueError as exc:  # a range that depends on several parameters
+            given = ", ".join(f"{k}={v!r}" for k, v in g.params.items())
+            raise ConfigError(f"{cfg.source + ': ' if cfg.source else ''}geometry.params "
+                              f"({given}) of device {g.device!r}: {exc}") from None
         checked, report = validate(mesh, merge=False)  # generated meshes are exact
     else:
         from .io import read_mesh
@@ -61,6 +66,9 @@ def build_model(cfg: SimulationConfig, mesh: SurfaceMesh) -> Any:
     from .phasefield import PhaseFieldParams
     from .shell.model import Section
 
+    from .config import check_sets
+
+    check_sets(cfg, mesh)
     present = set(int(p) for p in np.unique(mesh.part))
     sections, fracture = {}, {}
     for i, p in enumerate(cfg.parts):

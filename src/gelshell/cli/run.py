@@ -32,12 +32,15 @@ def resolve_config(name: str) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..config import load_config
+    from ..config import ConfigError, blame, load_config
     from ..run import run_config
 
     cfg = load_config(resolve_config(args.config), overrides=args.set)
-    summary = run_config(cfg, args.out, resume=args.resume, quiet=args.quiet,
-                         pictures=False if args.no_pictures else None)
+    try:
+        summary = run_config(cfg, args.out, resume=args.resume, quiet=args.quiet,
+                             pictures=False if args.no_pictures else None)
+    except ConfigError as exc:  # a check against the mesh: name the --set if it was one
+        raise ConfigError(blame(str(exc), args.set, cfg.source)) from None
     ini = summary.initiation
     print(f"{cfg.name}: {summary.status} after {summary.steps} steps in "
           f"{summary.wall:.1f} s ({summary.reason})")
