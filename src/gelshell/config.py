@@ -565,3 +565,106 @@ def apply_overrides(raw: Mapping[str, Any], overrides: list[str]) -> dict[str, A
                 else:
                     node = node.setdefault(s, {})
     return out
+
+
+# --------------------------------------------------------------------------- reference
+#: a key that must be given (its "default" in :func:`schema_keys`)
+REQUIRED = "required"
+
+
+@dataclass(frozen=True)
+class SchemaKey:
+    """One key of the configuration schema, for its reference (docs/config.md,
+    :mod:`gelshell.configref`). ``table`` names the TOML table: ``""`` (top level),
+    ``geometry``, ``geometry.params:DEVICE``, ``parts``, ``parts:MATERIAL``,
+    ``bc:TYPE``, ``load:TYPE``, ``solver``, ``solver.newton``, ``phasefield``,
+    ``output``. ``default`` is the value used when the key is left out (:data:`REQUIRED`
+    if it must be given; None: nothing, or computed - the reference says what)."""
+
+    table: str
+    key: str
+    default: Any
+    kind: str = ""  # the type when the default does not say it (device annotations)
+
+
+def _field_defaults(cls: type) -> dict[str, Any]:
+    out = {}
+    for f in fields(cls):
+        if f.default is not dataclasses.MISSING:
+            out[f.name] = f.default
+        elif f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
+            out[f.name] = f.default_factory()  # type: ignore[misc]
+    return out
+
+
+def schema_keys() -> list[SchemaKey]:
+    """Every key a configuration may have, walked from where the schema lives: the section
+    dataclasses here, the option dataclasses (:class:`FractureOptions`,
+    :class:`NewtonOptions`), the registries of materials, boundary conditions and loads
+    (their ``config_keys`` and dataclass defaults) and the device generators' signatures.
+    Why walked and not listed: the reference (and its test) cannot miss a key a class adds.
+    Deprecated keys are left out (they are listed in the module docstring)."""
+    from .bcs import BC_TYPES
+    from .geometry import DEVICES
+    from .loads import LOAD_TYPES
+
+    out = [SchemaKey("", "name", None), SchemaKey("", "description", "")]
+    out += [SchemaKey("geometry", k, None) for k in ("device", "file")]
+    out.append(SchemaKey("geometry", "params", {}))
+    for name, dev in DEVICES.items():
+        out += [SchemaKey(f"geometry.params:{name}", k, p.default, str(p.annotation))
+                for k, p in dev.parameters().items()]
+    part = _field_defaults(PartConfig)
+    out += [SchemaKey("parts", k, REQUIRED if k == "thickness" else
+                      "hydrogel" if k == "material" else part.get(k))
+            for k in ("id", "name", "thickness", "material", "Gc", "l", "n_gauss")]
+    for name, mat in MATERIALS.items():
+        d = _field_defaults(mat)
+        out += [SchemaKey(f"parts:{name}", k, d[k]) for k in mat.config_keys]
+    for kind, cls in BC_TYPES.items():
+        allowed, required = cls.config_keys[kind]
+        d = _field_defaults(cls)
+        out += [SchemaKey(f"bc:{kind}", k, REQUIRED if k in required else d.get(k))
+                for k in sorted(allowed - {"type"}, key=_key_order)]
+    for kind, cls in LOAD_TYPES.items():
+        allowed, required = cls.config_keys
+        d = _field_defaults(cls)
+        out += [SchemaKey(f"load:{kind}", k, REQUIRED if k in required else d.get(k))
+                for k in sorted(allowed - {"type"}, key=_key_order)]
+    out += [SchemaKey("solver", k, v) for k, v in _field_defaults(SolverConfig).items()
+            if k != "options"]
+    out += [SchemaKey("solver", k, v) for k, v in _field_defaults(FractureOptions).items()
+            if k not in ("newton", "crack_threshold")]
+    out += [SchemaKey("solver.newton", k, v)
+            for k, v in _field_defaults(NewtonOptions).items()]
+    out += [SchemaKey("phasefield", k, v)
+            for k, v in _field_defaults(PhaseFieldConfig).items()]
+    out.append(SchemaKey("phasefield", "crack_threshold", FractureOptions.crack_threshold))
+    out += [SchemaKey("output", k, v) for k, v in _field_defaults(OutputConfig).items()]
+    return out
+
+
+def _key_order(k: str) -> tuple[int, str]:
+    """Set names first, then the rest alphabetically (how a reference table reads best)."""
+    return ({"set": 0, "slave": 0, "master": 1}.get(k, 2), k)
+
+
+def toml_value(v: Any) -> str:
+    """``v`` written as a TOML literal (for the reference and generated configs):
+    true/false, quoted strings, numbers in their shortest form (1e-8, not 1e-08), lists."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if v.is_integer() and abs(v) < 1e6:
+            return f"{v:.1f}"
+        s = repr(v) if 1e-3 <= abs(v) < 1e6 else f"{v:.6g}"
+        return re.sub(r"e([+-])0*(\d)", lambda m: "e" + m.group(1).lstrip("+") + m.group(2), s)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, Mapping):
+        return "{ " + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + " }"
+    return str(v)
