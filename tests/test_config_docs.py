@@ -117,3 +117,22 @@ def test_newcomer_path_tube_with_a_hole(tmp_path):
 @pytest.mark.slow
 def test_newcomer_path_tube_with_a_hole_fine(tmp_path):
     _check_newcomer(*_newcomer(tmp_path, fine=True))
+
+
+@pytest.mark.parametrize("name", ["biosensor-gc0.6", "capsule-compression", "matrix-gc0.3",
+                                  "notched-plate", "capsule-shear"])
+def test_examples_show_explains_every_key(name, capsys):
+    """``gelshell examples --show NAME``: every key line carries a comment, and the
+    printed text is still the example's configuration (the same TOML)."""
+    import tomllib
+
+    from gelshell.cli import main
+    from gelshell.examples import example_path
+
+    assert main(["examples", "--show", name]) == 0
+    out = capsys.readouterr().out
+    assert tomllib.loads(out) == tomllib.loads(example_path(name).read_text())
+    keys = [ln for ln in out.splitlines() if re.match(r"\s*[A-Za-z_]\w*\s*=", ln)]
+    assert keys and all("#" in ln for ln in keys), [ln for ln in keys if "#" not in ln]
+    params = tomllib.loads(out)["geometry"].get("params", {})
+    assert all(f"#   params.{k}: " in out for k in params)

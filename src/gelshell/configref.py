@@ -59,8 +59,8 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
                       "default: the file's name without .toml"),
          "description": ("", "one line saying what the run is")},
     "geometry": {
-        "device": ("", "a built-in device (table below, `gelshell mesh --list`); exactly "
-                       "one of device and file"),
+        "device": ("", "a built-in device (`gelshell mesh --list`, parameters below); "
+                       "exactly one of device and file"),
         "file": ("", "a mesh file (.msh, .inp, .vtu, .vtk, .stl, .obj, .ply), relative "
                      "to the TOML file's folder; see [Your own mesh](#your-own-mesh)"),
         "params": ("", "the device generator's parameters (device only), e.g. "
@@ -379,6 +379,14 @@ def annotate_toml(text: str) -> str:
             out.append(line)
             continue
         key = m.group(2)
+        if key == "type" and section in ("bc", "load"):
+            from .bcs import BC_TYPES
+            from .loads import LOAD_TYPES
+
+            names = BC_TYPES if section == "bc" else LOAD_TYPES
+            out.append(f"{line}  # {'boundary condition' if section == 'bc' else 'load'}: "
+                       f"one of {', '.join(names)}")
+            continue
         tables = {"bc": [f"bc:{kind}"], "load": [f"load:{kind}"],
                   "parts": ["parts", f"parts:{kind}"]}.get(section, [section])
         meaning = next((MEANINGS[t][key] for t in tables if key in MEANINGS.get(t, {})),

@@ -25,8 +25,35 @@ def add_parser(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> No
     p.add_argument("-p", "--param", action="append", default=[], metavar="KEY=VALUE",
                    help="any other generator parameter, e.g. -p hole_radius=0.04")
     p.add_argument("--out", "-o", type=Path, help="output file")
-    p.add_argument("--list", action="store_true", help="list devices and their parameters")
+    p.add_argument("--list", action="store_true", help="list devices, their parameters and the sets they make")
     p.set_defaults(func=run)
+
+
+#: the named sets each device makes (what [[bc]] set = "..." can name; ``k``: one per hole /
+#: fibre). Written out rather than generated so that ``--list`` needs no gmsh run; the test
+#: (tests/test_cli_lists.py) generates each device coarsely and compares.
+DEVICE_SETS: dict[str, str] = {
+    "capsule-eighth": "edge+vertex: sym_x, sym_y, sym_z (cut planes), holes, hole_k; "
+                      "vertex: top (plate cap), pole_top",
+    "capsule-quarter": "edge+vertex: sym_y, sym_z (cut planes), holes, hole_k; "
+                       "vertex: top (plate cap), pole_top",
+    "capsule-full": "edge+vertex: equator (interior line), holes, hole_k; "
+                    "vertex: top, bottom (plate caps), pole_top, pole_bottom",
+    "capsule-half": "edge+vertex: sym_y (the cut), equator (interior line), holes, hole_k; "
+                    "vertex: top, bottom (plate caps), pole_top, pole_bottom",
+    "matrix": "edge+vertex: left, right (fixed edges), middle (load line); "
+              "triangle: fibre_x_k, fibre_y_k",
+    "heart": "edge+vertex: base_ring, midline, vessel_root, vessel_top; "
+             "vertex: apex, base, fixed (apex to midline), vessel_wall; "
+             "triangle: ventricle, base, vessel_wall, sensor_site (parts 0 ventricle, "
+             "1 base, 2 vessel wall)",
+    "biosensor": "edge+vertex: edge (the boundary); vertex: corners",
+    "plate": "edge+vertex: bottom, top, left, right, notch_lower, notch_upper, ligament; "
+             "vertex: tip",
+    "heart-sensor": "the heart's sets as heart/NAME; edge+vertex: sensor/edge; "
+                    "vertex: sensor/corners; vertex+triangle: heart, sensor "
+                    "(parts 0-2 heart, 3 sensor)",
+}
 
 
 def parse_params(items: list[str]) -> dict[str, Any]:
@@ -50,6 +77,8 @@ def run(args: argparse.Namespace) -> int:
         for d in DEVICES.values():
             params = ", ".join(f"{k}={p.default!r}" for k, p in d.parameters().items())
             print(f"{d.name:16s} {d.description}\n{'':16s} parameters: {params}")
+            if d.name in DEVICE_SETS:
+                print(f"{'':16s} sets: {DEVICE_SETS[d.name]}")
         return 0 if args.list else 2
     if args.out is None:
         raise ValueError("--out FILE is required")
