@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -140,31 +139,6 @@ def test_bending_under_displacement_control_does_not_deadlock(tmp_path):
     assert all(r["converged"] for r in rows)
     assert sum(r["cutbacks"] for r in rows) == 0  # the old test cut the first increment
     assert max(r["stagger_iterations"] for r in rows[1:]) < 20
-
-
-def test_progress_time_left_is_a_lower_bound_until_a_crack_starts():
-    """The progress line's time left extrapolates the load rate: before any crack it is
-    marked as a lower bound (">"), from the first cracked vertex on it is an estimate."""
-    import io
-    from types import SimpleNamespace
-
-    from gelshell.run import Progress
-
-    out = io.StringIO()
-    prog = Progress(1.0, stream=out, t0=time.perf_counter() - 10.0)
-
-    def rec(step, lam, cracked):
-        return SimpleNamespace(step=step, lam=lam, displacement_monitor=lam, force=1.0,
-                               min_p=0.5, newton_iterations=3, stagger_iterations=2,
-                               running=False, cracked_vertices=cracked)
-
-    prog.step(rec(1, 0.25, 0))
-    prog.step(rec(2, 0.5, 4))
-    prog.step(rec(3, 0.75, 0))  # a cracked run stays an estimate
-    lines = out.getvalue().splitlines()
-    left = [ln.split()[-1] for ln in lines]
-    assert left[0].startswith(">0:00:") and int(left[0][-2:]) >= 29  # 10 s for 1/4: >= 30 s
-    assert not left[1].startswith(">") and not left[2].startswith(">")
 
 
 def test_last_step_is_in_the_series_and_the_manifest_has_the_monitor(tmp_path):

@@ -65,6 +65,10 @@ def draw_pictures(folder: Path, levels: Sequence[float] | None = None) -> list[P
         sel = np.nonzero(steps == k_ini)[0]
         if len(sel):
             marks.append(("crack initiation", x[sel[0]], y[sel[0]]))
+    bad = np.array([_number(r.get("converged", 1)) == 0 for r in rows], bool)
+    if bad.any():  # accepted without converging: the curve is doubtful there
+        marks.append((f"not converged ({int(bad.sum())} step{'s' if bad.sum() > 1 else ''})",
+                      x[bad], y[bad], "warning"))
     written = [plot_curves([(name, x, y)], folder / "force_displacement.png", xlabel=xlabel,
                            ylabel=ylabel, title=name, marks=marks)]
     series = _series_files(folder / "fields.pvd")

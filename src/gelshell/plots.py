@@ -39,23 +39,31 @@ def _save(fig: object, path: str | Path, dpi: int = 130) -> Path:
     return Path(path)
 
 
+#: marker styles of :func:`plot_curves`' marks, by style name
+MARK_STYLES = {"point": {"marker": "o", "ms": 6, "mfc": "none"},
+               "warning": {"marker": "x", "ms": 7, "mew": 1.8, "color": "red"}}
+
+
 def plot_curves(curves: Sequence[tuple[str, np.ndarray, np.ndarray]], path: str | Path,
                 xlabel: str = "displacement", ylabel: str = "force", title: str = "",
-                marks: Sequence[tuple[str, float, float]] = ()) -> Path:
-    """Line plot of (label, x (k,), y (k,)) curves; ``marks`` (label, x, y) as points
-    (e.g. crack initiation)."""
+                marks: Sequence[tuple] = ()) -> Path:
+    """Line plot of (label, x (k,), y (k,)) curves; ``marks`` (label, x, y[, style]) as
+    points, x and y numbers or arrays (one legend entry per mark), style a key of
+    :data:`MARK_STYLES` (default "point"; "warning" for e.g. unconverged steps). A curve
+    with an empty label gets no legend entry (one curve named in the title needs none)."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 4.0))
     for label, x, y in curves:
-        ax.plot(np.asarray(x), np.asarray(y), "-", lw=1.6, label=label)
-    for label, x, y in marks:
-        ax.plot([x], [y], "o", ms=6, mfc="none", label=label)
+        ax.plot(np.asarray(x), np.asarray(y), "-", lw=1.6, label=label or None)
+    for label, x, y, *style in marks:
+        ax.plot(np.atleast_1d(x), np.atleast_1d(y), ls="none", label=label,
+                **MARK_STYLES[style[0] if style else "point"])
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     if title:
         ax.set_title(title)
     ax.grid(alpha=0.3)
-    if curves or marks:
+    if marks or any(label for label, _, _ in curves):
         ax.legend(fontsize=8)
     return _save(fig, path)
 

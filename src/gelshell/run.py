@@ -101,42 +101,121 @@ def _options(cfg: SimulationConfig) -> Any:
 
 
 # ----------------------------------------------------------------------------- progress
+#: the flags at the end of a progress line, and what each means (printed in the header)
+FLAGS = {"running": "a crack ran at a fixed load",
+         "NOT-CONVERGED": "accepted without meeting the tolerances (doubtful)",
+         "broken": "the break: the run ends here"}
+
+
 @dataclass
 class Progress:
-    """One terminal line per step: step, load, force, min p, iterations, elapsed, time left.
+    """One terminal line per step, under a header that names each column with its unit.
 
-    "left" extrapolates the load rate so far. Until a crack has started it is a lower bound,
-    shown as ``>h:mm:ss``: the increments in which a crack starts and runs cost 10-100
-    elastic ones (docs/seed_devices.md#wall-times), and nothing before them predicts that.
+    Columns: step, load factor, monitored displacement and force (the monitor of the
+    manifest: the first displacement-controlled set along its direction), min p (1 intact,
+    0 cracked), the step's Newton and staggered iterations, the whole run's elapsed time
+    (across resumes: ``elapsed0`` is what earlier sessions took) and the time left, then
+    the flags of :data:`FLAGS`.
+
+    Time left: the measured cost of the recent steps per unit of load factor (the last
+    ``window`` steps; step 0, which includes compiling the kernels, is left out) times the
+    load still to go. Why not the load rate since the start: the first steps include the
+    compilation (an estimate of 10x too much at step 1), and a crack that runs at a fixed
+    load costs 10-100 elastic increments (docs/seed_devices.md#wall-times) which no earlier
+    step predicts. So the figure is marked uncertain (``?``) while a crack may still start
+    or is running, i.e. until a crack has started and the last step was not running.
     """
 
     lam_end: float
     quiet: bool = False
-    stream: TextIO = sys.stderr
+    stream: TextIO | None = None  # None: sys.stderr at the time of printing
     t0: float = dataclasses.field(default_factory=time.perf_counter)
     lam0: float = 0.0
     cracked: bool = False
+    monitor: dict[str, Any] | None = None  # the manifest's "monitor" entry
+    elapsed0: float = 0.0                  # seconds of earlier sessions (a resumed run)
+    window: int = 5
+    _recent: list[tuple[float, float]] = dataclasses.field(default_factory=list)
+    _lam_prev: float | None = None
 
     def header(self) -> None:
-        if not self.quiet:
-            print(f"{'step':>5s} {'load':>9s} {'disp':>11s} {'force':>11s} {'min p':>7s} "
-                  f"{'newton':>6s} {'stagger':>7s} {'elapsed':>8s} {'left':>9s}",
-                  file=self.stream, flush=True)
+        if self.quiet:
+            return
+        for line in self.header_lines():
+            print(line, file=self.stream or sys.stderr, flush=True)
+
+    def header_lines(self) -> list[str]:
+        """The legend and the column titles (without printing them)."""
+        m = self.monitor or {}
+        where = f"of set {m['set']!r}" if m.get("set") else "of the monitored set"
+        if m.get("kind") == "radial":
+            along = "radially (mean of its vertices)"
+        elif m.get("direction") is not None:
+            along = "along (" + ", ".join(f"{c:g}" for c in m["direction"]) + ")"
+        else:
+            along = "along its prescribed direction"
+        lines = [f"load factor lam: 0 -> {self.lam_end:g}; disp: displacement {where} "
+                 f"{along} [length]; force: its reaction {along} [stress x length^2, "
+                 f"stress as mu]",
+                 "min p: smallest phase field (1 intact, 0 cracked); newton, stagger: "
+                 "iterations of the step; elapsed, left: h:mm:ss of the whole run, left "
+                 "from the recent steps' cost, '?' while a crack may start or run",
+                 "flags: " + "; ".join(f"{k} = {v}" for k, v in FLAGS.items())]
+        if _compile_pending():
+            lines.append("compiling element kernels (first run on this machine, ~1 min) "
+                         "before step 0 ...")
+        lines.append(f"{'step':>5s} {'lam':>9s} {'disp':>11s} {'force':>11s} {'min p':>7s} "
+                     f"{'newton':>6s} {'stagger':>7s} {'elapsed':>8s} {'left':>9s}  flags")
+        return lines
 
     def step(self, rec: Any) -> None:
         if self.quiet:
             return
-        el = time.perf_counter() - self.t0
-        done = (rec.lam - self.lam0) / (self.lam_end - self.lam0) if self.lam_end != self.lam0 \
-            else 1.0
-        left = el * (1 - done) / done if done > 1e-9 else float("nan")
+        print(self.line(rec), file=self.stream or sys.stderr, flush=True)
+
+    def line(self, rec: Any) -> str:
+        """The progress line of step ``rec`` (updates the cost estimate)."""
+        el = self.elapsed0 + time.perf_counter() - self.t0
+        if self._lam_prev is not None and rec.step > 0:
+            self._recent.append((abs(rec.lam - self._lam_prev), float(rec.wall)))
+            self._recent = self._recent[-self.window:]
+        self._lam_prev = rec.lam
         self.cracked = self.cracked or rec.cracked_vertices > 0
-        left_s = _hms(left) if self.cracked or not np.isfinite(left) else ">" + _hms(left)
-        flag = " running" if rec.running else ""
-        print(f"{rec.step:5d} {rec.lam:9.4g} {rec.displacement_monitor:11.4e} "
-              f"{rec.force:11.4e} {rec.min_p:7.4f} {rec.newton_iterations:6d} "
-              f"{rec.stagger_iterations:7d} {_hms(el):>8s} {left_s:>9s}{flag}",
-              file=self.stream, flush=True)
+        dlam = sum(d for d, _ in self._recent)
+        rate = sum(w for _, w in self._recent) / dlam if dlam > 0 else float("nan")
+        left = rate * max(abs(self.lam_end - rec.lam), 0.0)
+        if rec.broken or abs(rec.lam) >= abs(self.lam_end) * (1 - 1e-12):
+            left = 0.0
+        left_s = _hms(left)
+        if np.isfinite(left) and left > 0 and (not self.cracked or rec.running):
+            left_s += "?"
+        flags = [k for k, on in (("running", rec.running),
+                                 ("NOT-CONVERGED", not rec.converged),
+                                 ("broken", rec.broken)) if on]
+        return (f"{rec.step:5d} {rec.lam:9.4g} {rec.displacement_monitor:11.4e} "
+                f"{rec.force:11.4e} {rec.min_p:7.4f} {rec.newton_iterations:6d} "
+                f"{rec.stagger_iterations:7d} {_hms(el):>8s} {left_s:>9s}"
+                + ("  " + " ".join(flags) if flags else ""))
+
+
+def _compile_pending() -> bool:
+    """Whether the numba element kernels will be compiled by this process (a cache miss:
+    their on-disk cache index is missing, e.g. the first run after installing). Why a
+    check of the cache files and not a timer: the line must appear before the silence,
+    and only when the compilation will really happen."""
+    import os
+
+    try:
+        from .shell import fastforms
+    except Exception:  # noqa: BLE001 - no kernels, nothing to say
+        return False
+    for obj in vars(fastforms).values():
+        cache = getattr(obj, "_cache", None)
+        index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+        inline = getattr(obj, "targetoptions", {}).get("inline") == "always"
+        if index is not None and not inline and not os.path.exists(index):
+            return True
+    return False
 
 
 def _hms(t: float) -> str:
@@ -180,6 +259,8 @@ class RunSummary:
     initiation: dict[str, Any] | None
     peak_force: float
     peak_displacement: float
+    unconverged: tuple[int, ...] = ()  # steps accepted without converging (history.csv)
+    wall_total: float = float("nan")   # the whole run's solve time, across resumes
 
 
 def run_config(cfg: SimulationConfig, folder: str | Path | None = None, resume: bool = False,
@@ -260,7 +341,10 @@ class _StepWriter:
         self.series = TimeSeriesWriter(rf.path / "fields.pvd", append=resume) \
             if cfg.output.vtu else None
         self.progress = Progress(cfg.solver.lam_end, quiet=quiet,
-                                 lam0=state.lam if state is not None else 0.0)
+                                 lam0=state.lam if state is not None else 0.0,
+                                 monitor=model.describe_monitor(),
+                                 elapsed0=float(rf.manifest.get("timings", {})
+                                                .get("solve_total", 0.0)) if resume else 0.0)
         self.progress.header()
         self.n_rows = len(rf.rows)
         self.last_state = state
@@ -313,7 +397,10 @@ def _finish(rf: Any, result: Any, status: str, reason: str, wall: float) -> RunS
         initiation = rf.manifest["initiation"]
     timings = dict(rf.manifest.get("timings", {}))
     timings["solve_total"] = timings.get("solve_total", 0.0) + wall
+    unconverged = tuple(int(float(r["step"])) for r in rows
+                        if not int(float(r.get("converged", 1))))
     rf.update_manifest(status=status, reason=reason, steps=len(rows), timings=timings,
+                       unconverged_steps=list(unconverged),
                        initiation=initiation,
                        peak={"force": float(forces[k]) if k >= 0 else None,
                              "displacement": float(disps[k]) if k >= 0 else None,
@@ -325,4 +412,5 @@ def _finish(rf: Any, result: Any, status: str, reason: str, wall: float) -> RunS
                                     "cutbacks": int(sum(r.get("cutbacks", 0) for r in rows))})
     return RunSummary(rf.path, status, reason, len(rows), wall, initiation,
                       float(forces[k]) if k >= 0 else float("nan"),
-                      float(disps[k]) if k >= 0 else float("nan"))
+                      float(disps[k]) if k >= 0 else float("nan"), unconverged,
+                      float(timings["solve_total"]))

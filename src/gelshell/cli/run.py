@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any, Sequence
 
 
 def add_parser(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
     p = sub.add_parser("run", help="run a built-in example or a configuration file",
                        description="Run a simulation. Results go to OUT (default "
                                    "results/<name>) as they are computed; Ctrl-C stops "
-                                   "cleanly and --resume continues.")
+                                   "cleanly and --resume continues. Exit status: 0 "
+                                   "completed or broken; 3 the same but with steps "
+                                   "that did not converge; 1 stopped early, "
+                                   "interrupted or failed; 2 bad input.")
     p.add_argument("config", help="built-in example name (gelshell examples) or a .toml file")
     p.add_argument("--out", "-o", type=Path, default=None, help="results folder")
     p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
@@ -41,9 +45,8 @@ def run(args: argparse.Namespace) -> int:
                              pictures=False if args.no_pictures else None)
     except ConfigError as exc:  # a check against the mesh: name the --set if it was one
         raise ConfigError(blame(str(exc), args.set, cfg.source)) from None
+    print(summary_line(cfg.name, summary))
     ini = summary.initiation
-    print(f"{cfg.name}: {summary.status} after {summary.steps} steps in "
-          f"{summary.wall:.1f} s ({summary.reason})")
     print(f"  peak force {summary.peak_force:.6g} at displacement "
           f"{summary.peak_displacement:.6g}")
     if ini:
@@ -52,5 +55,48 @@ def run(args: argparse.Namespace) -> int:
               f"at ({pt})")
     else:
         print("  no crack initiation")
+    if summary.unconverged:
+        print(f"  {unconverged_line(summary.unconverged)}")
     print(f"  results: {summary.folder}")
-    return 0 if summary.status in ("completed", "broken") else 1
+    return exit_status(summary)
+
+
+#: exit status of a run that ended as asked but accepted steps that did not converge
+EXIT_UNCONVERGED = 3
+
+
+def exit_status(summary: Any) -> int:
+    """0: completed or broken with every step converged; EXIT_UNCONVERGED (3): the same,
+    but some steps were accepted unconverged (the result past them is doubtful); 1:
+    stopped early, interrupted or failed. (2 is the command line's error status.)"""
+    if summary.status not in ("completed", "broken"):
+        return 1
+    return EXIT_UNCONVERGED if summary.unconverged else 0
+
+
+def summary_line(name: str, summary: Any) -> str:
+    """``NAME: <how it ended>; <steps> steps in <time>`` with the reason said once (the
+    reason of a break already starts with "broken"), the whole run's time across resumes
+    and, after a resume, this session's."""
+    reason, status = summary.reason.strip(), summary.status
+    how = reason if reason.startswith(status) else (f"{status}: {reason}" if reason else status)
+    total = summary.wall_total if summary.wall_total == summary.wall_total else summary.wall
+    took = _duration(total)
+    if total > summary.wall * (1 + 1e-9) + 1e-6:
+        took += f" (this session {_duration(summary.wall)})"
+    return f"{name}: {how}; {summary.steps} steps in {took}"
+
+
+def unconverged_line(steps: Sequence[int]) -> str:
+    """The warning about steps accepted without converging."""
+    shown = ", ".join(str(s) for s in steps[:8]) + (", ..." if len(steps) > 8 else "")
+    return (f"NOT CONVERGED: {len(steps)} step{'s' if len(steps) > 1 else ''} ({shown}) "
+            f"ended without meeting the tolerances (history.csv: converged = 0); the "
+            f"results from step {steps[0]} on are doubtful")
+
+
+def _duration(t: float) -> str:
+    if t < 120:
+        return f"{t:.1f} s"
+    t = int(round(t))
+    return f"{t // 3600}:{t % 3600 // 60:02d}:{t % 60:02d}"
