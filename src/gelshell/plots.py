@@ -117,17 +117,48 @@ def plot_field(points: np.ndarray, triangles: np.ndarray, values: np.ndarray,
 
 
 def plot_sweep(x: np.ndarray, series: dict[str, np.ndarray], path: str | Path,
-               xlabel: str = "Gc", title: str = "") -> Path:
+               xlabel: str = "Gc", title: str = "", missing: dict[str, str] | None = None,
+               notes: Sequence[str] | None = None) -> Path:
     """One panel per series against the swept parameter (e.g. initiation displacement and
-    peak force against Gc); NaN where a run did not reach that event."""
+    peak force against Gc). A value that is NaN (the run did not reach that event) is not
+    left out but marked by a cross on the panel's bottom edge, labelled ``missing[name]``
+    (default "not reached") or, where ``notes[i]`` says so, e.g. "failed". The x ticks
+    are the swept values themselves, written with 3 significant digits (a log axis when
+    they are positive and span more than a factor 10), so that no tick reads
+    0.000285000290002950."""
     plt = _pyplot()
+    from matplotlib import ticker
+    from matplotlib.transforms import blended_transform_factory
+
+    x = np.asarray(x, float)
     n = max(len(series), 1)
     fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.6), squeeze=False)
+    log_x = bool(len(x) and (x > 0).all() and x.max() > 10 * x.min())
+    notes = list(notes) if notes is not None else [""] * len(x)
     for ax, (name, y) in zip(axes[0], series.items()):
-        ax.plot(np.asarray(x), np.asarray(y), "o-")
+        y = np.asarray(y, float)
+        ok = np.isfinite(y)
+        ax.plot(x[ok], y[ok], "o-")
+        bottom = blended_transform_factory(ax.transData, ax.transAxes)
+        for label in dict.fromkeys(notes[i] or (missing or {}).get(name, "not reached")
+                                   for i in np.nonzero(~ok)[0]):
+            sel = [i for i in np.nonzero(~ok)[0]
+                   if (notes[i] or (missing or {}).get(name, "not reached")) == label]
+            ax.plot(x[sel], np.full(len(sel), 0.03), ls="none", marker="x", ms=8,
+                    mew=1.8, color="red" if label == "failed" else "grey",
+                    transform=bottom, clip_on=False, label=label)
+        if log_x:
+            ax.set_xscale("log")
+        ax.set_xticks(x)
+        ax.xaxis.set_minor_locator(ticker.NullLocator())
+        ax.xaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:.3g}"))
+        if len(x) > 5:
+            plt.setp(ax.get_xticklabels(), rotation=45, ha="right")
         ax.set_xlabel(xlabel)
         ax.set_ylabel(name)
         ax.grid(alpha=0.3)
+        if (~ok).any():
+            ax.legend(fontsize=8)
     if title:
         fig.suptitle(title)
     return _save(fig, path)

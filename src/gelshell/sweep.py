@@ -151,19 +151,26 @@ def _error_line(exc: BaseException) -> str:
 Call = tuple[Callable[..., Any], tuple[Any, ...]]
 
 
+#: called as each call finishes: (its index in the batch, its value, its exception)
+OnResult = Callable[[int, Any, "BaseException | None"], None]
+
+
 class SerialExecutor:
     """Runs calls one after another in this process."""
 
     workers = 1
 
-    def run(self, calls: Sequence[Call]) -> list[tuple[Any, BaseException | None]]:
+    def run(self, calls: Sequence[Call], on_result: OnResult | None = None
+            ) -> list[tuple[Any, BaseException | None]]:
         out: list[tuple[Any, BaseException | None]] = []
-        for fn, args in calls:
+        for i, (fn, args) in enumerate(calls):
             try:
                 out.append((fn(*args), None))
             except Exception as exc:  # noqa: BLE001 - reported by the driver
                 log.warning("task failed: %s", _error_line(exc))
                 out.append((None, exc))
+            if on_result is not None:
+                on_result(i, *out[-1])
         return out
 
 
@@ -179,18 +186,26 @@ class DaskExecutor:
         n = sum(self.client.nthreads().values())
         return max(int(n), 1)
 
-    def run(self, calls: Sequence[Call]) -> list[tuple[Any, BaseException | None]]:
+    def run(self, calls: Sequence[Call], on_result: OnResult | None = None
+            ) -> list[tuple[Any, BaseException | None]]:
+        """Results in submission order; ``on_result`` is called in the order the
+        futures finish (so a long sweep reports each run as it ends)."""
+        distributed = require_dask()
         tag = uuid.uuid4().hex[:8]
         futures = [self.client.submit(fn, *args, pure=False, key=f"gelshell-{tag}-{i}")
                    for i, (fn, args) in enumerate(calls)]
-        out: list[tuple[Any, BaseException | None]] = []
-        for fut in futures:
+        index = {fut.key: i for i, fut in enumerate(futures)}
+        out: list[tuple[Any, BaseException | None] | None] = [None] * len(futures)
+        for fut in distributed.as_completed(futures):
+            i = index[fut.key]
             try:
-                out.append((fut.result(), None))
+                out[i] = (fut.result(), None)
             except Exception as exc:  # noqa: BLE001 - reported by the driver
                 log.warning("task failed on Dask: %s", _error_line(exc))
-                out.append((None, exc))
-        return out
+                out[i] = (None, exc)
+            if on_result is not None:
+                on_result(i, *out[i])  # type: ignore[misc]
+        return out  # type: ignore[return-value]
 
 
 def _worker_env(threads: int) -> dict[str, str]:
@@ -246,19 +261,24 @@ def make_executor(dask: bool = False, scheduler: str | None = None, n_workers: i
         yield SerialExecutor()
 
 
-def run_tasks(tasks: Sequence[Task], executor: Any = None, retries: int = 1
+def run_tasks(tasks: Sequence[Task], executor: Any = None, retries: int = 1,
+              on_outcome: Callable[[TaskOutcome, int, int], None] | None = None
               ) -> list[TaskOutcome]:
     """Run tasks on ``executor`` (default serial); a task that raises is run again up to
     ``retries`` times, then reported as failed (status ``failed``, its error line).
-    Outcomes are returned in task order."""
+    Outcomes are returned in task order; ``on_outcome(outcome, done, total)`` is called
+    as each task reaches its final outcome (a running count for progress lines)."""
     executor = executor or SerialExecutor()
     outcomes: dict[int, TaskOutcome] = {}
     pending = list(range(len(tasks)))
     attempt = 1
     while pending:
-        results = executor.run([(run_task, (tasks[i], attempt)) for i in pending])
-        again = []
-        for i, (row, exc) in zip(pending, results):
+        again: list[int] = []
+        batch = list(pending)
+
+        def settle(j: int, row: Any, exc: BaseException | None, batch: list[int] = batch,
+                   attempt: int = attempt) -> None:
+            i = batch[j]
             if exc is None:
                 row = dict(row)
                 row["attempts"] = attempt
@@ -267,13 +287,18 @@ def run_tasks(tasks: Sequence[Task], executor: Any = None, retries: int = 1
                 log.info("task %s failed (attempt %d), retrying: %s", tasks[i].name,
                          attempt, _error_line(exc))
                 again.append(i)
+                return
             else:
                 err = _error_line(exc)
                 row = {k: float("nan") for k in SUMMARY_COLUMNS}
                 row.update(status="failed", error=err, attempts=attempt, steps=0,
                            initiation_step="", reason="", folder=tasks[i].folder)
                 outcomes[i] = TaskOutcome(tasks[i], row, attempt, err)
-        pending = again
+            if on_outcome is not None:
+                on_outcome(outcomes[i], len(outcomes), len(tasks))
+
+        executor.run([(run_task, (tasks[i], attempt)) for i in batch], on_result=settle)
+        pending = sorted(again)
         attempt += 1
     return [outcomes[i] for i in range(len(tasks))]
 
@@ -350,10 +375,19 @@ class SweepResult:
         return [r[name] for r in self.rows]
 
 
+def _cell(v: Any) -> Any:
+    """A summary cell: a missing value (None, NaN: the event was not reached, the run
+    failed) is an empty cell, the one convention of summary.csv (CSV has no null; "nan"
+    beside empty cells read as two kinds of missing)."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return ""
+    return v
+
+
 def write_summary(path: str | Path, rows: Sequence[Mapping[str, Any]],
                   first: Sequence[str] = ()) -> Path:
     """Write rows as CSV (columns: ``first``, then the others in order of appearance),
-    atomically."""
+    atomically; missing values are empty cells (:func:`_cell`)."""
     from .results import atomic_write_text
 
     cols = list(first)
@@ -363,7 +397,7 @@ def write_summary(path: str | Path, rows: Sequence[Mapping[str, Any]],
     w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
     w.writeheader()
     for r in rows:
-        w.writerow({k: r.get(k, "") for k in cols})
+        w.writerow({k: _cell(r.get(k, "")) for k in cols})
     atomic_write_text(path, buf.getvalue())
     return Path(path)
 
@@ -376,15 +410,20 @@ def _recipe_parts(raw: Mapping[str, Any]) -> list[int]:
 def run_sweep(config: str | Path, sweep: Sequence[tuple[str, Sequence[str]]],
               folder: str | Path, overrides: Sequence[str] = (), executor: Any = None,
               retries: int = 1, pictures: bool = False, recipe: Any = None,
-              recipe_parts: Sequence[int] | None = None, plot: bool = True) -> SweepResult:
+              recipe_parts: Sequence[int] | None = None, plot: bool = True,
+              progress: Callable[[dict[str, Any], int, int], None] | None = None
+              ) -> SweepResult:
     """Run the configuration file ``config`` once per combination of the swept values.
 
     ``sweep``: [(path, [values...])] as from :func:`parse_sweep`; keys with one value are
     fixed. A key that is an input of ``recipe`` (a :class:`gelshell.recipe.Recipe`, e.g.
     ``water``) sets mu, chi, Gc (every output of the table) of ``recipe_parts`` (default:
     the parts with a Gc). ``overrides`` apply to every run. Each run writes
-    ``folder/NNN-...``; the summary goes to ``folder/summary.csv`` (and ``sweep.png``).
-    The folder must not exist yet or be empty (nothing is overwritten).
+    ``folder/NNN-KEY-VALUE`` (e.g. ``000-Gc-3e-4``: the last path element of each swept
+    key, ``=`` written as ``-``); the summary goes to ``folder/summary.csv`` (and
+    ``sweep.png``). The folder must not exist yet or be empty (nothing is overwritten).
+    ``progress(row, done, total)`` is called as each run ends (its summary row, with
+    ``name`` and the swept values), for a line per run on the terminal.
     """
     from .config import apply_overrides, parse_config, read_toml
     from .recipe import RecipeError
@@ -428,13 +467,15 @@ def run_sweep(config: str | Path, sweep: Sequence[tuple[str, Sequence[str]]],
     folder.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     log.info("sweep of %d runs into %s", len(tasks), folder)
-    outcomes = run_tasks(tasks, executor, retries)
-    rows = []
-    for n, oc in enumerate(outcomes):
-        row: dict[str, Any] = {"index": n, "name": oc.task.name}
+    def _row(oc: TaskOutcome) -> dict[str, Any]:
+        row: dict[str, Any] = {"index": tasks.index(oc.task), "name": oc.task.name}
         row.update(oc.task.values)
         row.update(oc.row)
-        rows.append(row)
+        return row
+
+    outcomes = run_tasks(tasks, executor, retries, on_outcome=None if progress is None else
+                         lambda oc, done, total: progress(_row(oc), done, total))
+    rows = [_row(oc) for oc in outcomes]
     summary = write_summary(folder / "summary.csv", rows, ["index", "name", *keys,
                                                            *SUMMARY_COLUMNS])
     png = None
@@ -457,8 +498,11 @@ def _plot(path: Path, key: str, x: list[float], rows: list[dict[str, Any]]) -> P
     series = {name: np.array([float(rows[i][col]) for i in order]) for name, col in
               (("initiation displacement", "initiation_displacement"),
                ("peak force", "peak_force"))}
+    notes = ["failed" if rows[i]["status"] == "failed" else "" for i in order]
     try:
-        return plot_sweep(xs, series, path, xlabel=key, title=f"sweep of {key}")
+        return plot_sweep(xs, series, path, xlabel=key, title=f"sweep of {key}",
+                          missing={"initiation displacement": "no crack",
+                                   "peak force": "no result"}, notes=notes)
     except ImportError as exc:  # pragma: no cover - matplotlib is a core dependency
         log.warning("no sweep plot: %s", exc)
         return None

@@ -43,7 +43,7 @@ import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -163,12 +163,15 @@ def tune(config: str | Path, target: Target, folder: str | Path, parameter: str 
          bracket: tuple[float, float] | None = None, rtol: float = 0.01,
          atol: float | None = None, factor: float = 4.0, max_runs: int = 40,
          executor: Any = None, retries: int = 1, overrides: Sequence[str] = (),
-         pictures: bool = False) -> TuneResult:
+         pictures: bool = False,
+         progress: Callable[[dict[str, Any], int, int], None] | None = None) -> TuneResult:
     """Search the parameter for the target's boundary (see the module docstring).
 
     ``parameter``: "Gc" (``parts[i].Gc`` of ``parts``, default every part with a Gc) or an
     input of ``recipe`` (a :class:`gelshell.recipe.Recipe`; its other inputs from
     ``fixed``). ``overrides`` apply to every run. ``folder`` must be new or empty.
+    ``progress(row, done, max_runs)`` is called as each run ends (its summary row with
+    ``name``), for a line per run on the terminal.
     """
     from .config import apply_overrides, parse_config, read_toml
     from .sweep import SerialExecutor, Task, run_tasks
@@ -241,7 +244,10 @@ def tune(config: str | Path, target: Target, folder: str | Path, parameter: str 
             name = f"{n:03d}-{parameter}={v:.6g}"
             tasks.append(Task(name, raw, str(config), tuple(base + param_overrides(v)),
                               str(folder / name), {parameter: v}, pictures))
-        outs = run_tasks(tasks, executor, retries)
+        done0 = len(evals)
+        outs = run_tasks(tasks, executor, retries, on_outcome=None if progress is None else
+                         lambda oc, done, _: progress({"name": oc.task.name, **oc.row},
+                                                      done0 + done, max_runs))
         res = []
         for v, oc in zip(values, outs):
             row = oc.row

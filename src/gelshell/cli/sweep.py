@@ -4,6 +4,7 @@ serially or on Dask; a summary table (CSV) and plot."""
 from __future__ import annotations
 
 import argparse
+import sys
 import math
 from pathlib import Path
 from typing import Any, Sequence
@@ -77,6 +78,27 @@ def format_table(rows: Sequence[dict[str, Any]], cols: Sequence[str]) -> str:
     return "\n".join(lines)
 
 
+def run_line(row: dict[str, Any], done: int, total: int, at_most: bool = False) -> str:
+    """The line printed as one run of a sweep (or a tune) ends: a running count
+    (``[done/total]``; ``[done, at most total]`` for a search that may stop early), its
+    name, how it ended, initiation (or "no crack"), peak force and wall time."""
+    def num(key: str) -> float:
+        try:
+            return float(row.get(key, math.nan))
+        except (TypeError, ValueError):
+            return math.nan
+
+    count = f"[{done}, at most {total}]" if at_most else f"[{done}/{total}]"
+    head = f"{count} {row.get('name', '')}: {row.get('status', '')}"
+    if row.get("status") == "failed":
+        return f"{head}: {row.get('error', '')}"
+    u = num("initiation_displacement")
+    ini = (f"initiation at u = {u:.4g} (load factor {num('initiation_lam'):.4g})"
+           if math.isfinite(u) else "no crack")
+    return (f"{head}, {ini}, peak force {_fmt(num('peak_force'))}, "
+            f"{_fmt(num('wall'))} s")
+
+
 def run(args: argparse.Namespace) -> int:
     from ..config import load_config
     from ..sweep import make_executor, parse_sweep, run_sweep
@@ -93,8 +115,11 @@ def run(args: argparse.Namespace) -> int:
     spec = parse_sweep(args.set)
     quiet_dask(args)
     with make_executor(args.dask, args.scheduler, args.workers) as ex:
+        print(f"sweep into {out}: one line per finished run", file=sys.stderr, flush=True)
         res = run_sweep(path, spec, out, executor=ex, retries=args.retries,
-                        pictures=args.pictures, recipe=recipe, recipe_parts=args.part)
+                        pictures=args.pictures, recipe=recipe, recipe_parts=args.part,
+                        progress=lambda row, done, total: print(run_line(row, done, total),
+                                                                file=sys.stderr, flush=True))
     cols = ["index", *res.keys, "status", "initiation_displacement", "peak_force",
             "peak_displacement", "wall", "error"]
     print(format_table(res.rows, cols))

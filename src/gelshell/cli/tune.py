@@ -4,6 +4,7 @@ fraction) that meets a design goal, by bracketing and bisection on full runs."""
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
@@ -62,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     from ..sweep import make_executor
     from ..tune import EVALUATION_COLUMNS, Target, tune
     from .run import resolve_config
-    from .sweep import format_table, quiet_dask
+    from .sweep import format_table, quiet_dask, run_line
 
     path = resolve_config(args.config)
     name = load_config(path, overrides=args.set).name
@@ -80,7 +81,9 @@ def run(args: argparse.Namespace) -> int:
                    recipe=recipe, fixed=dict(args.fix), start=args.start,
                    bracket=tuple(args.bracket) if args.bracket else None, rtol=args.rtol,
                    atol=args.atol, factor=args.factor, max_runs=args.max_runs, executor=ex,
-                   retries=args.retries, overrides=args.set)
+                   retries=args.retries, overrides=args.set,
+                   progress=lambda row, done, most: print(run_line(row, done, most, True),
+                                                          file=sys.stderr, flush=True))
     rows = []
     for e in res.evaluations:
         d = dict(e.__dict__)
