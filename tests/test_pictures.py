@@ -69,13 +69,13 @@ def test_manifest_monitor_and_fracturing_parts_are_used_when_present(results, tm
     rows = [{"step": 0.0, "displacement": 0.0, "force": 0.0, "lam": 0.0},
             {"step": 1.0, "displacement": 0.1, "force": 2.0, "lam": 0.5}]
     assert _curve(rows, {"set": "vessel_wall", "kind": "radial"})[2:] == \
-        ("radial displacement of vessel_wall", "radial reaction")
+        ("radial displacement of vessel_wall [length]", "radial reaction [mu x length^2]")
     assert _curve(rows, {"set": "right", "kind": "direction", "direction": [1, 0, 0]})[2:] \
-        == ("displacement", "force")
+        == ("displacement u_x of right [length]", "force F_x on right [mu x length^2]")
     # without a monitored force: strain energy against the load factor
     no_force = [{**r, "force": "nan", "strain_energy": 1.0} for r in rows]
     x, _, xl, yl = _curve(no_force, None)
-    assert (xl, yl) == ("load factor", "strain energy") and list(x) == [0.0, 0.5]
+    assert (xl, yl) == ("load factor", "strain energy [mu x length^3]") and list(x) == [0.0, 0.5]
 
 
 def test_fallback_without_the_new_manifest_entries(results, tmp_path):
@@ -88,7 +88,7 @@ def test_fallback_without_the_new_manifest_entries(results, tmp_path):
     (out / "manifest.json").write_text(json.dumps(man))
     assert len(draw_pictures(out)) == 1 + len(CONTOURS)
     rows = [{"step": 0.0, "displacement": 0.0, "force": 0.0}]
-    assert _curve(rows)[2:] == ("displacement", "force")
+    assert _curve(rows)[2:] == ("displacement [length]", "force [mu x length^2]")
     mesh = rectangle(2, 1, 1.0, 1.0)
     mesh = mesh.replace(part=np.array([0, 0, 1, 1]))
     assert _picture_triangles(mesh).all()
@@ -109,3 +109,35 @@ def test_plot_command(results, tmp_path, capsys):
                    f"and history.csv)"]
     with pytest.raises(NotAResultsFolder, match="no such folder"):
         draw_pictures(tmp_path / "nowhere")
+
+
+def test_picture_labels_say_units_conventions_and_the_state(results, tmp_path, monkeypatch):
+    """Labels, not pixels: the load curve's axes have units and its legend does not
+    repeat the title; the phase-field colour bar says 1 = intact; the stress colour bar
+    says which face; the stress picture at initiation shows the step before it; the
+    contour pictures look at the crack initiation point along the normal there."""
+    import gelshell.plots as plots
+    from gelshell.pictures import P_LABEL, STRESS_LABEL, _crack_view
+
+    calls = []
+    monkeypatch.setattr(plots, "plot_curves", lambda *a, **k: calls.append(("curve", a, k))
+                        or a[1])
+    monkeypatch.setattr(plots, "plot_field", lambda *a, **k: calls.append(("field", a, k))
+                        or a[3])
+    out = _copy(results, tmp_path, initiation={"step": 2, "lam": 0.6,
+                                               "point": [1.0, 0.5, 0.0]})
+    draw_pictures(out, levels=[])
+    (curve,) = [c for c in calls if c[0] == "curve"]
+    assert curve[1][0][0][0] == "" and curve[2]["title"] == "strip"
+    assert "[length]" in curve[2]["xlabel"] and "[mu x length^2]" in curve[2]["ylabel"]
+    fields = {str(c[1][3].name): c[2] for c in calls if c[0] == "field"}
+    assert fields["phase_final.png"]["label"] == P_LABEL and "1 = intact" in P_LABEL
+    assert fields["stress_final.png"]["label"] == STRESS_LABEL and "face" in STRESS_LABEL
+    assert "step 1, just before crack initiation (step 2)" in \
+        fields["stress_initiation.png"]["title"]
+    assert "step 1" not in fields["phase_initiation.png"]["title"]
+    # a flat strip in z = 0: its normal is +-z, the view from above or below (elev +-90)
+    assert abs(fields["phase_final.png"]["view"][0]) == pytest.approx(90.0)
+    mesh = rectangle(2, 1, 1.0, 1.0)
+    assert abs(_crack_view(mesh, np.ones(mesh.n_triangles, bool), [0.5, 0.5, 0])[0]) \
+        == pytest.approx(90.0)

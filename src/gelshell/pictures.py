@@ -69,7 +69,7 @@ def draw_pictures(folder: Path, levels: Sequence[float] | None = None) -> list[P
     if bad.any():  # accepted without converging: the curve is doubtful there
         marks.append((f"not converged ({int(bad.sum())} step{'s' if bad.sum() > 1 else ''})",
                       x[bad], y[bad], "warning"))
-    written = [plot_curves([(name, x, y)], folder / "force_displacement.png", xlabel=xlabel,
+    written = [plot_curves([("", x, y)], folder / "force_displacement.png", xlabel=xlabel,
                            ylabel=ylabel, title=name, marks=marks)]
     series = _series_files(folder / "fields.pvd")
     if not series:
@@ -85,16 +85,56 @@ def draw_pictures(folder: Path, levels: Sequence[float] | None = None) -> list[P
 
     mesh = read_mesh_with_data(series[last])[0]
     sel_tri = _picture_triangles(mesh, manifest.get("fracturing_parts"))
-    view = _picture_view(mesh, sel_tri)
+    view = _crack_view(mesh, sel_tri, (initiation or {}).get("point"))
     for tag, step, what in wanted:
         f = series.get(step)
         if f is None:
             log.info("pictures: step %d (%s) is not in the ParaView series", step, tag)
             continue
         _, point, cell = read_mesh_with_data(f)
-        written += _contours(name, mesh, point["displacement"], point["p"],
-                             cell["von_mises_over_mu"], sel_tri, view, folder, tag, what)
+        stress, stress_what = cell["von_mises_over_mu"], what
+        before = _step_before(series, step) if tag == "initiation" else None
+        if before is not None:
+            # the stress that started the crack: the last state before it (at the
+            # initiation step the crack has already run and relieved it)
+            stress = read_mesh_with_data(series[before])[2]["von_mises_over_mu"]
+            stress_what = f"step {before}, just before crack initiation (step {step})"
+        written += _contours(name, mesh, point["displacement"], point["p"], stress,
+                             sel_tri, view, folder, tag, what, stress_what,
+                             disp_stress=None if before is None else
+                             read_mesh_with_data(series[before])[1]["displacement"])
     return written
+
+
+def _step_before(series: dict[int, Path], step: int) -> int | None:
+    """The last step of the series before ``step`` (None if there is none)."""
+    earlier = [k for k in series if k < step]
+    return max(earlier) if earlier else None
+
+
+def _crack_view(mesh: SurfaceMesh, sel: np.ndarray, point: Any) -> tuple[float, float]:
+    """(elevation, azimuth) of the contour pictures: looking at the crack initiation
+    ``point`` (3,) along the surface normal there, from the side away from the mesh's
+    centroid (a tube's hole seen face-on, not edge-on); without a point the mean-normal
+    view of :func:`_picture_view`. Why the normal at the crack: the mean normal of a
+    closed or symmetric part is arbitrary and may hide the crack."""
+    if point is None:
+        return _picture_view(mesh, sel)
+    verts = np.unique(mesh.triangles[sel])
+    x = np.asarray(point, float)
+    v = int(verts[np.argmin(np.linalg.norm(mesh.points[verts] - x, axis=1))])
+    tri = np.nonzero(sel & (mesh.triangles == v).any(axis=1))[0]
+    pts = mesh.points[mesh.triangles[tri]]
+    n = np.cross(pts[:, 1] - pts[:, 0], pts[:, 2] - pts[:, 0]).sum(axis=0)
+    if not np.linalg.norm(n) > 0:
+        return _picture_view(mesh, sel)
+    n /= np.linalg.norm(n)
+    if np.dot(n, mesh.points[v] - mesh.points[verts].mean(axis=0)) < 0:
+        n = -n
+    elev = float(np.degrees(np.arcsin(np.clip(n[2], -1.0, 1.0))))
+    azim = float(np.degrees(np.arctan2(n[1], n[0]))) if np.hypot(n[0], n[1]) > 1e-3 \
+        else -90.0
+    return (elev, azim)
 
 
 def _read_results(folder: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
@@ -130,9 +170,35 @@ def _curve(rows: list[dict[str, Any]], monitor: Any = None
     f, d = col("force"), col("displacement")
     if np.isfinite(f).any() and np.isfinite(d).any():
         if isinstance(monitor, dict) and monitor.get("kind") == "radial":
-            return d, f, f"radial displacement of {monitor.get('set')}", "radial reaction"
-        return d, f, "displacement", "force"
-    return col("lam"), col("strain_energy"), "load factor", "strain energy"
+            return (d, f, f"radial displacement of {monitor.get('set')} {LENGTH}",
+                    f"radial reaction {FORCE}")
+        if isinstance(monitor, dict) and monitor.get("set"):
+            along = _direction(monitor.get("direction"))
+            return (d, f, f"displacement u{along} of {monitor['set']} {LENGTH}",
+                    f"force F{along} on {monitor['set']} {FORCE}")
+        return d, f, f"displacement {LENGTH}", f"force {FORCE}"
+    return col("lam"), col("strain_energy"), "load factor", f"strain energy {ENERGY}"
+
+
+#: the units of the pictures' axes: the configuration's (docs/config.md: lengths are the
+#: mesh's, stresses those of mu; gelshell has no unit system of its own)
+LENGTH, FORCE, ENERGY = "[length]", "[mu x length^2]", "[mu x length^3]"
+#: the colour-bar label of the phase field: its convention said on the picture (p = 1
+#: intact, the opposite of the damage variable d = 1 - p of most papers)
+P_LABEL = "phase field p  (1 = intact, 0 = broken; d = 1 - p)"
+#: the stress pictures' quantity: the largest value over the thickness points (so either
+#: face of the shell, whichever is higher), each part divided by its own mu
+STRESS_LABEL = "effective stress / mu  (largest over the thickness: either face)"
+
+
+def _direction(d: Any) -> str:
+    """"_x" / "_y" / "_z" for a coordinate direction, "" otherwise (a label suffix)."""
+    if isinstance(d, (list, tuple)) and len(d) == 3:
+        a = np.abs(np.asarray(d, float))
+        k = int(np.argmax(a))
+        if a[k] > 0 and np.isclose(a[k], np.linalg.norm(a)):
+            return "_" + "xyz"[k]
+    return ""
 
 
 def _number(v: Any) -> float:
@@ -197,9 +263,11 @@ def _series_files(pvd: Path) -> dict[int, Path]:
 
 def _contours(name: str, mesh: SurfaceMesh, disp: np.ndarray, p: np.ndarray,
               stress: np.ndarray, sel: np.ndarray, view: tuple[float, float], folder: Path,
-              tag: str, what: str) -> list[Path]:
+              tag: str, what: str, stress_what: str | None = None,
+              disp_stress: np.ndarray | None = None) -> list[Path]:
     """stress_<tag>.png and phase_<tag>.png on the deformed selected triangles: disp
-    (n, 3), p (n,), stress (m,) per triangle."""
+    (n, 3), p (n,), stress (m,) per triangle; the stress may belong to another state
+    (``stress_what``, drawn on its own displacement ``disp_stress``)."""
     from .plots import plot_field
 
     tri = mesh.triangles[sel]
@@ -207,9 +275,11 @@ def _contours(name: str, mesh: SurfaceMesh, disp: np.ndarray, p: np.ndarray,
     new = np.full(mesh.n_vertices, -1, np.int64)
     new[used] = np.arange(len(used))
     x = (mesh.points + np.asarray(disp))[used]
-    return [plot_field(x, new[tri], np.asarray(stress)[sel], folder / f"stress_{tag}.png",
-                       title=f"{name}: effective stress / mu\n{what}", label="sigma_vm / mu",
+    xs = x if disp_stress is None else (mesh.points + np.asarray(disp_stress))[used]
+    return [plot_field(xs, new[tri], np.asarray(stress)[sel], folder / f"stress_{tag}.png",
+                       title=f"{name}: effective stress / mu\n{stress_what or what}",
+                       label=STRESS_LABEL,
                        cmap="viridis", view=view),
             plot_field(x, new[tri], np.asarray(p)[used], folder / f"phase_{tag}.png",
-                       title=f"{name}: phase field p\n{what}", label="p", clim=(0.0, 1.0),
-                       cmap="inferno", view=view)]
+                       title=f"{name}: phase field p\n{what}", label=P_LABEL,
+                       clim=(0.0, 1.0), cmap="inferno", view=view)]

@@ -109,11 +109,24 @@ def plot_field(points: np.ndarray, triangles: np.ndarray, values: np.ndarray,
     ax.set_box_aspect((1, 1, 1))
     ax.view_init(*view)
     ax.set_axis_off()
+    _triad(ax, mins, 0.2 * half)
+    ax.text2D(0.0, 0.0, f"view: elevation {view[0]:.0f} deg, azimuth {view[1]:.0f} deg",
+              transform=ax.transAxes, fontsize=7)
     sm = plt.cm.ScalarMappable(norm=norm, cmap=cm)
     fig.colorbar(sm, ax=ax, shrink=0.7, label=label)
     if title:
         ax.set_title(title)
     return _save(fig, path)
+
+
+def _triad(ax: object, origin: np.ndarray, length: float) -> None:
+    """x, y, z arrows at ``origin`` (the picture's axes are hidden, so the triad says
+    which way is which)."""
+    for k, (name, colour) in enumerate(zip("xyz", ("tab:red", "tab:green", "tab:blue"))):
+        d = np.zeros(3)
+        d[k] = length
+        ax.quiver(*origin, *d, color=colour, lw=1.2, arrow_length_ratio=0.25)  # type: ignore[attr-defined]
+        ax.text(*(origin + 1.25 * d), name, color=colour, fontsize=8)  # type: ignore[attr-defined]
 
 
 def plot_sweep(x: np.ndarray, series: dict[str, np.ndarray], path: str | Path,
