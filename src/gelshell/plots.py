@@ -110,7 +110,8 @@ def plot_field(points: np.ndarray, triangles: np.ndarray, values: np.ndarray,
     ax.view_init(*view)
     ax.set_axis_off()
     _triad(ax, mins, 0.2 * half)
-    ax.text2D(0.0, 0.0, f"view: elevation {view[0]:.0f} deg, azimuth {view[1]:.0f} deg",
+    elev, azim = (int(round(v)) + 0 for v in view)
+    ax.text2D(0.0, 0.0, f"view: elevation {elev} deg, azimuth {azim} deg",
               transform=ax.transAxes, fontsize=7)
     sm = plt.cm.ScalarMappable(norm=norm, cmap=cm)
     fig.colorbar(sm, ax=ax, shrink=0.7, label=label)
