@@ -58,7 +58,8 @@ def test_pictures_from_the_folder_alone_are_the_runs(results, tmp_path):
     (out / "manifest.json").write_text(json.dumps(ini))
     names = {f.name for f in draw_pictures(out, levels=[])}
     assert names == {"force_displacement.png", "stress_initiation.png",
-                     "phase_initiation.png", "stress_final.png", "phase_final.png"}
+                     "phase_initiation.png", "stress_final.png", "phase_final.png",
+                     "phase_path.png"}  # the crack path: steps 1-4 on one sheet
 
 
 def test_manifest_monitor_and_fracturing_parts_are_used_when_present(results, tmp_path):
@@ -124,6 +125,8 @@ def test_picture_labels_say_units_conventions_and_the_state(results, tmp_path, m
                         or a[1])
     monkeypatch.setattr(plots, "plot_field", lambda *a, **k: calls.append(("field", a, k))
                         or a[3])
+    monkeypatch.setattr(plots, "plot_fields", lambda *a, **k: calls.append(("fields", a, k))
+                        or a[2])
     out = _copy(results, tmp_path, initiation={"step": 2, "lam": 0.6,
                                                "point": [1.0, 0.5, 0.0]})
     draw_pictures(out, levels=[])
@@ -136,8 +139,32 @@ def test_picture_labels_say_units_conventions_and_the_state(results, tmp_path, m
     assert "step 1, just before crack initiation (step 2)" in \
         fields["stress_initiation.png"]["title"]
     assert "step 1" not in fields["phase_initiation.png"]["title"]
+    (sheet,) = [c for c in calls if c[0] == "fields"]
+    assert [p[2].split(",")[0] for p in sheet[1][0]] == ["step 1", "step 2", "step 3", "step 4"]
+    assert sheet[2]["label"] == P_LABEL
     # a flat strip in z = 0: its normal is +-z, the view from above or below (elev +-90)
     assert abs(fields["phase_final.png"]["view"][0]) == pytest.approx(90.0)
     mesh = rectangle(2, 1, 1.0, 1.0)
     assert abs(_crack_view(mesh, np.ones(mesh.n_triangles, bool), [0.5, 0.5, 0])[0]) \
         == pytest.approx(90.0)
+
+
+def test_assembly_picture_when_some_parts_do_not_fracture(results, tmp_path, monkeypatch):
+    """With a part that has no phase field (the heart under a sensor) the whole assembly
+    is drawn once more, the other parts in grey around the fracturing one."""
+    import gelshell.plots as plots
+
+    calls = []
+    monkeypatch.setattr(plots, "plot_field", lambda *a, **k: calls.append((a, k)) or a[3])
+    out = _copy(results, tmp_path, fracturing_parts=[1])
+    vtus = sorted(out.glob("*.vtu"))
+    from gelshell.io import read_mesh_with_data, write_mesh
+
+    for f in vtus:  # make the left half of the strip part 1 (the "sensor")
+        mesh, point, cell = read_mesh_with_data(f)
+        part = (mesh.points[mesh.triangles].mean(axis=1)[:, 0] < 1.0).astype(np.int64)
+        write_mesh(f, mesh.replace(part=part), point_data=point, cell_data=cell)
+    draw_pictures(out, levels=[])
+    (a, k), = [(a, k) for a, k in calls if a[3].name == "phase_assembly_final.png"]
+    n_grey = len(k["context"])
+    assert n_grey > 0 and n_grey + len(a[1]) == read_mesh_with_data(vtus[0])[0].n_triangles

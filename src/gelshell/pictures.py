@@ -12,16 +12,31 @@ can be drawn again, e.g. at other contour levels. The PNGs (as the seed's figure
   crack initiation marked; a run without a monitored force plots the strain energy against
   the load factor;
 * ``stress_<tag>.png``, ``phase_<tag>.png``: contours of the effective stress / mu (cell
-  data ``von_mises_over_mu``, each part divided by its own mu) and of the phase field
-  (point data ``p``) on the deformed surface, for tag ``at_<level>`` at each contour level,
-  ``initiation`` at crack initiation and ``final`` at the last step of the series.
+  data ``von_mises_over_mu``: the largest value over the thickness points, i.e. of either
+  face, each part divided by its own mu) and of the phase field (point data ``p``; the
+  colour bar says 1 = intact, 0 = broken) on the deformed surface, for tag ``at_<level>``
+  at each contour level, ``initiation`` at crack initiation and ``final`` at the last
+  step of the series. The stress picture of ``initiation`` shows the step *before* it:
+  at the initiation step the crack has run and relieved the stress that started it;
+* ``phase_path.png``: the phase field from the step before initiation to the last (up to
+  six steps of the series) on one sheet with one colour scale, the crack path over time;
+* ``phase_assembly_final.png`` (only when some parts have no phase field, e.g. the heart
+  under the sensor): the whole assembly at the last step, the other parts in grey.
+
+Axes and units: the load curve's axes name the monitored component and set with the
+configuration's units (docs/config.md: lengths of the mesh, stresses of mu); its legend
+holds only the marks (crack initiation, steps that did not converge as red crosses), the
+run's name is the title. The 3D pictures have an x/y/z triad and state their view angles.
 
 The contour levels are values of the curve's abscissa (default: the run's
 ``output.contour_levels``): each picture shows the first recorded step at or beyond the
 level (levels beyond the run, or steps not in the series because of ``output.every``, are
 skipped with a log message). Only the fracturing parts (the manifest's
 ``fracturing_parts``) are drawn when the mesh also has parts without a phase field (the
-sensor, not the heart), seen along their mean outward normal.
+sensor, not the heart). The view looks at the crack initiation point along the surface
+normal there, from the side away from the drawn surface's centroid (a tube's hole seen
+face-on); without an initiation, along the parts' mean outward normal. Drawn with
+matplotlib (no display needed); pyvista would render better but is not a dependency.
 """
 
 from __future__ import annotations
@@ -103,7 +118,65 @@ def draw_pictures(folder: Path, levels: Sequence[float] | None = None) -> list[P
                              sel_tri, view, folder, tag, what, stress_what,
                              disp_stress=None if before is None else
                              read_mesh_with_data(series[before])[1]["displacement"])
+    if k_ini is not None:
+        path = _crack_path(name, mesh, series, steps, x, xlabel, k_ini, sel_tri, view, folder)
+        written += [path] if path is not None else []
+    if not sel_tri.all():
+        written.append(_assembly(name, mesh, series[last], sel_tri, view, folder,
+                                 wanted[-1][2]))
     return written
+
+
+def _crack_path(name: str, mesh: SurfaceMesh, series: dict[int, Path], steps: np.ndarray,
+                x: np.ndarray, xlabel: str, k_ini: int, sel: np.ndarray,
+                view: tuple[float, float], folder: Path, panels: int = 6) -> Path | None:
+    """phase_path.png: the phase field at up to ``panels`` steps of the series from the
+    step before initiation to the last, on one sheet with one colour scale (the crack
+    path over time). None if the series has fewer than two such steps."""
+    from .io import read_mesh_with_data
+    from .plots import plot_fields
+
+    start = _step_before(series, k_ini)
+    chosen = sorted(k for k in series if k >= (k_ini if start is None else start))
+    if len(chosen) < 2:
+        return None
+    if len(chosen) > panels:  # evenly spaced, first and last kept
+        idx = np.unique(np.round(np.linspace(0, len(chosen) - 1, panels)).astype(int))
+        chosen = [chosen[i] for i in idx]
+    tri = mesh.triangles[sel]
+    used = np.unique(tri)
+    new = np.full(mesh.n_vertices, -1, np.int64)
+    new[used] = np.arange(len(used))
+    out = []
+    for k in chosen:
+        _, point, _ = read_mesh_with_data(series[k])
+        at = np.nonzero(steps == k)[0]
+        sub = f"step {k}" + (f", {xlabel.split(' [')[0]} = {x[at[0]]:.4g}" if len(at) else "")
+        out.append(((mesh.points + point["displacement"])[used], point["p"][used], sub))
+    return plot_fields(out, new[tri], folder / "phase_path.png",
+                       title=f"{name}: crack path, phase field p from the step before "
+                             f"initiation to the last", label=P_LABEL, clim=(0.0, 1.0),
+                       cmap="inferno", view=view)
+
+
+def _assembly(name: str, mesh: SurfaceMesh, file: Path, sel: np.ndarray,
+              view: tuple[float, float], folder: Path, what: str) -> Path:
+    """phase_assembly_final.png: the whole assembly at the last step, the fracturing
+    parts coloured by p and the others (the heart under a sensor) in grey, so that the
+    part of interest is seen where it sits."""
+    from .io import read_mesh_with_data
+    from .plots import plot_field
+
+    _, point, _ = read_mesh_with_data(file)
+    x = mesh.points + point["displacement"]
+    tri = mesh.triangles[sel]
+    used = np.unique(tri)
+    new = np.full(mesh.n_vertices, -1, np.int64)
+    new[used] = np.arange(len(used))
+    return plot_field(x[used], new[tri], point["p"][used], folder / "phase_assembly_final.png",
+                      title=f"{name}: phase field p on the whole assembly (other parts grey)"
+                            f"\n{what}", label=P_LABEL, clim=(0.0, 1.0), cmap="inferno",
+                      view=view, context=x[mesh.triangles[~sel]])
 
 
 def _step_before(series: dict[int, Path], step: int) -> int | None:

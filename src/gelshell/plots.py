@@ -16,7 +16,7 @@ import numpy as np
 
 from .results import atomic_write_bytes
 
-__all__ = ["plot_curves", "plot_field", "plot_sweep"]
+__all__ = ["plot_curves", "plot_field", "plot_fields", "plot_sweep"]
 
 
 def _pyplot():  # noqa: ANN202
@@ -68,55 +68,106 @@ def plot_curves(curves: Sequence[tuple[str, np.ndarray, np.ndarray]], path: str 
     return _save(fig, path)
 
 
+def _faces(points: np.ndarray, triangles: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """(m,) per-triangle values of a vertex (n,) or triangle (m,) field."""
+    values = np.asarray(values, float)
+    if values.shape == (len(points),):
+        return values[triangles].mean(axis=1)
+    if values.shape == (len(triangles),):
+        return values
+    raise ValueError(f"values must have shape ({len(points)},) or ({len(triangles)},), "
+                     f"got {values.shape}")
+
+
+def _norm(faces: Sequence[np.ndarray], clim: tuple[float, float] | None) -> object:
+    from matplotlib import colors
+
+    lo, hi = clim if clim is not None else (
+        float(min(np.nanmin(f) for f in faces)), float(max(np.nanmax(f) for f in faces)))
+    return colors.Normalize(lo, hi if hi > lo else lo + 1e-12)
+
+
+def _surface(ax: object, points: np.ndarray, triangles: np.ndarray, face: np.ndarray,
+             norm: object, cm: object, view: tuple[float, float],
+             context: np.ndarray | None = None) -> None:
+    """One 3D panel: the coloured triangles, ``context`` (k, 3, 3) triangles in light grey
+    (the rest of an assembly: in the same collection, so that depth sorting is shared),
+    equal axis scales, the view, an x/y/z triad and the view angles."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    fc = cm(norm(face))  # type: ignore[operator]
+    polys = points[triangles]
+    if context is not None and len(context):
+        polys = np.concatenate([np.asarray(context, float), polys])
+        fc = np.concatenate([np.tile([0.82, 0.82, 0.82, 1.0], (len(context), 1)), fc])
+    # edges drawn in the face colour: antialiased polygons otherwise leave dark seams that
+    # dominate the picture of a fine mesh
+    ax.add_collection3d(Poly3DCollection(polys, facecolors=fc, edgecolors=fc,  # type: ignore[attr-defined]
+                                         linewidths=0.3))
+    every = polys.reshape(-1, 3)
+    mins, maxs = every.min(axis=0), every.max(axis=0)
+    centre, half = 0.5 * (mins + maxs), 0.5 * float((maxs - mins).max()) or 1.0
+    ax.set_xlim(centre[0] - half, centre[0] + half)  # type: ignore[attr-defined]
+    ax.set_ylim(centre[1] - half, centre[1] + half)  # type: ignore[attr-defined]
+    ax.set_zlim(centre[2] - half, centre[2] + half)  # type: ignore[attr-defined]
+    ax.set_box_aspect((1, 1, 1))  # type: ignore[attr-defined]
+    ax.view_init(*view)  # type: ignore[attr-defined]
+    ax.set_axis_off()  # type: ignore[attr-defined]
+    _triad(ax, mins, 0.2 * half)
+    elev, azim = (int(round(v)) + 0 for v in view)
+    ax.text2D(0.0, 0.0, f"view: elevation {elev} deg, azimuth {azim} deg",  # type: ignore[attr-defined]
+              transform=ax.transAxes, fontsize=7)  # type: ignore[attr-defined]
+
+
 def plot_field(points: np.ndarray, triangles: np.ndarray, values: np.ndarray,
                path: str | Path, title: str = "", label: str = "",
                clim: tuple[float, float] | None = None, cmap: str = "viridis",
-               view: tuple[float, float] = (25.0, -60.0)) -> Path:
+               view: tuple[float, float] = (25.0, -60.0),
+               context: np.ndarray | None = None) -> Path:
     """A scalar field on a surface: points (n, 3) (deformed positions), triangles (m, 3),
-    values (n,) per vertex or (m,) per triangle; ``view`` = (elevation, azimuth) degrees."""
+    values (n,) per vertex or (m,) per triangle; ``view`` = (elevation, azimuth) degrees;
+    ``context`` (k, 3, 3) triangles drawn in grey around it (e.g. the heart under a
+    sensor)."""
     plt = _pyplot()
-    from matplotlib import colors
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
     points = np.asarray(points, float)
     triangles = np.asarray(triangles)
-    values = np.asarray(values, float)
-    if values.shape == (len(points),):
-        face = values[triangles].mean(axis=1)
-    elif values.shape == (len(triangles),):
-        face = values
-    else:
-        raise ValueError(f"values must have shape ({len(points)},) or ({len(triangles)},), "
-                         f"got {values.shape}")
-    lo, hi = clim if clim is not None else (float(np.nanmin(face)), float(np.nanmax(face)))
-    if hi <= lo:
-        hi = lo + 1e-12
-    norm = colors.Normalize(lo, hi)
+    face = _faces(points, triangles, values)
+    norm = _norm([face], clim)
     cm = plt.get_cmap(cmap)
     fig = plt.figure(figsize=(6.0, 5.0))
     ax = fig.add_subplot(projection="3d")
-    fc = cm(norm(face))
-    # edges drawn in the face colour: antialiased polygons otherwise leave dark seams that
-    # dominate the picture of a fine mesh
-    coll = Poly3DCollection(points[triangles], facecolors=fc, edgecolors=fc,
-                            linewidths=0.3)
-    ax.add_collection3d(coll)
-    mins, maxs = points.min(axis=0), points.max(axis=0)
-    centre, half = 0.5 * (mins + maxs), 0.5 * float((maxs - mins).max()) or 1.0
-    ax.set_xlim(centre[0] - half, centre[0] + half)
-    ax.set_ylim(centre[1] - half, centre[1] + half)
-    ax.set_zlim(centre[2] - half, centre[2] + half)
-    ax.set_box_aspect((1, 1, 1))
-    ax.view_init(*view)
-    ax.set_axis_off()
-    _triad(ax, mins, 0.2 * half)
-    elev, azim = (int(round(v)) + 0 for v in view)
-    ax.text2D(0.0, 0.0, f"view: elevation {elev} deg, azimuth {azim} deg",
-              transform=ax.transAxes, fontsize=7)
-    sm = plt.cm.ScalarMappable(norm=norm, cmap=cm)
-    fig.colorbar(sm, ax=ax, shrink=0.7, label=label)
+    _surface(ax, points, triangles, face, norm, cm, view, context)
+    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cm), ax=ax, shrink=0.7, label=label)
     if title:
         ax.set_title(title)
+    return _save(fig, path)
+
+
+def plot_fields(panels: Sequence[tuple[np.ndarray, np.ndarray, str]], triangles: np.ndarray,
+                path: str | Path, title: str = "", label: str = "",
+                clim: tuple[float, float] | None = None, cmap: str = "viridis",
+                view: tuple[float, float] = (25.0, -60.0), columns: int = 3) -> Path:
+    """One sheet of the same surface in several states: ``panels`` of (points (n, 3),
+    values (n,) or (m,), subtitle), one colour scale for all (e.g. the phase field at
+    several loads: the crack path over time)."""
+    plt = _pyplot()
+    triangles = np.asarray(triangles)
+    faces = [_faces(np.asarray(pts), triangles, v) for pts, v, _ in panels]
+    norm = _norm(faces, clim)
+    cm = plt.get_cmap(cmap)
+    cols = max(1, min(columns, len(panels)))
+    rows = -(-len(panels) // cols)
+    fig = plt.figure(figsize=(4.0 * cols + 1.0, 3.8 * rows))
+    axes = []
+    for k, ((pts, _, sub), face) in enumerate(zip(panels, faces)):
+        ax = fig.add_subplot(rows, cols, k + 1, projection="3d")
+        _surface(ax, np.asarray(pts, float), triangles, face, norm, cm, view)
+        ax.set_title(sub, fontsize=9)
+        axes.append(ax)
+    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cm), ax=axes, shrink=0.6,
+                 label=label)
+    if title:
+        fig.suptitle(title)
     return _save(fig, path)
 
 
