@@ -151,11 +151,12 @@ def _crack_path(name: str, mesh: SurfaceMesh, series: dict[int, Path], steps: np
     for k in chosen:
         _, point, _ = read_mesh_with_data(series[k])
         at = np.nonzero(steps == k)[0]
-        sub = f"step {k}" + (f", {xlabel.split(' [')[0]} = {x[at[0]]:.4g}" if len(at) else "")
+        sub = f"step {k}" + (f": {x[at[0]]:.4g}" if len(at) else "")
         out.append(((mesh.points + point["displacement"])[used], point["p"][used], sub))
     return plot_fields(out, new[tri], folder / "phase_path.png",
                        title=f"{name}: crack path, phase field p from the step before "
-                             f"initiation to the last", label=P_LABEL, clim=(0.0, 1.0),
+                             f"initiation to the last\n(step: {xlabel})", label=P_LABEL,
+                       clim=(0.0, 1.0),
                        cmap="inferno", view=view)
 
 
@@ -173,7 +174,13 @@ def _assembly(name: str, mesh: SurfaceMesh, file: Path, sel: np.ndarray,
     used = np.unique(tri)
     new = np.full(mesh.n_vertices, -1, np.int64)
     new[used] = np.arange(len(used))
-    return plot_field(x[used], new[tri], point["p"][used], folder / "phase_assembly_final.png",
+    # lifted towards the viewer by 1 % of the size: a part glued on another is coplanar
+    # with it, and matplotlib's depth sort would interleave the two
+    e, a = np.radians(view)
+    towards = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+    lift = 0.01 * float(np.ptp(x, axis=0).max()) * towards
+    return plot_field(x[used] + lift, new[tri], point["p"][used],
+                      folder / "phase_assembly_final.png",
                       title=f"{name}: phase field p on the whole assembly (other parts grey)"
                             f"\n{what}", label=P_LABEL, clim=(0.0, 1.0), cmap="inferno",
                       view=view, context=x[mesh.triangles[~sel]])
