@@ -140,7 +140,8 @@ def test_picture_labels_say_units_conventions_and_the_state(results, tmp_path, m
         fields["stress_initiation.png"]["title"]
     assert "step 1" not in fields["phase_initiation.png"]["title"]
     (sheet,) = [c for c in calls if c[0] == "fields"]
-    assert [p[2].split(",")[0] for p in sheet[1][0]] == ["step 1", "step 2", "step 3", "step 4"]
+    assert [p[2].split(":")[0] for p in sheet[1][0]] == \
+        ["step 1", "step 2", "step 3", "step 4"]
     assert sheet[2]["label"] == P_LABEL
     # a flat strip in z = 0: its normal is +-z, the view from above or below (elev +-90)
     assert abs(fields["phase_final.png"]["view"][0]) == pytest.approx(90.0)
