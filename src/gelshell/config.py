@@ -19,54 +19,18 @@ path, the bad value and what is allowed, e.g.
 Overrides (for sweeps and the command line) use the same dotted paths:
 ``apply_overrides(raw, ["parts[0].Gc=1e-4", "solver.steps=80"])``.
 
-Schema (all sections but ``geometry`` and ``parts`` optional)::
+The reference of every key (type, default, unit, meaning) is docs/config.md, generated
+from this schema by :mod:`gelshell.configref` (:func:`schema_keys` walks it: the section
+dataclasses here, the option dataclasses, the registries and the device generators'
+signatures); the keys of [solver], [solver.newton] and ``phasefield.crack_threshold`` are
+the fields of :class:`~gelshell.fracture.FractureOptions` and
+:class:`~gelshell.newton.NewtonOptions` with their defaults (except ``dlam_min`` and
+``dlam_max``: unless given, the runner makes them 1e-3 and 1/4 of |lam_end|). Device
+parameters (``geometry.params``) are typed from the generator's signature and ranged by
+:data:`DEVICE_PARAM_RANGES` (:func:`device_param`); the sets a configuration names are
+checked against the mesh by :func:`check_sets` before anything is built. An error from an
+override names the ``--set`` (:func:`blame`), not the file.
 
-    name = "capsule-compression"          # run name (results folder)
-    description = "..."
-
-    [geometry]
-    device = "capsule-eighth"             # a built-in device (gelshell mesh --list) ...
-    file = "my.msh"                       # ... or a mesh file (exactly one of the two)
-    params = { size = 0.02 }              # generator keywords (device only)
-
-    [[parts]]                             # one table per part
-    id = 0                                # part id in the mesh (default: the index)
-    name = "gel"
-    thickness = 0.02
-    material = "hydrogel"                 # or "ogden"
-    mu = 1.0                              # hydrogel: mu, chi, K; ogden: mu, kappa, alpha
-    chi = 2.17
-    K = 1e-3
-    Gc = 3e-4                             # fracture energy (hydrogel parts; omit: no fracture)
-    l = 0.06                              # phase-field length scale
-    n_gauss = 4
-
-    [[bc]]                                # type = fixed | displacement | symmetry | clamp |
-    type = "symmetry"                     #   antisymmetry | tie | radial | halfturn | roller
-    set = "sym_x"
-    normal = [1, 0, 0]
-
-    [[load]]                              # type = point | line | pressure
-    type = "pressure"
-    value = 0.01
-
-    [solver]                              # load path, and the staggered solver's options:
-    lam_end = 1.0                         # the load factor to reach
-    steps = 50                            # sets the first increment, lam_end / steps
-    max_steps = 2000
-    tol_p = 1e-4                          # any field of gelshell.fracture.FractureOptions
-    max_stagger_running = 200             # (its default unless given)
-    [solver.newton]                       # any field of gelshell.newton.NewtonOptions
-    rtol = 1e-8
-    linear_solver = "auto"                # auto | pardiso | superlu
-
-    [phasefield]                          # Laplacian, pre-crack, separated sets, and
-    crack_threshold = 0.05                # FractureOptions.crack_threshold
-    [output]                              # folder, fields, contour levels
-
-The keys of [solver], [solver.newton] and ``phasefield.crack_threshold`` are the fields of
-the option dataclasses they set, with those dataclasses' defaults (except ``dlam_min`` and
-``dlam_max``: unless given, the runner makes them 1e-3 and 1/4 of |lam_end|).
 Deprecated keys (still read, with a warning naming the new key): ``solver.newton_rtol``
 (-> ``solver.newton.rtol``), ``solver.newton_max_iter`` (-> ``solver.newton.max_iter``),
 ``solver.linear_solver`` (-> ``solver.newton.linear_solver``), ``solver.staggered_max_iter``

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -33,7 +33,7 @@ def _pyplot():  # noqa: ANN202
 def _save(fig: object, path: str | Path, dpi: int = 130) -> Path:
     plt = _pyplot()
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")  # type: ignore[attr-defined]
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
     plt.close(fig)  # type: ignore[arg-type]
     atomic_write_bytes(path, buf.getvalue())
     return Path(path)
@@ -79,7 +79,7 @@ def _faces(points: np.ndarray, triangles: np.ndarray, values: np.ndarray) -> np.
                      f"got {values.shape}")
 
 
-def _norm(faces: Sequence[np.ndarray], clim: tuple[float, float] | None) -> object:
+def _norm(faces: Sequence[np.ndarray], clim: tuple[float, float] | None) -> Any:
     from matplotlib import colors
 
     lo, hi = clim if clim is not None else (
@@ -87,36 +87,36 @@ def _norm(faces: Sequence[np.ndarray], clim: tuple[float, float] | None) -> obje
     return colors.Normalize(lo, hi if hi > lo else lo + 1e-12)
 
 
-def _surface(ax: object, points: np.ndarray, triangles: np.ndarray, face: np.ndarray,
-             norm: object, cm: object, view: tuple[float, float],
+def _surface(ax: Any, points: np.ndarray, triangles: np.ndarray, face: np.ndarray,
+             norm: Any, cm: Any, view: tuple[float, float],
              context: np.ndarray | None = None) -> None:
     """One 3D panel: the coloured triangles, ``context`` (k, 3, 3) triangles in light grey
     (the rest of an assembly: in the same collection, so that depth sorting is shared),
     equal axis scales, the view, an x/y/z triad and the view angles."""
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    fc = cm(norm(face))  # type: ignore[operator]
+    fc = cm(norm(face))
     polys = points[triangles]
     if context is not None and len(context):
         polys = np.concatenate([np.asarray(context, float), polys])
         fc = np.concatenate([np.tile([0.82, 0.82, 0.82, 1.0], (len(context), 1)), fc])
     # edges drawn in the face colour: antialiased polygons otherwise leave dark seams that
     # dominate the picture of a fine mesh
-    ax.add_collection3d(Poly3DCollection(polys, facecolors=fc, edgecolors=fc,  # type: ignore[attr-defined]
+    ax.add_collection3d(Poly3DCollection(polys, facecolors=fc, edgecolors=fc,
                                          linewidths=0.3))
     every = polys.reshape(-1, 3)
     mins, maxs = every.min(axis=0), every.max(axis=0)
     centre, half = 0.5 * (mins + maxs), 0.5 * float((maxs - mins).max()) or 1.0
-    ax.set_xlim(centre[0] - half, centre[0] + half)  # type: ignore[attr-defined]
-    ax.set_ylim(centre[1] - half, centre[1] + half)  # type: ignore[attr-defined]
-    ax.set_zlim(centre[2] - half, centre[2] + half)  # type: ignore[attr-defined]
-    ax.set_box_aspect((1, 1, 1))  # type: ignore[attr-defined]
-    ax.view_init(*view)  # type: ignore[attr-defined]
-    ax.set_axis_off()  # type: ignore[attr-defined]
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1, 1, 1))
+    ax.view_init(*view)
+    ax.set_axis_off()
     _triad(ax, mins, 0.2 * half)
     elev, azim = (int(round(v)) + 0 for v in view)
-    ax.text2D(0.0, 0.0, f"view: elevation {elev} deg, azimuth {azim} deg",  # type: ignore[attr-defined]
-              transform=ax.transAxes, fontsize=7)  # type: ignore[attr-defined]
+    ax.text2D(0.0, 0.0, f"view: elevation {elev} deg, azimuth {azim} deg",
+              transform=ax.transAxes, fontsize=7)
 
 
 def plot_field(points: np.ndarray, triangles: np.ndarray, values: np.ndarray,
@@ -171,14 +171,14 @@ def plot_fields(panels: Sequence[tuple[np.ndarray, np.ndarray, str]], triangles:
     return _save(fig, path)
 
 
-def _triad(ax: object, origin: np.ndarray, length: float) -> None:
+def _triad(ax: Any, origin: np.ndarray, length: float) -> None:
     """x, y, z arrows at ``origin`` (the picture's axes are hidden, so the triad says
     which way is which)."""
     for k, (name, colour) in enumerate(zip("xyz", ("tab:red", "tab:green", "tab:blue"))):
         d = np.zeros(3)
         d[k] = length
-        ax.quiver(*origin, *d, color=colour, lw=1.2, arrow_length_ratio=0.25)  # type: ignore[attr-defined]
-        ax.text(*(origin + 1.25 * d), name, color=colour, fontsize=8)  # type: ignore[attr-defined]
+        ax.quiver(*origin, *d, color=colour, lw=1.2, arrow_length_ratio=0.25)
+        ax.text(*(origin + 1.25 * d), name, color=colour, fontsize=8)
 
 
 def plot_sweep(x: np.ndarray, series: dict[str, np.ndarray], path: str | Path,

@@ -25,7 +25,8 @@ def add_parser(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> No
     p.add_argument("-p", "--param", action="append", default=[], metavar="KEY=VALUE",
                    help="any other generator parameter, e.g. -p hole_radius=0.04")
     p.add_argument("--out", "-o", type=Path, help="output file")
-    p.add_argument("--list", action="store_true", help="list devices, their parameters and the sets they make")
+    p.add_argument("--list", action="store_true",
+                   help="list devices, their parameters and the sets they make")
     p.set_defaults(func=run)
 
 
