@@ -119,8 +119,13 @@ def test_newcomer_path_tube_with_a_hole_fine(tmp_path):
     _check_newcomer(*_newcomer(tmp_path, fine=True))
 
 
-@pytest.mark.parametrize("name", ["biosensor-gc0.6", "capsule-compression", "matrix-gc0.3",
-                                  "notched-plate", "capsule-shear"])
+def _examples() -> list[str]:
+    from gelshell.examples import example_names
+
+    return example_names()
+
+
+@pytest.mark.parametrize("name", _examples())
 def test_examples_show_explains_every_key(name, capsys):
     """``gelshell examples --show NAME``: every key line carries a comment, and the
     printed text is still the example's configuration (the same TOML)."""
