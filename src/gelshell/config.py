@@ -19,56 +19,18 @@ path, the bad value and what is allowed, e.g.
 Overrides (for sweeps and the command line) use the same dotted paths:
 ``apply_overrides(raw, ["parts[0].Gc=1e-4", "solver.steps=80"])``.
 
-Schema (all sections but ``geometry`` and ``parts`` optional)::
+The reference of every key (type, default, unit, meaning) is docs/config.md, generated
+from this schema by :mod:`gelshell.configref` (:func:`schema_keys` walks it: the section
+dataclasses here, the option dataclasses, the registries and the device generators'
+signatures); the keys of [solver], [solver.newton] and ``phasefield.crack_threshold`` are
+the fields of :class:`~gelshell.fracture.FractureOptions` and
+:class:`~gelshell.newton.NewtonOptions` with their defaults (except ``dlam_min`` and
+``dlam_max``: unless given, the runner makes them 1e-3 and 1/4 of |lam_end|). Device
+parameters (``geometry.params``) are typed from the generator's signature and ranged by
+:data:`DEVICE_PARAM_RANGES` (:func:`device_param`); the sets a configuration names are
+checked against the mesh by :func:`check_sets` before anything is built. An error from an
+override names the ``--set`` (:func:`blame`), not the file.
 
-    name = "capsule-compression"          # run name (results folder)
-    description = "..."
-
-    [geometry]
-    device = "capsule-eighth"             # a built-in device (gelshell mesh --list) ...
-    file = "my.msh"                       # ... or a mesh file (exactly one of the two)
-    params = { size = 0.02 }              # generator keywords (device only)
-
-    [[parts]]                             # one table per part
-    id = 0                                # part id in the mesh (default: the index)
-    name = "gel"
-    thickness = 0.02
-    material = "hydrogel"                 # or "ogden"
-    mu = 1.0                              # hydrogel: mu, chi, K; ogden: mu, kappa, alpha
-    chi = 2.17
-    K = 1e-3
-    Gc = 3e-4                             # fracture energy (hydrogel parts; omit: no fracture)
-    l = 0.06                              # phase-field length scale
-    phasefield_model = "AT1"              # this part's model (default: [phasefield] model)
-    n_gauss = 4
-
-    [[bc]]                                # type = fixed | displacement | symmetry | clamp |
-    type = "symmetry"                     #   antisymmetry | tie | radial | halfturn | roller
-    set = "sym_x"
-    normal = [1, 0, 0]
-
-    [[load]]                              # type = point | line | pressure
-    type = "pressure"
-    value = 0.01
-
-    [solver]                              # load path, and the staggered solver's options:
-    lam_end = 1.0                         # the load factor to reach
-    steps = 50                            # sets the first increment, lam_end / steps
-    max_steps = 2000
-    tol_p = 1e-4                          # any field of gelshell.fracture.FractureOptions
-    max_stagger_running = 200             # (its default unless given)
-    [solver.newton]                       # any field of gelshell.newton.NewtonOptions
-    rtol = 1e-8
-    linear_solver = "auto"                # auto | pardiso | superlu
-
-    [phasefield]                          # Laplacian, pre-crack, separated sets, and
-    model = "AT2"                         # AT2 (default) | AT1 (docs/phasefield.md, 6)
-    crack_threshold = 0.05                # FractureOptions.crack_threshold
-    [output]                              # folder, fields, contour levels
-
-The keys of [solver], [solver.newton] and ``phasefield.crack_threshold`` are the fields of
-the option dataclasses they set, with those dataclasses' defaults (except ``dlam_min`` and
-``dlam_max``: unless given, the runner makes them 1e-3 and 1/4 of |lam_end|).
 Deprecated keys (still read, with a warning naming the new key): ``solver.newton_rtol``
 (-> ``solver.newton.rtol``), ``solver.newton_max_iter`` (-> ``solver.newton.max_iter``),
 ``solver.linear_solver`` (-> ``solver.newton.linear_solver``), ``solver.staggered_max_iter``
@@ -101,7 +63,7 @@ from .schema import ConfigError, _fmt, _keys, _num, _str, _table
 
 __all__ = ["ConfigError", "SimulationConfig", "GeometryConfig", "PartConfig", "SolverConfig",
            "PhaseFieldConfig", "OutputConfig", "load_config", "parse_config",
-           "apply_overrides"]
+           "apply_overrides", "check_sets", "blame"]
 
 
 # --------------------------------------------------------------------------- schema
@@ -223,15 +185,62 @@ def _geometry(raw: Any) -> GeometryConfig:
         from .geometry import DEVICES
 
         dev = _str("geometry.device", t["device"], tuple(DEVICES))
-        allowed = set(DEVICES[dev].parameters()) if params else set()
-        bad = sorted(set(params) - allowed)
+        signature = DEVICES[dev].parameters() if params else {}
+        bad = sorted(set(params) - set(signature))
         if bad:
             raise ConfigError(f"geometry.params: device {dev!r} has no parameter {bad[0]!r}; "
-                              f"it takes: {', '.join(sorted(allowed))}")
-        return GeometryConfig(device=dev, params=params)
+                              f"it takes: {', '.join(sorted(signature))}")
+        checked = {k: device_param(f"geometry.params.{k}", k, v,
+                                   str(signature[k].annotation), signature[k].default)
+                   for k, v in params.items()}
+        return GeometryConfig(device=dev, params=checked)
     if params:
         raise ConfigError("geometry.params only applies to a built-in device")
     return GeometryConfig(file=_str("geometry.file", t["file"]))
+
+
+#: ranges of device generator parameters beyond their type, by parameter name (the same
+#: name means the same quantity in every generator); the generator checks what depends on
+#: several of them (e.g. sensor_size <= size) and run.build_mesh names the device with it
+DEVICE_PARAM_RANGES: dict[str, dict[str, float]] = {
+    **{k: {"gt": 0} for k in ("size", "hole_size", "refine_size", "sensor_size", "heart_size",
+                              "sensor_site_size", "radius", "length", "width", "height",
+                              "fibre_width", "cross_fibre_width", "notch_length",
+                              "sensor_length", "sensor_width", "vessel_radius",
+                              "vessel_length", "margin", "clearance", "transition",
+                              "snap_tol", "load_cap")},
+    **{k: {"ge": 0} for k in ("refine_distance", "refine_width", "corner_radius")},
+    "hole_radius": {"gt": 0, "lt": 0.2},
+    **{k: {"ge": 2} for k in ("n_fibres_x", "n_fibres_y")},
+}
+
+
+def device_param(path: str, key: str, value: Any, annotation: str, default: Any) -> Any:
+    """One device generator parameter checked against the generator's signature: its type
+    from the annotation (``float``, ``int``, ``bool``, ``str``, ``... | None``, ``Sequence``;
+    a string annotation, as the generators use ``from __future__ import annotations``) or
+    its default, and its range from :data:`DEVICE_PARAM_RANGES`. Why here: a bad value must
+    be a one-line error naming the key before gmsh is started (issue 18 item 10)."""
+    kinds = {k.strip() for k in annotation.replace("Optional[", "").rstrip("]").split("|")} \
+        if annotation not in ("", "<class 'inspect._empty'>") else set()
+    if not kinds and default is not None:
+        kinds = {type(default).__name__}
+    rng = DEVICE_PARAM_RANGES.get(key, {})
+    if "bool" in kinds:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{path} = {_fmt(value)}: must be true or false")
+        return value
+    if "str" in kinds and isinstance(value, str):
+        return _str(path, value)
+    if "int" in kinds and "float" not in kinds:
+        return _num(path, value, integer=True, **rng)
+    sequence = any(k.startswith("Sequence") for k in kinds)
+    if sequence and isinstance(value, list):
+        return [_num(f"{path}[{j}]", v) for j, v in enumerate(value)]
+    if "float" in kinds and not sequence:
+        return _num(path, value, **rng)
+    allowed = " or ".join(sorted(k for k in kinds if k != "None")) or "a value"
+    raise ConfigError(f"{path} = {_fmt(value)}: must be {allowed}")
 
 
 _PART_KEYS = {"id", "thickness", "material", "name", "Gc", "l", "n_gauss",
@@ -429,6 +438,34 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
     )
 
 
+def check_sets(cfg: SimulationConfig, mesh: Any) -> None:
+    """Every set name the configuration uses exists in ``mesh`` (a SurfaceMesh): the
+    ``set`` (tie: ``slave``, ``master``) of each [[bc]] and [[load]], ``phasefield.precrack``
+    and ``phasefield.separate``. Why here and before the model is built: the message can
+    then name the table the user wrote (``bc[2].set``) and the file, which the constraint
+    builder, seeing only a set name, cannot (issue 19 item 6). Whether a set is of the
+    right kind (an edge set for a symmetry plane) is checked by the condition itself."""
+    known = set(mesh.vertex_sets) | set(mesh.edge_sets) | set(mesh.triangle_sets)
+    uses: list[tuple[str, Any]] = []
+    for key, items in (("bc", cfg.bcs), ("load", cfg.loads)):
+        for i, item in enumerate(items):
+            for attr in ("set", "slave", "master"):
+                if isinstance(getattr(item, attr, None), str):
+                    uses.append((f"{key}[{i}].{attr}", getattr(item, attr)))
+    pc = cfg.phasefield
+    if pc.precrack:
+        uses.append(("phasefield.precrack", pc.precrack))
+    for j, name in enumerate(pc.separate or ()):
+        uses.append((f"phasefield.separate[{j}]", name))
+    where = f"{cfg.source}: " if cfg.source else ""
+    for path, name in uses:
+        if name not in known and not (path.endswith(("slave", "master")) and name.isdigit()):
+            listing = "; ".join(f"{kind} sets: {', '.join(names) or 'none'}"
+                                for kind, names in mesh.set_names().items())
+            raise ConfigError(f"{where}{path} = {name!r}: the mesh has no set {name!r} "
+                              f"({listing})")
+
+
 def read_toml(path: str | Path) -> dict[str, Any]:
     """Parse a TOML file; a syntax error becomes a one-line ConfigError naming the file."""
     import tomllib
@@ -453,7 +490,34 @@ def load_config(path: str | Path, overrides: list[str] | None = None) -> Simulat
     try:
         return parse_config(raw, source=str(path))
     except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
+        raise ConfigError(blame(f"{path}: {exc}", overrides or [], str(path))) from None
+
+
+def blame(message: str, overrides: list[str], source: str | None = None) -> str:
+    """A configuration error message that names the ``--set`` whose path it is about
+    instead of the file ``source`` (a leading ``source: `` is replaced), else ``message``
+    unchanged. Why: a bad value typed on the command line is not the file's fault (issue
+    19 item 6); the runner's checks against the mesh (:func:`check_sets`) are blamed the
+    same way by the command line."""
+    body = message[len(source) + 2:] if source and message.startswith(f"{source}: ") \
+        else message
+    return _blame(body, overrides) or message
+
+
+def _blame(message: str, overrides: list[str]) -> str | None:
+    """``message`` prefixed by the ``--set`` it is about, or None."""
+    for item in reversed(overrides):  # the last override of a path is the one in force
+        key = item.partition("=")[0].strip()
+        if not key:
+            continue
+        parent, _, last = key.rpartition(".")
+        where = f"in [{parent}]" if parent else "at the top level"
+        if message.startswith(f"{key} = "):  # "path = value: reason": the reason is enough
+            return f"--set {item.strip()}: {message.partition(': ')[2]}"
+        if re.match(re.escape(key) + r"(\[|\.|:)", message) \
+                or message.startswith(f"unknown key {last!r} {where}"):
+            return f"--set {item.strip()}: {message}"
+    return None
 
 
 _PATH = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)")
@@ -498,3 +562,106 @@ def apply_overrides(raw: Mapping[str, Any], overrides: list[str]) -> dict[str, A
                 else:
                     node = node.setdefault(s, {})
     return out
+
+
+# --------------------------------------------------------------------------- reference
+#: a key that must be given (its "default" in :func:`schema_keys`)
+REQUIRED = "required"
+
+
+@dataclass(frozen=True)
+class SchemaKey:
+    """One key of the configuration schema, for its reference (docs/config.md,
+    :mod:`gelshell.configref`). ``table`` names the TOML table: ``""`` (top level),
+    ``geometry``, ``geometry.params:DEVICE``, ``parts``, ``parts:MATERIAL``,
+    ``bc:TYPE``, ``load:TYPE``, ``solver``, ``solver.newton``, ``phasefield``,
+    ``output``. ``default`` is the value used when the key is left out (:data:`REQUIRED`
+    if it must be given; None: nothing, or computed - the reference says what)."""
+
+    table: str
+    key: str
+    default: Any
+    kind: str = ""  # the type when the default does not say it (device annotations)
+
+
+def _field_defaults(cls: type) -> dict[str, Any]:
+    out = {}
+    for f in fields(cls):
+        if f.default is not dataclasses.MISSING:
+            out[f.name] = f.default
+        elif f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
+            out[f.name] = f.default_factory()  # type: ignore[misc]
+    return out
+
+
+def schema_keys() -> list[SchemaKey]:
+    """Every key a configuration may have, walked from where the schema lives: the section
+    dataclasses here, the option dataclasses (:class:`FractureOptions`,
+    :class:`NewtonOptions`), the registries of materials, boundary conditions and loads
+    (their ``config_keys`` and dataclass defaults) and the device generators' signatures.
+    Why walked and not listed: the reference (and its test) cannot miss a key a class adds.
+    Deprecated keys are left out (they are listed in the module docstring)."""
+    from .bcs import BC_TYPES
+    from .geometry import DEVICES
+    from .loads import LOAD_TYPES
+
+    out = [SchemaKey("", "name", None), SchemaKey("", "description", "")]
+    out += [SchemaKey("geometry", k, None) for k in ("device", "file")]
+    out.append(SchemaKey("geometry", "params", {}))
+    for name, dev in DEVICES.items():
+        out += [SchemaKey(f"geometry.params:{name}", k, p.default, str(p.annotation))
+                for k, p in dev.parameters().items()]
+    part = _field_defaults(PartConfig)
+    out += [SchemaKey("parts", k, REQUIRED if k == "thickness" else
+                      "hydrogel" if k == "material" else part.get(k))
+            for k in ("id", "name", "thickness", "material", "Gc", "l", "n_gauss")]
+    for name, mat in MATERIALS.items():
+        d = _field_defaults(mat)
+        out += [SchemaKey(f"parts:{name}", k, d[k]) for k in mat.config_keys]
+    for kind, cls in BC_TYPES.items():
+        allowed, required = cls.config_keys[kind]
+        d = _field_defaults(cls)
+        out += [SchemaKey(f"bc:{kind}", k, REQUIRED if k in required else d.get(k))
+                for k in sorted(allowed - {"type"}, key=_key_order)]
+    for kind, cls in LOAD_TYPES.items():
+        allowed, required = cls.config_keys
+        d = _field_defaults(cls)
+        out += [SchemaKey(f"load:{kind}", k, REQUIRED if k in required else d.get(k))
+                for k in sorted(allowed - {"type"}, key=_key_order)]
+    out += [SchemaKey("solver", k, v) for k, v in _field_defaults(SolverConfig).items()
+            if k != "options"]
+    out += [SchemaKey("solver", k, v) for k, v in _field_defaults(FractureOptions).items()
+            if k not in ("newton", "crack_threshold")]
+    out += [SchemaKey("solver.newton", k, v)
+            for k, v in _field_defaults(NewtonOptions).items()]
+    out += [SchemaKey("phasefield", k, v)
+            for k, v in _field_defaults(PhaseFieldConfig).items()]
+    out.append(SchemaKey("phasefield", "crack_threshold", FractureOptions.crack_threshold))
+    out += [SchemaKey("output", k, v) for k, v in _field_defaults(OutputConfig).items()]
+    return out
+
+
+def _key_order(k: str) -> tuple[int, str]:
+    """Set names first, then the rest alphabetically (how a reference table reads best)."""
+    return ({"set": 0, "slave": 0, "master": 1}.get(k, 2), k)
+
+
+def toml_value(v: Any) -> str:
+    """``v`` written as a TOML literal (for the reference and generated configs):
+    true/false, quoted strings, numbers in their shortest form (1e-8, not 1e-08), lists."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if v.is_integer() and abs(v) < 1e6:
+            return f"{v:.1f}"
+        s = repr(v) if 1e-3 <= abs(v) < 1e6 else f"{v:.6g}"
+        return re.sub(r"e([+-])0*(\d)", lambda m: "e" + m.group(1).lstrip("+") + m.group(2), s)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, Mapping):
+        return "{ " + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + " }"
+    return str(v)
