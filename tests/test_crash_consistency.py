@@ -31,10 +31,16 @@ from pathlib import Path
 import pytest
 
 from meshes import strip_config, write_strip
+from gelshell.cli.run import EXIT_UNCONVERGED
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 CONFIG = strip_config(Gc=0.003, x=0.8, steps=6, tail="[output]\npictures = false\n")
 TIMEOUT = 300  # seconds per process: a hang fails the test instead of blocking it
+
+
+#: exit statuses of a run that ended as asked (0, or EXIT_UNCONVERGED when the running
+#: crack's increments were accepted unconverged, as in the strip here)
+ENDED = (0, EXIT_UNCONVERGED)
 
 
 def _env(**extra: str) -> dict[str, str]:
@@ -59,7 +65,7 @@ def _run(toml: Path, out: Path, resume: bool, kill_at: str | None = None,
         extra["GELSHELL_TEST_WRITE_LOG"] = str(log)
     p = subprocess.run(_cmd(toml, out, resume), env=_env(**extra), capture_output=True,
                        text=True, timeout=TIMEOUT, cwd=toml.parent)
-    assert p.returncode in (0, -signal.SIGKILL), p.stderr[-2000:]
+    assert p.returncode in (*ENDED, -signal.SIGKILL), p.stderr[-2000:]
     return p.returncode
 
 
@@ -86,7 +92,7 @@ def _resumable(out: Path) -> bool:
 def _finish(toml: Path, out: Path) -> None:
     """Resume a killed run to its end (a run killed before it made its folder is started
     anew: there is nothing to resume)."""
-    assert _run(toml, out, resume=_resumable(out)) == 0
+    assert _run(toml, out, resume=_resumable(out)) in ENDED
 
 
 def _contents(out: Path) -> dict[str, object]:
@@ -125,7 +131,7 @@ def reference(strip):
     """(contents, write-event log lines, folder) of the run that is never killed."""
     out = strip.parent / "reference"
     log = strip.parent / "reference.log"
-    assert _run(strip, out, resume=False, log=log) == 0
+    assert _run(strip, out, resume=False, log=log) in ENDED
     ref = _contents(out)
     assert ref["manifest"]["status"] == "broken"  # type: ignore[index]
     assert ref["manifest"]["initiation"] is not None  # type: ignore[index]
@@ -179,7 +185,7 @@ def test_resume_with_a_changed_config_is_refused(strip, reference, tmp_path):
     assert len(err) == 1 and "parts[0].Gc: 0.003 -> 0.004" in err[0], p.stderr
     p = subprocess.run(_cmd(strip, out, True) + ["--set", "output.every=2"], env=_env(),
                        capture_output=True, text=True, timeout=TIMEOUT, cwd=strip.parent)
-    assert p.returncode == 0, p.stderr
+    assert p.returncode in ENDED, p.stderr
     man = json.loads((out / "manifest.json").read_text())
     assert man["resumed"] == [{"step": 5, "changed": {"output.every": [1, 2]}}]
     assert man["status"] == "broken"
@@ -193,7 +199,7 @@ def test_twenty_random_kills_resume_to_the_uninterrupted_run(strip, reference):
     ref, log, _ = reference
     rng = random.Random(18)
     t0 = time.monotonic()
-    assert _run(strip, strip.parent / "timing", resume=False) == 0
+    assert _run(strip, strip.parent / "timing", resume=False) in ENDED
     span = time.monotonic() - t0
     plans = [("event", str(rng.randint(1, len(log)))) for _ in range(10)] + \
         [("time", f"{rng.uniform(0.0, 0.5 * span):.3f}") for _ in range(10)]

@@ -243,14 +243,14 @@ def device_param(path: str, key: str, value: Any, annotation: str, default: Any)
     raise ConfigError(f"{path} = {_fmt(value)}: must be {allowed}")
 
 
-_PART_KEYS = {"id", "thickness", "material", "name", "Gc", "l", "n_gauss",
-              "phasefield_model"}
+#: the keys of a [[parts]] table besides its material's, in the reference's order
+_PART_KEYS = ("id", "name", "thickness", "material", "Gc", "l", "phasefield_model", "n_gauss")
 
 
 def _part(i: int, raw: Any) -> PartConfig:
     path = f"parts[{i}]"
     t = _table(path, raw)
-    names = _PART_KEYS | {k for m in MATERIALS.values() for k in m.config_keys}
+    names = set(_PART_KEYS) | {k for m in MATERIALS.values() for k in m.config_keys}
     _keys(path, t, names, {"thickness"})
     kind = _str(f"{path}.material", t.get("material", Hydrogel.name), tuple(MATERIALS))
     kw: dict[str, Any] = {"id": _num(f"{path}.id", t.get("id", i), ge=0, integer=True),
@@ -614,7 +614,7 @@ def schema_keys() -> list[SchemaKey]:
     part = _field_defaults(PartConfig)
     out += [SchemaKey("parts", k, REQUIRED if k == "thickness" else
                       "hydrogel" if k == "material" else part.get(k))
-            for k in ("id", "name", "thickness", "material", "Gc", "l", "n_gauss")]
+            for k in _PART_KEYS]
     for name, mat in MATERIALS.items():
         d = _field_defaults(mat)
         out += [SchemaKey(f"parts:{name}", k, d[k]) for k in mat.config_keys]

@@ -130,6 +130,8 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
                                   "no phase field in this part)"),
         "l": ("length", "phase-field length scale (with Gc); elements should be <= l / 2"),
         "n_gauss": ("-", "integration points through the thickness (3-12)"),
+        "phasefield_model": ("", "this part's phase-field model, \"AT2\" or \"AT1\" "
+                                 "(default: [phasefield] model; docs/phasefield.md, 6)"),
     },
     "parts:hydrogel": {
         "mu": ("stress", "initial shear modulus (the stress unit of the run)"),
@@ -230,6 +232,8 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
                           "converged (0: no floor)"),
     },
     "phasefield": {
+        "model": ("", "\"AT2\" (diffuse damage, no threshold) or \"AT1\" (elastic below "
+                      "a critical stress); docs/phasefield.md, 6"),
         "laplacian": ("", "graph Laplacian: \"intrinsic\" (Delaunay) or \"cotangent\""),
         "precrack": ("", "a vertex or edge set with p = 0 from the start"),
         "separate": ("", "two sets: broken when no uncracked path joins them (default: "

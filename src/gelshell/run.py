@@ -492,7 +492,7 @@ class _StepWriter:
                                  lam0=state.lam if state is not None else 0.0,
                                  monitor=model.describe_monitor(),
                                  elapsed0=float(rf.manifest.get("timings", {})
-                                                .get("solve_total", 0.0)) if resume else 0.0)
+                                                .get("solve_total", 0.0)) if state is not None else 0.0)
         self.progress.header()
         self.n_rows = len(rf.rows)
         self.last_state = state
