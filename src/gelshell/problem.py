@@ -1,6 +1,8 @@
 """A static shell problem: model + boundary conditions + loads -> one total energy.
 
-``Pi(u; lam) = E_int(u; p) - lam * W_ext(u)`` with ``u = T y + g(lam)``. This is the object the
+``Pi(u; lam) = E_int(u; p) - lam * W_ext(u) + Phi_c(u; lam, multipliers)`` with
+``u = T y + g(lam)``; Phi_c is the augmented-Lagrangian contact term of rigid obstacles at
+frozen multipliers (:mod:`gelshell.contact`, absent without obstacles). This is the object the
 Newton solver minimises (:class:`gelshell.newton.EnergyProblem`), plus what a user wants
 after a solve: reaction forces on a set, strain energy, effective stress.
 """
@@ -8,7 +10,7 @@ after a solve: reaction forces on a set, strain energy, effective stress.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
 import scipy.sparse as sp
@@ -20,6 +22,9 @@ from .mesh import SurfaceMesh
 from .newton import NewtonOptions, PathResult, solve_path
 from .shell.model import Section, ShellModel
 
+if TYPE_CHECKING:
+    from .contact import Contact, ContactState
+
 __all__ = ["ShellProblem", "StaticSolution", "solve_static"]
 
 
@@ -27,29 +32,50 @@ class ShellProblem:
     """Total energy of a shell model under loads, with the element phase field p_elem (m,)
     frozen (None: intact). The phase field is part of the problem's value: a solver that
     changes it makes a new problem with :meth:`with_phase` instead of mutating one that
-    others hold."""
+    others hold. So are the contact multipliers (``contact_state``): :meth:`with_contact`
+    makes the problem of other multipliers."""
 
     def __init__(self, model: ShellModel, loads: Sequence[Load] = (),
                  p_elem: np.ndarray | None = None,
-                 external: ExternalWork | None = None) -> None:
+                 external: ExternalWork | None = None,
+                 contact: "Contact | None" = None,
+                 contact_state: "ContactState | None" = None) -> None:
         self.model = model
         self.external = ExternalWork(model.mesh, list(loads), model.n_dof) \
             if external is None else external
         self.p_elem = p_elem
+        self.contact = contact
+        self.contact_state = contact_state if contact_state is not None or contact is None \
+            else contact.initial_state()
 
     def with_phase(self, p_elem: np.ndarray | None) -> "ShellProblem":
-        """The same model and external work (shared, not rebuilt) at the element phase
-        field p_elem (m,) (None: intact)."""
-        return ShellProblem(self.model, p_elem=p_elem, external=self.external)
+        """The same model, external work and contact (shared, not rebuilt) at the element
+        phase field p_elem (m,) (None: intact)."""
+        return ShellProblem(self.model, p_elem=p_elem, external=self.external,
+                            contact=self.contact, contact_state=self.contact_state)
+
+    def with_contact(self, state: "ContactState | None") -> "ShellProblem":
+        """The same problem at other contact multipliers (None: keep them)."""
+        if state is None or self.contact is None:
+            return self
+        return ShellProblem(self.model, p_elem=self.p_elem, external=self.external,
+                            contact=self.contact, contact_state=state)
 
     def energy(self, u: np.ndarray, lam: float) -> float:
         W, _, _ = self.external.work(u)
-        return self.model.energy(u, self.p_elem) - lam * W
+        E = self.model.energy(u, self.p_elem) - lam * W
+        if self.contact is not None:
+            E += self.contact.energy(u, lam, self.contact_state)  # type: ignore[arg-type]
+        return E
 
     def energy_gradient(self, u: np.ndarray, lam: float) -> tuple[float, np.ndarray]:
         E, g = self.model.energy_gradient(u, self.p_elem)
         W, gw, _ = self.external.work(u)
-        return E - lam * W, g - lam * gw
+        E, g = E - lam * W, g - lam * gw
+        if self.contact is not None:
+            Ec, gc = self.contact.energy_gradient(u, lam, self.contact_state)  # type: ignore[arg-type]
+            E, g = E + Ec, g + gc
+        return E, g
 
     def energy_gradient_hessian(self, u: np.ndarray, lam: float
                                 ) -> tuple[float, np.ndarray, sp.csr_matrix]:
@@ -57,7 +83,11 @@ class ShellProblem:
         W, gw, Kw = self.external.work(u)
         if Kw is not None:
             K = (K - lam * Kw).tocsr()
-        return E - lam * W, g - lam * gw, K
+        E, g = E - lam * W, g - lam * gw
+        if self.contact is not None:
+            Ec, gc, Kc = self.contact.energy_gradient_hessian(u, lam, self.contact_state)  # type: ignore[arg-type]
+            E, g, K = E + Ec, g + gc, _add_in_pattern(K, Kc)
+        return E, g, K
 
     def dof_magnitudes(self, u: np.ndarray) -> np.ndarray:
         """(n_dof,) the magnitude each unknown has where the element computes with it: the
@@ -76,6 +106,31 @@ class ShellProblem:
         """Full (unreduced) residual: internal minus external forces; at an equilibrium its
         entries on constrained DOFs are the reaction forces."""
         return self.energy_gradient(u, lam)[1]
+
+
+def _add_in_pattern(K: sp.csr_matrix, Kc: sp.csr_matrix) -> sp.csr_matrix:
+    """K + Kc for a Kc whose entries lie in K's pattern (the contact's vertex blocks lie in
+    the shell's diagonal blocks), keeping K's pattern (so the cached reduction map and the
+    solver's symbolic analysis stay valid while vertices enter and leave contact)."""
+    K = sp.csr_matrix(K)
+    if not K.has_sorted_indices:
+        K.sort_indices()
+    Kc = Kc.tocoo()
+    keep = Kc.data != 0
+    r, c, v = Kc.row[keep], Kc.col[keep], Kc.data[keep]
+    out = K.copy()
+    if not len(v):
+        return out
+    starts, ends = K.indptr[r], K.indptr[r + 1]
+    pos = np.empty(len(r), np.int64)
+    for i in range(len(r)):  # short loop: the contact blocks only
+        row = K.indices[starts[i]:ends[i]]
+        j = int(np.searchsorted(row, c[i]))
+        if j >= len(row) or row[j] != c[i]:
+            return (K + Kc.tocsr()).tocsr()  # outside the pattern: plain sum
+        pos[i] = starts[i] + j
+    np.add.at(out.data, pos, v)
+    return out
 
 
 @dataclass

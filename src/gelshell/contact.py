@@ -1,0 +1,575 @@
+"""Rigid obstacles (planes, spheres, cylinders) and the contact of shell vertices with them.
+
+What is modelled (docs/contact.md)
+    An :class:`Obstacle` is a rigid plane, sphere or cylinder translated by the load factor
+    along a piecewise linear path (e.g. a normal approach followed by a tangential slide:
+    two stages). The vertices of a named set (default: all) may touch it. The contact face
+    is the mid-surface offset by half the thickness towards the obstacle, so the gap of a
+    vertex is ``g = d(x) - t/2`` with ``d`` the signed distance of its current position
+    from the obstacle surface (positive on the side where the shell is). Contact is
+    *frictionless* (only a normal pressure) or *rough* (no slip while in contact: the
+    vertex is stuck to the point of the obstacle where it touched, it is released when
+    the normal force vanishes).
+
+How it is enforced: augmented Lagrangian (Uzawa), why
+    Each (obstacle, vertex) pair carries a normal multiplier ``lam_n >= 0`` (the contact
+    force) and, for rough contact, a tangential multiplier vector. With the multipliers
+    frozen, the contact adds to the total energy
+
+        Phi_n = (max(0, lam_n - rho g)^2 - lam_n^2) / (2 rho)
+        Phi_t = -mu_t . s + rho / 2 |s|^2          (stuck pairs, s the tangential slip)
+
+    a convex, once continuously differentiable function of u with a consistent
+    (generalised) Hessian, so Newton with the energy line search minimises it as any
+    other energy. After each converged mechanics solve the multipliers are updated
+    (Uzawa: ``lam_n <- max(0, lam_n - rho g)``, ``mu_t <- mu_t - rho s``) until the gap of
+    every pair in contact is zero and no pair penetrates, to the tolerance ``tol`` (a
+    fraction of the thickness), and the multipliers no longer change (``rtol``, relative
+    to the largest one). At that fixed point the constraint holds to the tolerance and the
+    answer does not depend on ``rho``: rho only sets how fast the updates converge (the
+    error contracts per update by about k / (k + rho), k the shell's stiffness at the
+    contact vertex), tests/test_contact.py varies it 100-fold.
+
+    Why not an active set that eliminates the normal displacement component of the
+    touching vertices through the affine map u = T y + g (gelshell.constraints): the
+    number and meaning of the reduced unknowns y would change whenever a vertex enters or
+    leaves contact, while the fracture stepping, its predictors and its checkpoints hold y
+    and u of one fixed map; and curved obstacles give nonlinear constraints the affine map
+    cannot carry. The augmented Lagrangian keeps the map, works unchanged in the staggered
+    iteration (the Uzawa update is one more fixed point inside the staggered one) and for
+    every obstacle shape. Why not a bare penalty: its answer depends on the penalty (the
+    penetration is force / rho).
+
+    ``rho`` per pair is ``penalty`` (default 100) times the largest diagonal entry of the
+    vertex's 3x3 block of the reference tangent: a stiffness in the model's own units, so
+    no default has units, and large enough against the shell's stiffness under a vertex
+    (which the diagonal bounds from above) that two or three updates reach the tolerance.
+
+The state of the multipliers is a plain :class:`ContactState` (part of the fracture
+restart state and of the checkpoint).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import scipy.sparse as sp
+
+from .dofs import DofLayout
+from .mesh import SurfaceMesh
+from .schema import ConfigError, _keys, _str, _table, _vec3
+
+__all__ = ["Obstacle", "Contact", "ContactState", "SHAPES", "obstacle_from_config"]
+
+#: obstacle shapes
+SHAPES = ("plane", "sphere", "cylinder")
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A rigid obstacle moved by the load factor.
+
+    ``shape`` plane: through ``point`` with unit ``normal`` pointing to the side where the
+    shell is; sphere: centre ``point``, ``radius``; cylinder: axis through ``point`` along
+    ``axis``, ``radius``. ``inside`` (sphere, cylinder): the shell is inside (a vessel
+    wall), else outside (an indenter). ``set``: the vertex set that may touch it (None: all
+    vertices). ``rough``: no slip while in contact. ``path``: the translation at the end of
+    each stage, reached at the load factors ``at`` (increasing, default 1/k, 2/k, ..., 1
+    for k stages); linear in between, from 0 at lam = 0; beyond the last stage it stays,
+    below 0 the first stage is extended.
+    """
+
+    name: str
+    shape: str = "plane"
+    point: Vec3 = (0.0, 0.0, 0.0)
+    normal: Vec3 = (0.0, 0.0, 1.0)
+    axis: Vec3 = (0.0, 0.0, 1.0)
+    radius: float = 0.0
+    inside: bool = False
+    set: str | None = None
+    rough: bool = False
+    path: tuple[Vec3, ...] = ()
+    at: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.shape not in SHAPES:
+            raise ValueError(f"obstacle {self.name!r}: shape must be one of "
+                             f"{' | '.join(SHAPES)}, got {self.shape!r}")
+        if self.shape != "plane" and not self.radius > 0:
+            raise ValueError(f"obstacle {self.name!r}: a {self.shape} needs radius > 0")
+        for what, v in (("normal", self.normal), ("axis", self.axis)):
+            if not np.linalg.norm(v) > 0:
+                raise ValueError(f"obstacle {self.name!r}: {what} must be non-zero")
+        if self.at and len(self.at) != len(self.path):
+            raise ValueError(f"obstacle {self.name!r}: 'at' needs one load factor per "
+                             f"path stage ({len(self.path)}), got {len(self.at)}")
+        if len(self.at) > 1 and np.any(np.diff(self.at) <= 0):
+            raise ValueError(f"obstacle {self.name!r}: 'at' must be increasing")
+        if self.at and not self.at[0] > 0:
+            raise ValueError(f"obstacle {self.name!r}: 'at' must start above 0")
+
+    # ------------------------------------------------------------------ path
+    def _knots(self) -> tuple[np.ndarray, np.ndarray]:
+        k = len(self.path)
+        at = np.asarray(self.at, float) if self.at else np.arange(1, k + 1) / max(k, 1)
+        lam = np.concatenate([[0.0], at])
+        pts = np.concatenate([np.zeros((1, 3)), np.asarray(self.path, float).reshape(-1, 3)])
+        return lam, pts
+
+    def translation(self, lam: float) -> np.ndarray:
+        """(3,) the obstacle's translation at load factor lam."""
+        if not self.path:
+            return np.zeros(3)
+        knots, pts = self._knots()
+        if lam <= 0.0:
+            return pts[1] * (lam / knots[1])
+        return np.array([np.interp(lam, knots, pts[:, c]) for c in range(3)])
+
+    def direction(self) -> np.ndarray:
+        """(3,) unit direction of the first stage (the approach; zero without a path): the
+        direction its force and travel are reported along."""
+        if not self.path:
+            return np.zeros(3)
+        d = np.asarray(self.path[0], float)
+        n = np.linalg.norm(d)
+        return d / n if n > 0 else d
+
+    # ------------------------------------------------------------------ geometry
+    def distance(self, x: np.ndarray, lam: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Signed distance d (k,) of points x (k, 3) from the surface (positive on the
+        shell's side), its gradient n (k, 3) (unit, pointing away from the obstacle) and
+        its Hessian (k, 3, 3) (None for a plane: zero)."""
+        c = np.asarray(self.point, float) + self.translation(lam)
+        if self.shape == "plane":
+            n = np.asarray(self.normal, float)
+            n = n / np.linalg.norm(n)
+            return (x - c) @ n, np.broadcast_to(n, x.shape).copy(), None
+        r = x - c
+        proj = np.eye(3)
+        if self.shape == "cylinder":
+            a = np.asarray(self.axis, float)
+            a = a / np.linalg.norm(a)
+            proj = np.eye(3) - np.outer(a, a)
+            r = r @ proj
+        rho = np.linalg.norm(r, axis=1)
+        rho = np.where(rho > 0, rho, 1e-300)
+        e = r / rho[:, None]
+        sign = -1.0 if self.inside else 1.0
+        d = sign * (rho - self.radius)
+        H = sign * (proj[None] - e[:, :, None] * e[:, None, :]) / rho[:, None, None]
+        return d, sign * e, H
+
+    def to_config(self) -> dict[str, Any]:
+        """Its [[obstacle]] table (inverse of :func:`obstacle_from_config`)."""
+        out: dict[str, Any] = {"name": self.name, "shape": self.shape,
+                               "point": list(self.point)}
+        if self.shape == "plane":
+            out["normal"] = list(self.normal)
+        else:
+            out["radius"] = self.radius
+            out["inside"] = self.inside
+            if self.shape == "cylinder":
+                out["axis"] = list(self.axis)
+        if self.set is not None:
+            out["set"] = self.set
+        out["friction"] = "rough" if self.rough else "frictionless"
+        if self.path:
+            out["path"] = [list(p) for p in self.path]
+        if self.at:
+            out["at"] = list(self.at)
+        return out
+
+
+_OBSTACLE_KEYS = {"name", "shape", "point", "normal", "axis", "radius", "inside", "set",
+                  "friction", "path", "at"}
+
+
+def obstacle_from_config(i: int, raw: Any) -> Obstacle:
+    """The i-th [[obstacle]] table; ConfigError (one line, path ``obstacle[i]``) for a
+    bad key or value."""
+    path = f"obstacle[{i}]"
+    t = _table(path, raw)
+    _keys(path, t, _OBSTACLE_KEYS, {"name", "shape", "point"})
+    shape = _str(f"{path}.shape", t["shape"], SHAPES)
+    kw: dict[str, Any] = {"name": _str(f"{path}.name", t["name"]), "shape": shape,
+                          "point": _vec3(f"{path}.point", t["point"])}
+    if shape == "plane":
+        if "normal" not in t:
+            raise ConfigError(f"{path}: a plane needs 'normal' (towards the shell)")
+        kw["normal"] = _vec3(f"{path}.normal", t["normal"])
+        if not any(kw["normal"]):
+            raise ConfigError(f"{path}.normal = [0, 0, 0]: must be non-zero")
+    else:
+        r = t.get("radius")
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not r > 0:
+            raise ConfigError(f"{path}.radius = {r!r}: a {shape} needs a radius > 0")
+        kw["radius"] = float(r)
+        inside = t.get("inside", False)
+        if not isinstance(inside, bool):
+            raise ConfigError(f"{path}.inside = {inside!r}: must be true or false")
+        kw["inside"] = inside
+        if shape == "cylinder":
+            kw["axis"] = _vec3(f"{path}.axis", t.get("axis", [0, 0, 1]))
+            if not any(kw["axis"]):
+                raise ConfigError(f"{path}.axis = [0, 0, 0]: must be non-zero")
+    if "set" in t:
+        kw["set"] = _str(f"{path}.set", t["set"])
+    fr = _str(f"{path}.friction", t.get("friction", "frictionless"),
+              ("frictionless", "rough"))
+    kw["rough"] = fr == "rough"
+    stages = t.get("path", [])
+    if not isinstance(stages, list):
+        raise ConfigError(f"{path}.path: must be a list of [x, y, z] translations")
+    kw["path"] = tuple(_vec3(f"{path}.path[{k}]", s) for k, s in enumerate(stages))
+    if "at" in t:
+        at = t["at"]
+        if not (isinstance(at, list) and all(isinstance(a, (int, float))
+                                             and not isinstance(a, bool) for a in at)):
+            raise ConfigError(f"{path}.at = {at!r}: must be a list of load factors")
+        kw["at"] = tuple(float(a) for a in at)
+    try:
+        return Obstacle(**kw)
+    except ValueError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+
+
+# ----------------------------------------------------------------------------- state
+@dataclass
+class ContactState:
+    """Multipliers of the contact pairs: normal force lam_n (k,) >= 0, tangential force
+    mu_t (k, 3) and anchor (k, 3) (the stuck point, relative to the obstacle's
+    translation) of rough pairs, stuck (k,) bool."""
+
+    lam_n: np.ndarray
+    mu_t: np.ndarray
+    anchor: np.ndarray
+    stuck: np.ndarray
+
+    @classmethod
+    def zeros(cls, k: int) -> "ContactState":
+        return cls(np.zeros(k), np.zeros((k, 3)), np.zeros((k, 3)), np.zeros(k, bool))
+
+    def copy(self) -> "ContactState":
+        return ContactState(self.lam_n.copy(), self.mu_t.copy(), self.anchor.copy(),
+                            self.stuck.copy())
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """As named arrays of a checkpoint (keys prefixed ``contact_``)."""
+        return {"contact_lam_n": self.lam_n, "contact_mu_t": self.mu_t,
+                "contact_anchor": self.anchor, "contact_stuck": self.stuck}
+
+    @classmethod
+    def from_arrays(cls, d: Mapping[str, np.ndarray]) -> "ContactState | None":
+        """The state of :meth:`to_arrays`' keys, None if the arrays hold none."""
+        if "contact_lam_n" not in d:
+            return None
+        return cls(np.array(d["contact_lam_n"], float), np.array(d["contact_mu_t"], float),
+                   np.array(d["contact_anchor"], float),
+                   np.array(d["contact_stuck"], bool))
+
+
+@dataclass(frozen=True)
+class UzawaReport:
+    """How far a state is from the contact fixed point: the largest penetration, gap of a
+    pair in contact or slip of a stuck pair (length), the largest multiplier change
+    relative to the largest multiplier, and whether both are within tolerance."""
+
+    violation: float
+    change: float
+    converged: bool
+
+
+class Contact:
+    """The contact of a mesh's vertices with rigid obstacles (module docstring).
+
+    ``half_thickness`` (n,) t/2 per vertex (the largest of its triangles' sections);
+    ``stiffness`` (n,) the reference diagonal stiffness per vertex (rho = penalty times
+    it); ``tol`` the gap tolerance relative to each vertex's thickness; ``rtol`` the
+    multiplier change that counts as converged, relative to the largest multiplier."""
+
+    def __init__(self, mesh: SurfaceMesh, obstacles: Sequence[Obstacle],
+                 half_thickness: np.ndarray, stiffness: np.ndarray, penalty: float = 100.0,
+                 tol: float = 1e-6, rtol: float = 1e-6) -> None:
+        if not penalty > 0:
+            raise ValueError(f"contact: penalty must be > 0, got {penalty!r}")
+        names = [o.name for o in obstacles]
+        if len(set(names)) != len(names):
+            raise ValueError(f"contact: obstacle names must be unique, got {names}")
+        self.mesh, self.obstacles = mesh, tuple(obstacles)
+        self.dofs = DofLayout.of(mesh)
+        self.penalty, self.tol, self.rtol = float(penalty), float(tol), float(rtol)
+        obs, verts = [], []
+        for i, o in enumerate(self.obstacles):
+            v = np.arange(mesh.n_vertices) if o.set is None else mesh.vertex_set(o.set)
+            obs.append(np.full(len(v), i))
+            verts.append(np.asarray(v, np.int64))
+        self.ob = np.concatenate(obs) if obs else np.zeros(0, np.int64)
+        self.v = np.concatenate(verts) if verts else np.zeros(0, np.int64)
+        self.h = np.asarray(half_thickness, float)[self.v]
+        stiff = np.asarray(stiffness, float)[self.v]
+        if np.any(~(stiff > 0)):
+            raise ValueError("contact: the reference stiffness of a contact vertex is not "
+                             "positive (an unsupported vertex?)")
+        self.rho = self.penalty * stiff
+        self.rough = np.array([self.obstacles[i].rough for i in self.ob], bool)
+        d = self.dofs.vertex(self.v)  # (k, 3)
+        self._rows = np.repeat(d, 3, axis=1).ravel()
+        self._cols = np.tile(d, (1, 3)).ravel()
+
+    @classmethod
+    def build(cls, mesh: SurfaceMesh, sections: Mapping[int, Any],
+              obstacles: Sequence[Obstacle], K_ref: sp.spmatrix, **kw: Any) -> "Contact":
+        """From the sections (part id -> Section) and the reference tangent K_ref (n_dof,
+        n_dof) of the shell (its vertex diagonal blocks set rho)."""
+        t_tri = np.array([sections[int(p)].thickness for p in mesh.part], float)
+        h = np.zeros(mesh.n_vertices)
+        for c in range(3):
+            np.maximum.at(h, mesh.triangles[:, c], 0.5 * t_tri)
+        diag = np.abs(sp.csr_matrix(K_ref).diagonal())[:3 * mesh.n_vertices]
+        return cls(mesh, obstacles, h, diag.reshape(-1, 3).max(axis=1), **kw)
+
+    @property
+    def n_pairs(self) -> int:
+        return len(self.v)
+
+    def initial_state(self) -> ContactState:
+        return ContactState.zeros(self.n_pairs)
+
+    # ------------------------------------------------------------------ geometry
+    def _geometry(self, u: np.ndarray, lam: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Positions x (k, 3), gaps g (k,), normals n (k, 3), distance Hessians H (k, 3, 3)
+        and obstacle translations T (k, 3) of all pairs."""
+        x = self.mesh.points[self.v] + self.dofs.displacements(u)[self.v]
+        k = self.n_pairs
+        g, n = np.zeros(k), np.zeros((k, 3))
+        H, T = np.zeros((k, 3, 3)), np.zeros((k, 3))
+        for i, o in enumerate(self.obstacles):
+            m = self.ob == i
+            if not m.any():
+                continue
+            d, nn, hh = o.distance(x[m], lam)
+            g[m], n[m] = d - self.h[m], nn
+            if hh is not None:
+                H[m] = hh
+            T[m] = o.translation(lam)
+        return x, g, n, H, T
+
+    def _slip(self, x: np.ndarray, T: np.ndarray, n: np.ndarray, cs: ContactState
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """Tangential slip s (k, 3) of the stuck pairs (zero elsewhere) and the tangential
+        projectors P (k, 3, 3) (of the current normal)."""
+        P = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
+        w = x - T - cs.anchor
+        s = np.einsum("kij,kj->ki", P, w) * cs.stuck[:, None]
+        return s, P
+
+    # ------------------------------------------------------------------ energy
+    def energy(self, u: np.ndarray, lam: float, cs: ContactState) -> float:
+        return self._evaluate(u, lam, cs, 0)[0]
+
+    def energy_gradient(self, u: np.ndarray, lam: float, cs: ContactState
+                        ) -> tuple[float, np.ndarray]:
+        E, g, _ = self._evaluate(u, lam, cs, 1)
+        return E, g
+
+    def energy_gradient_hessian(self, u: np.ndarray, lam: float, cs: ContactState
+                                ) -> tuple[float, np.ndarray, sp.csr_matrix]:
+        return self._evaluate(u, lam, cs, 2)  # type: ignore[return-value]
+
+    def _evaluate(self, u: np.ndarray, lam: float, cs: ContactState, order: int
+                  ) -> tuple[float, np.ndarray | None, sp.csr_matrix | None]:
+        """The contact energy at frozen multipliers, its gradient (n_dof,) and Hessian
+        (order 0, 1, 2). The tangential term of a stuck pair uses the projector of the
+        current normal, held fixed in the derivatives (exact for planes; for curved
+        obstacles a Newton-consistent approximation whose error is second order in the
+        slip, which the Uzawa fixed point drives to zero)."""
+        x, g, n, H, T = self._geometry(u, lam)
+        rho = self.rho
+        q = np.maximum(cs.lam_n - rho * g, 0.0)
+        E = float(np.sum((q * q - cs.lam_n ** 2) / (2.0 * rho)))
+        s, P = self._slip(x, T, n, cs)
+        if self.rough.any():
+            E += float(np.sum(-np.einsum("ki,ki->k", cs.mu_t, s)
+                              + 0.5 * rho * np.einsum("ki,ki->k", s, s)))
+        if order == 0:
+            return E, None, None
+        # force on the shell f = q n + (mu_t - rho s); gradient of the energy = -f
+        ft = (cs.mu_t - rho[:, None] * s) * cs.stuck[:, None]
+        ft = np.einsum("kij,kj->ki", P, ft)
+        f = q[:, None] * n + ft
+        grad = np.zeros(self.dofs.n_dof)
+        np.add.at(grad, self.dofs.vertex(self.v).ravel(), -f.ravel())
+        if order == 1:
+            return E, grad, None
+        act = (q > 0).astype(float)
+        blocks = (act * rho)[:, None, None] * n[:, :, None] * n[:, None, :] \
+            - q[:, None, None] * H
+        blocks += (rho * cs.stuck)[:, None, None] * P
+        K = sp.csr_matrix((blocks.ravel(), (self._rows, self._cols)),
+                          shape=(self.dofs.n_dof, self.dofs.n_dof))
+        return E, grad, K
+
+    # ------------------------------------------------------------------ Uzawa
+    def update(self, u: np.ndarray, lam: float, cs: ContactState
+               ) -> tuple[ContactState, UzawaReport]:
+        """The Uzawa update of the multipliers at the equilibrium u (n_dof,) of the frozen
+        state ``cs``, and how far ``cs`` was from the fixed point. The new multipliers are
+        the forces the frozen state applied at u (so u is in equilibrium with them).
+        Rough pairs stick when their normal force becomes positive (anchored where they
+        are) and are released when it returns to zero."""
+        x, g, n, H, T = self._geometry(u, lam)
+        rho = self.rho
+        q = np.maximum(cs.lam_n - rho * g, 0.0)
+        s, P = self._slip(x, T, n, cs)
+        new = cs.copy()
+        new.lam_n = q
+        mu = np.einsum("kij,kj->ki", P, cs.mu_t - rho[:, None] * s) * cs.stuck[:, None]
+        new.mu_t = mu
+        touch = q > 0
+        start = self.rough & touch & ~cs.stuck
+        new.anchor[start] = (x - T)[start]
+        released = cs.stuck & ~touch
+        new.stuck = self.rough & touch
+        new.mu_t[released] = 0.0
+        tol = self.tol * 2.0 * self.h
+        viol = np.maximum(-g, 0.0)
+        viol = np.where(touch, np.abs(g), viol)
+        viol = np.maximum(viol, np.linalg.norm(s, axis=1))
+        scale = max(float(np.max(q, initial=0.0)),
+                    float(np.max(np.linalg.norm(mu, axis=1), initial=0.0)), 1e-300)
+        change = max(float(np.max(np.abs(q - cs.lam_n), initial=0.0)),
+                     float(np.max(np.linalg.norm(mu - cs.mu_t, axis=1), initial=0.0)))
+        rel = change / scale if scale > 1e-300 else 0.0
+        ok = bool(np.all(viol <= tol) and rel <= self.rtol
+                  and not start.any() and not released.any())
+        worst = float(np.max(viol / tol, initial=0.0)) * self.tol
+        return new, UzawaReport(worst, rel, ok)
+
+    # ------------------------------------------------------------------ what it reports
+    def pair_forces(self, u: np.ndarray, lam: float, cs: ContactState) -> np.ndarray:
+        """(k, 3) the force of each pair on the shell, as the frozen state applies it at u
+        (at the Uzawa fixed point: the multipliers)."""
+        return self._pair_f(u, lam, cs)
+
+    def _pair_f(self, u: np.ndarray, lam: float, cs: ContactState) -> np.ndarray:
+        x, g, n, H, T = self._geometry(u, lam)
+        q = np.maximum(cs.lam_n - self.rho * g, 0.0)
+        s, P = self._slip(x, T, n, cs)
+        ft = np.einsum("kij,kj->ki", P, (cs.mu_t - self.rho[:, None] * s)
+                       * cs.stuck[:, None])
+        return q[:, None] * n + ft
+
+    def obstacle_forces(self, u: np.ndarray, lam: float, cs: ContactState,
+                        weights: np.ndarray | None = None) -> list[dict[str, Any]]:
+        """Per obstacle: name, total force (3,) of the obstacle on the shell, its normal
+        part (along the approach direction: positive when the obstacle presses, the force
+        its drive exerts) and tangential part (its magnitude across the approach), the
+        travel along the approach direction, and the number of vertices in contact. ``weights`` (n,)
+        multiply vertex forces (symmetry images; default 1)."""
+        f = self._pair_f(u, lam, cs)
+        if weights is not None:
+            f = f * np.asarray(weights, float)[self.v][:, None]
+        x, g, n, H, T = self._geometry(u, lam)
+        out = []
+        for i, o in enumerate(self.obstacles):
+            m = self.ob == i
+            F = f[m].sum(axis=0)
+            d = o.direction()
+            if not np.any(d) and o.shape == "plane":
+                d = -np.asarray(o.normal, float) / np.linalg.norm(o.normal)
+            fn = float(F @ d)
+            ft = float(np.linalg.norm(F - fn * d))
+            out.append({"name": o.name, "force": F, "normal": fn, "tangential": ft,
+                        "travel": float(o.translation(lam) @ d),
+                        "in_contact": int(np.count_nonzero(cs.lam_n[m] > 0))})
+        return out
+
+    def region(self, cs: ContactState) -> np.ndarray:
+        """(n,) 1.0 at vertices in contact with any obstacle (positive normal force), 2.0
+        where a rough pair is stuck, 0 elsewhere: the contact region for the ParaView
+        series."""
+        out = np.zeros(self.mesh.n_vertices)
+        np.maximum.at(out, self.v, np.where(cs.lam_n > 0, 1.0, 0.0))
+        np.maximum.at(out, self.v, np.where(cs.stuck, 2.0, 0.0))
+        return out
+
+    def pressure(self, cs: ContactState) -> np.ndarray:
+        """(n,) the normal contact force per vertex (summed over obstacles) divided by the
+        vertex's area: a nodal contact pressure."""
+        out = np.zeros(self.mesh.n_vertices)
+        np.add.at(out, self.v, cs.lam_n)
+        a = self.mesh.vertex_areas
+        return np.divide(out, a, out=np.zeros_like(out), where=a > 0)
+
+    def gaps(self, u: np.ndarray, lam: float) -> np.ndarray:
+        """(k,) gap of every pair (negative: penetration)."""
+        return self._geometry(u, lam)[1]
+
+
+# ----------------------------------------------------------------------------- static path
+@dataclass
+class ContactStep:
+    """One converged load level of :func:`solve_contact_path`."""
+
+    lam: float
+    y: np.ndarray                 # (n_free,)
+    state: ContactState
+    uzawa: int                    # multiplier updates (mechanics solves)
+    newton: int                   # Newton iterations, summed over the updates
+    report: UzawaReport
+
+
+def solve_contact_step(problem: Any, amap: Any, y0: np.ndarray, lam: float,
+                       state: ContactState, options: Any = None, max_uzawa: int = 50,
+                       force_scale: float = 0.0, solver: Any = None) -> ContactStep:
+    """Equilibrium at load factor lam with the contact conditions: Newton at frozen
+    multipliers, Uzawa update, repeated until :meth:`Contact.update` reports the fixed
+    point (RuntimeError naming the reason if Newton fails or it is not reached in
+    ``max_uzawa`` updates)."""
+    from .newton import NewtonOptions, newton
+
+    contact: Contact = problem.contact
+    opts = options if options is not None else NewtonOptions()
+    y, cs, its = np.array(y0, float), state, 0
+    for k in range(1, max_uzawa + 1):
+        nr = newton(problem.with_contact(cs), amap, y, lam, opts, solver,
+                    force_scale=force_scale)
+        its += nr.iterations
+        if not nr.converged:
+            raise RuntimeError(f"contact at lam = {lam:.6g}: Newton failed ({nr.reason}) "
+                               f"in multiplier update {k}")
+        y = nr.y
+        cs, rep = contact.update(amap.expand(y, lam), lam, cs)
+        if rep.converged:
+            return ContactStep(lam, y, cs, k, its, rep)
+    raise RuntimeError(f"contact at lam = {lam:.6g}: multipliers not converged in "
+                       f"{max_uzawa} updates (violation {rep.violation:.3g} of the "
+                       f"thickness, change {rep.change:.3g})")
+
+
+def solve_contact_path(problem: Any, amap: Any, lams: Sequence[float],
+                       options: Any = None, y0: np.ndarray | None = None,
+                       state: ContactState | None = None,
+                       max_uzawa: int = 50) -> list[ContactStep]:
+    """The contact equilibria at the load factors ``lams`` in order (each from the last;
+    a static path without fracture, e.g. for verification)."""
+    from .linsolve import make_solver
+
+    solver = make_solver("auto")
+    y = np.zeros(amap.n_free) if y0 is None else np.array(y0, float)
+    cs = problem.contact.initial_state() if state is None else state
+    fs = problem.external.force_scale()
+    out: list[ContactStep] = []
+    for lam in lams:
+        step = solve_contact_step(problem, amap, y, float(lam), cs, options, max_uzawa,
+                                  force_scale=abs(lam) * fs, solver=solver)
+        y, cs = step.y, step.state
+        out.append(step)
+    return out
