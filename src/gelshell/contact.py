@@ -51,8 +51,9 @@ restart state and of the checkpoint).
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -140,17 +141,22 @@ class Obstacle:
         return d / n if n > 0 else d
 
     # ------------------------------------------------------------------ geometry
-    def distance(self, x: np.ndarray, lam: float
+    def distance(self, X: np.ndarray, d: np.ndarray, lam: float
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """Signed distance d (k,) of points x (k, 3) from the surface (positive on the
-        shell's side), its gradient n (k, 3) (unit, pointing away from the obstacle) and
-        its Hessian (k, 3, 3) (None for a plane: zero)."""
-        c = np.asarray(self.point, float) + self.translation(lam)
+        """Signed distance (k,) of the points X + d (reference positions X and
+        displacements d, (k, 3) each) from the surface (positive on the shell's side), its
+        gradient n (k, 3) (unit, pointing away from the obstacle) and its Hessian
+        (k, 3, 3) (None for a plane: zero). The plane's distance is summed as
+        n . (X - point) + n . (d - translation), so that a small approach is not lost in
+        the round-off of the positions (penalty times one ulp of |X| would otherwise be a
+        force floor above the contact forces of a small approach)."""
+        T = self.translation(lam)
+        c = np.asarray(self.point, float)
         if self.shape == "plane":
             n = np.asarray(self.normal, float)
             n = n / np.linalg.norm(n)
-            return (x - c) @ n, np.broadcast_to(n, x.shape).copy(), None
-        r = x - c
+            return (X - c) @ n + (d - T) @ n, np.broadcast_to(n, X.shape).copy(), None
+        r = (X - c) + (d - T)
         proj = np.eye(3)
         if self.shape == "cylinder":
             a = np.asarray(self.axis, float)
@@ -161,9 +167,8 @@ class Obstacle:
         rho = np.where(rho > 0, rho, 1e-300)
         e = r / rho[:, None]
         sign = -1.0 if self.inside else 1.0
-        d = sign * (rho - self.radius)
         H = sign * (proj[None] - e[:, :, None] * e[:, None, :]) / rho[:, None, None]
-        return d, sign * e, H
+        return sign * (rho - self.radius), sign * e, H
 
     def to_config(self) -> dict[str, Any]:
         """Its [[obstacle]] table (inverse of :func:`obstacle_from_config`)."""
@@ -346,7 +351,9 @@ class Contact:
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Positions x (k, 3), gaps g (k,), normals n (k, 3), distance Hessians H (k, 3, 3)
         and obstacle translations T (k, 3) of all pairs."""
-        x = self.mesh.points[self.v] + self.dofs.displacements(u)[self.v]
+        X = self.mesh.points[self.v]
+        dv = self.dofs.displacements(u)[self.v]
+        x = X + dv
         k = self.n_pairs
         g, n = np.zeros(k), np.zeros((k, 3))
         H, T = np.zeros((k, 3, 3)), np.zeros((k, 3))
@@ -354,7 +361,7 @@ class Contact:
             m = self.ob == i
             if not m.any():
                 continue
-            d, nn, hh = o.distance(x[m], lam)
+            d, nn, hh = o.distance(X[m], dv[m], lam)
             g[m], n[m] = d - self.h[m], nn
             if hh is not None:
                 H[m] = hh
@@ -408,7 +415,11 @@ class Contact:
         np.add.at(grad, self.dofs.vertex(self.v).ravel(), -f.ravel())
         if order == 1:
             return E, grad, None
-        act = (q > 0).astype(float)
+        # generalised Hessian of the kink max(0, .): a pair counts as active also within
+        # the gap tolerance on the open side, so that a vertex that sits at the kink (a
+        # contact about to open or close) is not left to a Newton step that sees no
+        # stiffness and runs it into the other side, where the line search stalls
+        act = (cs.lam_n - rho * g > -rho * self.tol * 2.0 * self.h).astype(float)
         blocks = (act * rho)[:, None, None] * n[:, :, None] * n[:, None, :] \
             - q[:, None, None] * H
         blocks += (rho * cs.stuck)[:, None, None] * P
@@ -491,6 +502,11 @@ class Contact:
                         "in_contact": int(np.count_nonzero(cs.lam_n[m] > 0))})
         return out
 
+    def force_level(self, cs: ContactState) -> float:
+        """The norm of the multipliers' force vector: the contact's force scale (a
+        reference for residual tolerances)."""
+        return float(math.sqrt(np.sum(cs.lam_n ** 2) + np.sum(cs.mu_t ** 2)))
+
     def region(self, cs: ContactState) -> np.ndarray:
         """(n,) 1.0 at vertices in contact with any obstacle (positive normal force), 2.0
         where a rough pair is stuck, 0 elsewhere: the contact region for the ParaView
@@ -539,9 +555,22 @@ def solve_contact_step(problem: Any, amap: Any, y0: np.ndarray, lam: float,
     opts = options if options is not None else NewtonOptions()
     y, cs, its = np.array(y0, float), state, 0
     for k in range(1, max_uzawa + 1):
-        nr = newton(problem.with_contact(cs), amap, y, lam, opts, solver,
-                    force_scale=force_scale)
+        # the residual scale: the external forces and the contact forces of the frozen
+        # multipliers (a later update starts near equilibrium: a tolerance relative to
+        # that start alone would ask for the impossible)
+        fs = max(force_scale, contact.force_level(cs))
+        pk = problem.with_contact(cs)
+        nr = newton(pk, amap, y, lam, opts, solver, force_scale=fs)
         its += nr.iterations
+        if not nr.converged:
+            # an update that corrects the multipliers (or opens a contact) by so little
+            # that the energy change
+            # of the correction is below the energy's round-off (measured: 1e-22 of an
+            # energy of 3e-13 on the sphere pressed by 0.01 t), and the energy line
+            # search stalls; the problem is then quadratic to round-off: full steps
+            nr = newton(pk, amap, y, lam, dataclasses.replace(opts, line_search=False),
+                        solver, force_scale=fs)
+            its += nr.iterations
         if not nr.converged:
             raise RuntimeError(f"contact at lam = {lam:.6g}: Newton failed ({nr.reason}) "
                                f"in multiplier update {k}")

@@ -1,0 +1,148 @@
+"""Rigid obstacles and contact (gelshell.contact, docs/contact.md): Reissner's point-load
+stiffness of a thin sphere pressed by a plate, independence of the penalty, unloading,
+frictionless and rough sliding, the [[obstacle]] table."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gelshell.bcs import Clamp, build_constraints
+from gelshell.config import ConfigError
+from gelshell.contact import Contact, Obstacle, obstacle_from_config, solve_contact_path
+from gelshell.geometry.simple import rectangle
+from gelshell.problem import ShellProblem
+from gelshell.shell.model import Section, ShellModel
+from gelshell.verify.contact import reissner_force, sphere_plate
+from gelshell.verify.obstacle import linear_material
+
+D = 1e-4  # plate approach 0.01 t (delta << t)
+
+
+def test_sphere_plate_reissner_within_5_percent():
+    """A full sphere t/R = 0.01 pressed by a frictionless plate: F = 4 E t^2 delta / (R
+    sqrt(3 (1 - nu^2))) within 5 % (16 x 16 octant, graded), the plate touches only the
+    pole, nothing penetrates, no tangential force."""
+    r = sphere_plate(16, [D, 2 * D], grade=2.5)
+    ratio = r.force / np.array([reissner_force(d) for d in r.delta])
+    assert np.all(np.abs(ratio - 1.0) < 0.05), ratio
+    assert abs(ratio[1] / ratio[0] - 1.0) < 0.01  # linear in delta
+    assert np.all(r.in_contact == 1)
+    assert r.min_gap.min() > -1e-6                # tolerance 1e-6 t
+    assert np.all(np.abs(r.tangential) <= 1e-9 * np.abs(r.force))
+
+
+def test_answer_does_not_depend_on_the_penalty():
+    """The augmented Lagrangian's fixed point is the constrained equilibrium: a 100-fold
+    change of the penalty changes the force by no more than the multiplier tolerance,
+    while the first (penalty-only) solve's penetration differs by about that factor."""
+    a = sphere_plate(8, [D], penalty=10.0, grade=2.5)
+    b = sphere_plate(8, [D], penalty=1000.0, grade=2.5)
+    assert abs(a.force[0] / b.force[0] - 1.0) < 1e-5
+    assert a.uzawa[0] >= b.uzawa[0]  # a smaller penalty needs more updates
+
+
+def test_unloading_opens_the_contact_and_the_force_returns_to_zero():
+    """The plate moves back: the force retraces the loading branch (elastic), and once
+    the plate is above the pole the contact is open, the force is zero and the shell is
+    back in its reference state (the gap is the plate's lift)."""
+    r = sphere_plate(8, [0.5 * D, D, 2 * D, D, 0.5 * D, -D], grade=2.5)
+    assert r.force[3] == pytest.approx(r.force[1], rel=1e-6)
+    assert r.force[4] == pytest.approx(r.force[0], rel=1e-6)
+    assert r.force[5] == 0.0 and r.in_contact[5] == 0
+    assert r.min_gap[5] == pytest.approx(D / 0.01, rel=1e-6)
+
+
+def test_frictionless_plate_sliding_changes_nothing():
+    """A frictionless plane slid along itself exerts the same normal force and no
+    tangential force (here: slid along the symmetry plane y = 0 direction x is not
+    allowed, so along the plate normal's plane in the direction (1, 1, 0)/sqrt 2 would
+    break the symmetry too; the eighth model admits no slide at the pole, so the slide is
+    of the plate far from it: a plate with a second stage that moves it along x)."""
+    from gelshell.bcs import Symmetry
+    from gelshell.verify.contact import octant_sphere_mesh
+
+    mesh = octant_sphere_mesh(8, 2.5)
+    bcs = [Symmetry(s, n) for s, n in (("sym_x", (1.0, 0, 0)), ("sym_y", (0, 1.0, 0)),
+                                       ("sym_z", (0, 0, 1.0)))]
+    mirror, amap = build_constraints(mesh, bcs)
+    sec = Section(0.01, linear_material(1.0, 0.3))
+    model = ShellModel(mesh, sec, mirror_edges=mirror)
+    K0 = model.energy_gradient_hessian(np.zeros(model.n_dof))[2]
+    plate = Obstacle("plate", point=(0, 0, 1.005), normal=(0, 0, -1.0),
+                     path=((0, 0, -D), (0.3, 0.0, -D)))
+    contact = Contact.build(mesh, {0: sec}, [plate], K0)
+    problem = ShellProblem(model, contact=contact)
+    steps = solve_contact_path(problem, amap, [0.5, 1.0])
+    f = [contact.obstacle_forces(amap.expand(s.y, s.lam), s.lam, s.state)[0] for s in steps]
+    assert f[1]["normal"] == pytest.approx(f[0]["normal"], rel=1e-8)
+    assert f[1]["tangential"] <= 1e-9 * f[1]["normal"]
+
+
+def _indented_sheet(rough: bool, slide: float):
+    """A clamped flat 1 x 1 sheet (t = 0.05) pressed at its centre by a rigid sphere of
+    radius 0.5 by 0.02, then slid by ``slide`` along x."""
+    mesh = rectangle(12, 12, 1.0, 1.0)
+    t = 0.05
+    bcs = [Clamp(s) for s in ("left", "right", "bottom", "top")]
+    mirror, amap = build_constraints(mesh, bcs)
+    sec = Section(t, linear_material(1.0, 0.3))
+    model = ShellModel(mesh, sec, mirror_edges=mirror)
+    K0 = model.energy_gradient_hessian(np.zeros(model.n_dof))[2]
+    ball = Obstacle("ball", "sphere", point=(0.5, 0.5, 0.5 + t / 2), radius=0.5,
+                    rough=rough, path=((0.0, 0.0, -0.02), (slide, 0.0, -0.02)))
+    contact = Contact.build(mesh, {0: sec}, [ball], K0)
+    problem = ShellProblem(model, contact=contact)
+    steps = solve_contact_path(problem, amap, [0.25, 0.5, 0.75, 1.0])
+    return mesh, model, amap, problem, contact, steps
+
+
+def test_rough_sliding_carries_a_tangential_force_in_equilibrium():
+    """A rough sphere pressed into a clamped sheet and slid along x drags the sheet: the
+    tangential force on the sheet points along the slide, the stuck vertices move with
+    the sphere (no slip beyond the tolerance), and the clamps' reactions balance the
+    contact force (global equilibrium). Frictionless, the same slide gives a far smaller
+    tangential force (only from the inclined normals of the curved indenter)."""
+    mesh, model, amap, problem, contact, steps = _indented_sheet(True, 0.004)
+    s = steps[-1]
+    u = amap.expand(s.y, s.lam)
+    rep = contact.obstacle_forces(u, s.lam, s.state)[0]
+    F = rep["force"]
+    assert F[0] > 0.1 * abs(F[2]) and F[2] < 0
+    assert s.state.stuck.any()
+    # global equilibrium: the clamps' reactions balance the contact force (the shell's
+    # internal forces at the clamped vertices sum to minus the force at the contact)
+    r = model.energy_gradient(u)[1]
+    reac = model.dofs.displacements(amap.reactions(r))
+    held = np.unique(np.concatenate([mesh.vertex_set(s) for s in
+                                     ("left", "right", "bottom", "top")]))
+    # (normal: to 1e-6; tangential to 1e-3: the clamps' director slots are planes fixed in
+    # space, so the energy is not exactly translation invariant and they carry 8e-4 of
+    # the tangential force; measured)
+    R = reac[held].sum(axis=0)
+    assert R[2] == pytest.approx(-F[2], rel=1e-6)
+    assert np.allclose(R[:2], -F[:2], rtol=1e-3, atol=1e-3 * abs(F[0]))
+    # stuck vertices: their position relative to the sphere is the anchor
+    x = mesh.points[contact.v] + model.dofs.displacements(u)[contact.v]
+    T = contact.obstacles[0].translation(s.lam)
+    st = s.state.stuck
+    slip = x[st] - T - s.state.anchor[st]
+    assert np.abs(slip[:, :2]).max() < 1e-5 * 0.05
+    _, _, amap2, _, contact2, steps2 = _indented_sheet(False, 0.004)
+    s2 = steps2[-1]
+    rep2 = contact2.obstacle_forces(amap2.expand(s2.y, s2.lam), s2.lam, s2.state)[0]
+    assert abs(rep2["force"][0]) < 0.2 * F[0]
+
+
+def test_obstacle_table():
+    ob = obstacle_from_config(0, {"name": "top", "shape": "plane", "point": [0, 0, 1],
+                                  "normal": [0, 0, -1], "friction": "rough",
+                                  "path": [[0, 0, -0.1], [0.1, 0, -0.1]], "at": [0.5, 1]})
+    assert ob.rough and ob.translation(0.75).tolist() == pytest.approx([0.05, 0, -0.1])
+    assert ob.translation(0.25).tolist() == pytest.approx([0, 0, -0.05])
+    assert obstacle_from_config(0, ob.to_config()) == ob
+    with pytest.raises(ConfigError, match="radius"):
+        obstacle_from_config(1, {"name": "b", "shape": "sphere", "point": [0, 0, 0]})
+    with pytest.raises(ConfigError, match="obstacle\\[2\\]"):
+        obstacle_from_config(2, {"name": "b", "shape": "plane", "point": [0, 0, 0],
+                                 "normal": [0, 0, 1], "colour": 1})
