@@ -93,6 +93,7 @@ from .newton import NewtonOptions
 log = logging.getLogger(__name__)
 
 from .bcs import BoundaryCondition, bc_from_config
+from .contact import Obstacle, obstacle_from_config
 from .loads import ConfigLoad, load_from_config
 from .materials import MATERIALS, Hydrogel, Material
 from .schema import ConfigError, _fmt, _keys, _num, _str, _table
@@ -169,6 +170,7 @@ class SimulationConfig:
     parts: tuple[PartConfig, ...]
     bcs: tuple[BoundaryCondition, ...] = ()  # gelshell.bcs objects
     loads: tuple[ConfigLoad, ...] = ()       # gelshell.loads objects
+    obstacles: tuple[Obstacle, ...] = ()     # gelshell.contact obstacles ([[obstacle]])
     solver: SolverConfig = SolverConfig()
     phasefield: PhaseFieldConfig = PhaseFieldConfig()
     output: OutputConfig = OutputConfig()
@@ -184,6 +186,7 @@ class SimulationConfig:
         out["parts"] = [p.to_config() for p in self.parts]
         out["bcs"] = [b.to_config() for b in self.bcs]
         out["loads"] = [ld.to_config() for ld in self.loads]
+        out["obstacles"] = [o.to_config() for o in self.obstacles]
         return out
 
 
@@ -361,8 +364,8 @@ def _solver(raw: Any, phase: Any) -> SolverConfig:
 
 def parse_config(raw: Mapping[str, Any], source: str | None = None) -> SimulationConfig:
     """Validate a configuration given as nested dicts (e.g. parsed TOML)."""
-    _keys("", raw, {"name", "description", "geometry", "parts", "bc", "load", "solver",
-                    "phasefield", "output"}, {"geometry", "parts"})
+    _keys("", raw, {"name", "description", "geometry", "parts", "bc", "load", "obstacle",
+                    "solver", "phasefield", "output"}, {"geometry", "parts"})
     name = _str("name", raw.get("name", Path(source).stem if source else "run"))
     if not re.fullmatch(r"[A-Za-z0-9_.+-]+", name):
         raise ConfigError(f"name = {name!r}: use letters, digits and _ . + - only "
@@ -375,7 +378,8 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
     dup = sorted({i for i in ids if ids.count(i) > 1})
     if dup:
         raise ConfigError(f"parts: part id {dup[0]} is given twice")
-    for key, what in (("bc", "boundary conditions"), ("load", "loads")):
+    for key, what in (("bc", "boundary conditions"), ("load", "loads"),
+                      ("obstacle", "rigid obstacles")):
         if key in raw and not isinstance(raw[key], list):
             raise ConfigError(f"{key}: must be a list of tables ([[{key}]]) of {what}")
     return SimulationConfig(
@@ -385,6 +389,7 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
         parts=parts,
         bcs=tuple(bc_from_config(i, b) for i, b in enumerate(raw.get("bc", []))),
         loads=tuple(load_from_config(i, b) for i, b in enumerate(raw.get("load", []))),
+        obstacles=_obstacles(raw.get("obstacle", [])),
         solver=_solver(raw.get("solver", {}), raw.get("phasefield", {})),
         phasefield=_section("phasefield", _without(raw.get("phasefield", {}),
                                                    ("crack_threshold", "initiation_threshold")),
@@ -392,6 +397,16 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
         output=_section("output", raw.get("output", {}), OutputConfig, _OUTPUT),
         source=source,
     )
+
+
+def _obstacles(raw: list[Any]) -> tuple[Obstacle, ...]:
+    """The [[obstacle]] tables (gelshell.contact); ConfigError for a repeated name."""
+    out = tuple(obstacle_from_config(i, o) for i, o in enumerate(raw))
+    names = [o.name for o in out]
+    for i, n in enumerate(names):
+        if n in names[:i]:
+            raise ConfigError(f"obstacle[{i}].name = {n!r}: given twice")
+    return out
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:

@@ -282,12 +282,16 @@ class ContactState:
 @dataclass(frozen=True)
 class UzawaReport:
     """How far a state is from the contact fixed point: the largest penetration, gap of a
-    pair in contact or slip of a stuck pair (length), the largest multiplier change
-    relative to the largest multiplier, and whether both are within tolerance."""
+    pair in contact or slip of a stuck pair (relative to the thickness), the largest
+    multiplier change relative to the largest multiplier; ``feasible``: the violation is
+    within ``tol`` and no pair entered or left contact (what the staggered iteration
+    asks: its residual test at the updated multipliers checks their change);
+    ``converged``: feasible and the change within ``rtol`` too."""
 
     violation: float
     change: float
     converged: bool
+    feasible: bool = False
 
 
 class Contact:
@@ -458,10 +462,11 @@ class Contact:
         change = max(float(np.max(np.abs(q - cs.lam_n), initial=0.0)),
                      float(np.max(np.linalg.norm(mu - cs.mu_t, axis=1), initial=0.0)))
         rel = change / scale if scale > 1e-300 else 0.0
-        ok = bool(np.all(viol <= tol) and rel <= self.rtol
-                  and not start.any() and not released.any())
+        touched = cs.lam_n > 0
+        feasible = bool(np.all(viol <= tol) and not start.any() and not released.any()
+                        and np.array_equal(touch, touched))
         worst = float(np.max(viol / tol, initial=0.0)) * self.tol
-        return new, UzawaReport(worst, rel, ok)
+        return new, UzawaReport(worst, rel, feasible and rel <= self.rtol, feasible)
 
     # ------------------------------------------------------------------ what it reports
     def pair_forces(self, u: np.ndarray, lam: float, cs: ContactState) -> np.ndarray:

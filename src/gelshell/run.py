@@ -77,7 +77,7 @@ def build_model(cfg: SimulationConfig, mesh: SurfaceMesh) -> Any:
     return FractureModel(mesh, sections, fracture, list(cfg.bcs), list(cfg.loads),
                          laplacian=pc.laplacian,
                          precrack=[pc.precrack] if pc.precrack else [],
-                         separate=pc.separate)
+                         separate=pc.separate, obstacles=list(cfg.obstacles))
 
 
 def _options(cfg: SimulationConfig) -> Any:
@@ -150,6 +150,12 @@ def _row(rec: Any) -> dict[str, Any]:
                  "residual", "running", "converged", "broken", "wall"):
         v = getattr(rec, name)
         row[name] = int(v) if isinstance(v, (bool, np.bool_)) else v
+    for name, (fn, ft, travel, n_in) in getattr(rec, "obstacles", {}).items():
+        # per obstacle: normal and tangential contact force against its travel
+        row[f"obstacle_{name}_normal"] = fn
+        row[f"obstacle_{name}_tangential"] = ft
+        row[f"obstacle_{name}_travel"] = travel
+        row[f"obstacle_{name}_contact_vertices"] = n_in
     return row
 
 

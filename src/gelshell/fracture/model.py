@@ -11,6 +11,7 @@ import numpy as np
 
 from ..bcs import (BC, Clamp, Displacement, RadialDisplacement, build_constraints,
                    tied_vertices, radial_directions)
+from ..contact import Contact, ContactState, Obstacle
 from ..graph import cracked_apart
 from ..loads import Load
 from ..mesh import SurfaceMesh
@@ -60,6 +61,10 @@ class FractureModel:
         Without it the monitor set is tested against the sets that hold the structure (the
         other displacement and clamp conditions whose vertices it does not share), see
         :meth:`separated`.
+    obstacles : rigid obstacles (:mod:`gelshell.contact`); without a displacement-controlled
+        or radial monitor the first obstacle with a path is monitored: "the force" is its
+        normal contact force (along its approach), "the displacement" its travel.
+    contact : keyword arguments of :class:`~gelshell.contact.Contact` (penalty, tol, rtol).
     """
 
     def __init__(self, mesh: SurfaceMesh, sections: Section | Mapping[int, Section],
@@ -68,11 +73,18 @@ class FractureModel:
                  area: str = "barycentric", precrack: Sequence[str] = (),
                  variant: str = "sin", report: Sequence[str] | None = None,
                  monitor: str | None = None,
-                 separate: tuple[str, str] | None = None) -> None:
+                 separate: tuple[str, str] | None = None,
+                 obstacles: Sequence[Obstacle] = (),
+                 contact: Mapping[str, float] | None = None) -> None:
         self.mesh = mesh
         mirror, self.amap = build_constraints(mesh, bcs)
         self.shell = ShellModel(mesh, sections, mirror_edges=mirror, variant=variant)
-        self.problem = ShellProblem(self.shell, loads)
+        self.contact: Contact | None = None
+        if obstacles:
+            K0 = self.shell.energy_gradient_hessian(np.zeros(self.shell.n_dof))[2]
+            self.contact = Contact.build(mesh, self.shell.sections, obstacles, K0,
+                                         **dict(contact or {}))
+        self.problem = ShellProblem(self.shell, loads, contact=self.contact)
         self.phasefield = PhaseField.for_parts(mesh, self.shell.sections, fracture,
                                                laplacian=laplacian, area=area,
                                                precrack=precrack,
@@ -86,6 +98,11 @@ class FractureModel:
             monitor = controlled[0].set
         elif monitor is None and radial:
             monitor = radial[0].set
+        self._obstacle: int | None = None  # the monitored obstacle
+        if monitor is None and self.contact is not None:
+            moving = [i for i, o in enumerate(self.contact.obstacles) if o.path]
+            if moving:
+                self._obstacle = moving[0]
         self.monitor = monitor
         self.direction = np.zeros(3)
         self._monitor_kind: str | None = None  # "direction" | "radial"
@@ -138,19 +155,27 @@ class FractureModel:
     def initial_state(self) -> FractureState:
         n = self.mesh.n_vertices
         return FractureState(lam=0.0, u=self.amap.expand(np.zeros(self.amap.n_free), 0.0),
-                             p=self.p_initial.copy(), H=np.zeros(n))
+                             p=self.p_initial.copy(), H=np.zeros(n),
+                             contact=None if self.contact is None
+                             else self.contact.initial_state())
 
-    def forces(self, u: np.ndarray, p: np.ndarray, lam: float
-               ) -> tuple[float, np.ndarray, float]:
-        """(strain energy, full residual r (n_dof,) = internal - lam external force, force
-        level) at (u, p): r's constrained entries are the reactions."""
+    def forces(self, u: np.ndarray, p: np.ndarray, lam: float,
+               contact: ContactState | None = None) -> tuple[float, np.ndarray, float]:
+        """(strain energy, full residual r (n_dof,) = internal - lam external - contact
+        force, force level) at (u, p) and the contact multipliers ``contact`` (frozen; None:
+        no contact forces): r's constrained entries are the reactions. The force level
+        counts the contact forces as external forces."""
         E, g = self.shell.energy_gradient(u, self.phasefield.element_field(p))
         if self.problem.external.is_linear:
             r = g - lam * self.problem.external.f
         else:
             _, gw, _ = self.problem.external.work(u)
             r = g - lam * gw
-        return E, r, max(float(np.linalg.norm(r)), abs(lam) * self._fs)
+        level = max(float(np.linalg.norm(r)), abs(lam) * self._fs)
+        if self.contact is not None and contact is not None:
+            r = r + self.contact.energy_gradient(u, lam, contact)[1]
+            level = max(level, self.contact.force_level(contact))
+        return E, r, level
 
     def separated(self, p: np.ndarray, threshold: float) -> bool:
         """True when no path of uncracked vertices (p >= threshold) joins the two sets of
@@ -198,7 +223,7 @@ class FractureModel:
         by 1 + 1e-3 (the energy is linear in K at fixed stretches, so the difference is
         exact up to the plane-stress condensation); it costs one tangent, one
         factorisation and two gradients."""
-        if self.monitor is None:
+        if self.monitor is None:  # (an obstacle monitor included: not available)
             return float("nan")
         pe = self.phasefield.element_field(p)
         E, g, Kt = self.problem.with_phase(pe).energy_gradient_hessian(u, lam)
@@ -257,9 +282,16 @@ class FractureModel:
         ok[self.phasefield.precrack] = False
         return ok
 
-    def monitored_force(self, r: np.ndarray) -> float:
+    def monitored_force(self, r: np.ndarray, u: np.ndarray | None = None,
+                        lam: float = 0.0, contact: ContactState | None = None) -> float:
         """The reaction on the monitor set along its prescribed direction, from the full
-        residual r (n_dof,) (NaN without a monitor)."""
+        residual r (n_dof,) (NaN without a monitor); for a monitored obstacle its normal
+        contact force at (u, lam, contact) (NaN without them)."""
+        if self._obstacle is not None and self.contact is not None:
+            if u is None or contact is None:
+                return float("nan")
+            return float(self.contact.obstacle_forces(u, lam, contact)[self._obstacle]
+                         ["normal"])
         if self.monitor is None:
             return float("nan")
         dofs = self.shell.dofs
@@ -287,22 +319,36 @@ class FractureModel:
         pm = np.where(mask, state.p, np.inf)
         k = int(np.argmin(pm))
         cracked = (state.p < opts.crack_threshold) & self.can_crack(opts)
+        obstacles: dict[str, tuple[float, float, float, int]] = {}
+        if self.contact is not None and state.contact is not None:
+            for i, d in enumerate(self.contact.obstacle_forces(state.u, state.lam,
+                                                               state.contact)):
+                obstacles[d["name"]] = (d["normal"], d["tangential"], d["travel"],
+                                        d["in_contact"])
         if self.monitor is not None:
             force = float(self._along_monitor(rr).sum())
             dmon = float(self._along_monitor(disp).mean())
+        elif self._obstacle is not None and obstacles:
+            fn, _, travel, _ = obstacles[self.contact.obstacles[self._obstacle].name]  # type: ignore[union-attr]
+            force, dmon = fn, travel
         else:
             force, dmon = float("nan"), float("nan")
         return StepRecord(step=step, lam=state.lam, displacement=dmean, reaction=reac,
                           force=force, displacement_monitor=dmon, strain_energy=E,
                           crack_energy=pf.crack_energy(state.p), min_p=float(state.p[k]),
                           min_p_point=self.mesh.points[k].copy(),
-                          cracked_vertices=int(cracked.sum()), residual=rn, **info)
+                          cracked_vertices=int(cracked.sum()), residual=rn,
+                          obstacles=obstacles, **info)
 
     # ------------------------------------------------------------------ what it reports
     def describe_monitor(self) -> dict[str, Any] | None:
         """The force monitor as plain data (None without one): ``{"set": name, "kind":
         "direction", "direction": [x, y, z]}`` (the unit prescribed direction) or
         ``{"set": name, "kind": "radial"}`` (each vertex's own e_r, see the class)."""
+        if self.monitor is None and self._obstacle is not None:
+            o = self.contact.obstacles[self._obstacle]  # type: ignore[union-attr]
+            return {"set": None, "kind": "obstacle", "obstacle": o.name,
+                    "direction": [float(c) for c in o.direction()]}
         if self.monitor is None:
             return None
         if self._monitor_kind == "direction":
@@ -327,6 +373,10 @@ class FractureModel:
         mu = self._mu_per_triangle()
         point = {"displacement": shell.dofs.displacements(state.u), "p": state.p,
                  "H": state.H}
+        if self.contact is not None and state.contact is not None:
+            # the contact region (1 in contact, 2 stuck) and the nodal contact pressure
+            point["contact"] = self.contact.region(state.contact)
+            point["contact_pressure"] = self.contact.pressure(state.contact)
         cell = {"von_mises_over_mu": np.nanmax(f["von_mises"], axis=1) / mu,
                 "stretch_max": np.nanmax(f["stretch_max"], axis=1), "p_element": pe}
         return point, cell

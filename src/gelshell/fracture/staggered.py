@@ -98,6 +98,8 @@ class Attempt:
     rn: float = 0.0
     force_level: float = 0.0
     first_crack: tuple[int, float, int] | None = None  # (vertex, p, staggered iteration)
+    contact: object = None  # the contact multipliers (ContactState) of the last iterate
+    contact_ok: bool = True  # they are at the Uzawa fixed point (to the tolerance)
 
 
 def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
@@ -117,6 +119,11 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
     pf, amap = model.phasefield, model.amap
     p, y = st.p.copy(), np.array(y0, float)
     out = Attempt("stalled")
+    # contact multipliers (gelshell.contact): frozen in each mechanics solve, updated
+    # (Uzawa) after it, so the multiplier fixed point is iterated together with the
+    # staggered one and the increment converges only when both have
+    cs = st.contact
+    out.contact, out.contact_ok = cs, cs is None
     limit = opts.max_stagger if can_cut else opts.max_stagger_running
     dp = np.inf
     accel = _Anderson(opts.anderson if can_cut else 0, pf.free)
@@ -124,9 +131,9 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
     k = 0
     while True:
         k += 1
-        problem = model.problem.with_phase(pf.element_field(p))
+        problem = model.problem.with_phase(pf.element_field(p)).with_contact(cs)
         u = amap.expand(y, lam)
-        E, r, level = model.forces(u, p, lam)
+        E, r, level = model.forces(u, p, lam, cs)
         rr = amap.reduce_vector(r)
         rn = float(np.linalg.norm(rr))
         out.E, out.r, out.rn, out.force_level = E, r, rn, level
@@ -147,6 +154,9 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
             fscale = max(fscale, mech.r0)
         y = mech.y
         u = amap.expand(y, lam)
+        if cs is not None:
+            cs, rep = model.contact.update(u, lam, cs)  # type: ignore[union-attr]
+            out.contact, out.contact_ok = cs, rep.feasible
         H = pf.update_history(st.H, model.shell.driving_energy(u, problem.p_elem))
         p_new = pf.solve(H)  # G(p): the phase field of the mechanics at frozen p
         f_new = p_new - p    # fixed-point residual
@@ -182,11 +192,12 @@ def _verdict(model: FractureModel, st: FractureState, lam: float, opts: Fracture
     attempt ends here (``out`` says how), ("break", limit) when the iteration limit is
     reached, (None, limit) to go on; the limit may be extended."""
     # relative to the force level (no units); atol is the user's absolute floor (0 default)
-    if dp <= opts.tol_p and rn <= opts.tol_r * level + opts.newton.atol:
+    if dp <= opts.tol_p and rn <= opts.tol_r * level + opts.newton.atol and out.contact_ok:
         out.status = "converged"
         return "return", limit
     if out.running and opts.stop_when_broken:
-        if model.is_broken(p, model.monitored_force(out.r), st, lam, opts):  # type: ignore[arg-type]
+        if model.is_broken(p, model.monitored_force(out.r, out.u, lam, out.contact),  # type: ignore[arg-type]
+                           st, lam, opts):
             out.status, out.reason = "broken", "broken while the crack ran"
             out.p = p.copy()  # the p of the reported forces and energies
             return "return", limit
@@ -221,6 +232,8 @@ def _mechanics(problem: ShellProblem, amap: object, y: np.ndarray,
     its iterations and tangents into ``out``."""
     external = problem.external
     Ew = E - lam * (external.f @ u) if external.is_linear else problem.energy(u, lam)
+    if problem.contact is not None and external.is_linear:  # E is the strain energy only
+        Ew += problem.contact.energy(u, lam, problem.contact_state)  # type: ignore[arg-type]
     # the inner tolerance must be below the staggered test's: from the second
     # iteration on it is relative to the current force level, not to the first
     # residual of the increment (which, under displacement control of a

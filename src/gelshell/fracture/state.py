@@ -16,6 +16,7 @@ from typing import Mapping
 
 import numpy as np
 
+from ..contact import ContactState
 from ..newton import NewtonOptions
 
 #: the increment solvers: the staggered iteration (:mod:`gelshell.fracture.staggered`) and
@@ -86,7 +87,8 @@ class FractureOptions:
 @dataclass
 class FractureState:
     """Everything a run needs to continue: load factor, full DOF vector u (n_dof,), nodal
-    phase field p (n,), history H (n,), and bookkeeping of the stepping."""
+    phase field p (n,), history H (n,), the contact multipliers (None without obstacles)
+    and bookkeeping of the stepping."""
 
     lam: float
     u: np.ndarray
@@ -97,17 +99,24 @@ class FractureState:
     initiated: bool = False
     peak_force: float = 0.0       # largest monitored force so far, and its load factor
     peak_lam: float = 0.0
+    contact: ContactState | None = None
 
     def copy(self) -> "FractureState":
-        return dataclasses.replace(self, u=self.u.copy(), p=self.p.copy(), H=self.H.copy())
+        return dataclasses.replace(self, u=self.u.copy(), p=self.p.copy(), H=self.H.copy(),
+                                   contact=None if self.contact is None
+                                   else self.contact.copy())
 
     def to_arrays(self) -> dict[str, np.ndarray | float]:
         """The state as the named arrays and numbers of a checkpoint file: lam, u, p, H,
-        step, dlam (NaN for None), initiated, peak_force, peak_lam."""
-        return {"lam": self.lam, "u": self.u, "p": self.p, "H": self.H, "step": self.step,
-                "dlam": np.nan if self.dlam is None else self.dlam,
-                "initiated": self.initiated, "peak_force": self.peak_force,
-                "peak_lam": self.peak_lam}
+        step, dlam (NaN for None), initiated, peak_force, peak_lam (and the contact_*
+        arrays of :meth:`ContactState.to_arrays` with obstacles)."""
+        out = {"lam": self.lam, "u": self.u, "p": self.p, "H": self.H, "step": self.step,
+               "dlam": np.nan if self.dlam is None else self.dlam,
+               "initiated": self.initiated, "peak_force": self.peak_force,
+               "peak_lam": self.peak_lam}
+        if self.contact is not None:
+            out.update(self.contact.to_arrays())
+        return out
 
     @classmethod
     def from_arrays(cls, d: Mapping[str, np.ndarray]) -> "FractureState":
@@ -118,7 +127,7 @@ class FractureState:
                    p=np.array(d["p"], copy=True), H=np.array(d["H"], copy=True),
                    step=int(d["step"]), dlam=None if np.isnan(dlam) else dlam,
                    initiated=bool(d["initiated"]), peak_force=float(d["peak_force"]),
-                   peak_lam=float(d["peak_lam"]))
+                   peak_lam=float(d["peak_lam"]), contact=ContactState.from_arrays(d))
 
 
 @dataclass
@@ -147,6 +156,9 @@ class StepRecord:
     broken: bool
     wall: float                   # seconds for this step, rejected attempts included
     initiation: "Initiation | None" = None  # set on the step at which the crack starts
+    # obstacle name -> (normal force, tangential force, travel, vertices in contact)
+    obstacles: dict[str, tuple[float, float, float, int]] = dataclasses.field(
+        default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -93,7 +93,7 @@ def _linear_predictor(model: FractureModel, st: FractureState, tan: TangentCache
 def _start_record(model: FractureModel, st: FractureState, opts: FractureOptions
                   ) -> tuple[StepRecord, float]:
     """The record of the starting state (no iterations) and its force level."""
-    E, r, level = model.forces(st.u, st.p, st.lam)
+    E, r, level = model.forces(st.u, st.p, st.lam, st.contact)
     rn0 = float(np.linalg.norm(model.amap.reduce_vector(r)))
     info0 = dict(newton_iterations=0, tangents=0, stagger_iterations=0, cutbacks=0, dp=0.0,
                  running=False, converged=True, broken=False, wall=0.0)
@@ -108,6 +108,9 @@ class _Stepper:
         self.model, self.opts, self.lam_end = model, opts, lam_end
         self.tan = TangentCache(make_solver(opts.newton.linear_solver))
         # the increment solver (FractureOptions.scheme); both return an Attempt
+        if opts.scheme == "monolithic" and model.contact is not None:
+            raise ValueError("obstacles (contact) need solver.scheme = \"staggered\": the "
+                             "monolithic scheme does not update contact multipliers yet")
         self.solve = Monolithic(opts) if opts.scheme == "monolithic" else stagger
         st = model.initial_state() if state is None else state.copy()
         self.dy1: np.ndarray | None = None  # the linear predictor, set by start()
@@ -199,7 +202,8 @@ class _Stepper:
         self.y = att.y  # type: ignore[assignment]
         st = FractureState(lam=self.lam_try, u=att.u, p=att.p, H=att.H,  # type: ignore[arg-type]
                            step=old.step + 1, dlam=None, initiated=old.initiated,
-                           peak_force=old.peak_force, peak_lam=old.peak_lam)
+                           peak_force=old.peak_force, peak_lam=old.peak_lam,
+                           contact=att.contact)  # type: ignore[arg-type]
         info = dict(newton_iterations=att.newton, tangents=att.tangents,
                     stagger_iterations=att.stagger,
                     cutbacks=n_cut, dp=att.dp, running=att.running,
