@@ -146,3 +146,39 @@ def test_obstacle_table():
     with pytest.raises(ConfigError, match="obstacle\\[2\\]"):
         obstacle_from_config(2, {"name": "b", "shape": "plane", "point": [0, 0, 0],
                                  "normal": [0, 0, 1], "colour": 1})
+
+
+def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
+    """capsule-compression-plates on a coarse mesh (h = 0.1 R), three steps: the plate's
+    force and its contact region grow, nothing penetrates by more than the tolerance
+    (1e-6 t), the history has the obstacle's columns, and a run continued from the
+    checkpoint arrays of step 1 (the multipliers are part of the state) reproduces
+    steps 2-3 (~10 s)."""
+    from gelshell.config import load_config
+    from gelshell.examples import example_path
+    from gelshell.fracture import FractureState, run_fracture
+    from gelshell.run import _options, _row, build_mesh, build_model
+
+    cfg = load_config(example_path("capsule-compression-plates"),
+                      ["geometry.params.size=0.1", "solver.lam_end=0.225",
+                       "solver.steps=3", "solver.dlam_max=0.075"])
+    mesh = build_mesh(cfg)
+    model = build_model(cfg, mesh)
+    opts = _options(cfg)
+    res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts)
+    f = res.column("force")
+    n_in = [r.obstacles["plate"][3] for r in res.history]
+    assert np.all(np.diff(f) > 0) and n_in[-1] > n_in[1] >= 1
+    t = cfg.parts[0].thickness
+    for st in res.states:
+        assert model.contact.gaps(st.u, st.lam).min() > -1e-6 * t
+    row = _row(res.history[-1])
+    assert row["obstacle_plate_normal"] == pytest.approx(f[-1])
+    assert row["obstacle_plate_travel"] == pytest.approx(0.065 * res.history[-1].lam)
+    ck = {k: np.asarray(v) for k, v in res.states[1].to_arrays().items()}
+    again = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts,
+                         state=FractureState.from_arrays(ck))
+    # to the staggered tolerance tol_r = 1e-4 (the uninterrupted run starts step 2 from
+    # the secant predictor, the continued one from the state: measured 4e-6); without the
+    # multipliers (penalty only) the force would be off by ~1/penalty
+    np.testing.assert_allclose(again.column("force")[1:], f[2:], rtol=1e-4)

@@ -113,6 +113,8 @@ class _Stepper:
                              "monolithic scheme does not update contact multipliers yet")
         self.solve = Monolithic(opts) if opts.scheme == "monolithic" else stagger
         st = model.initial_state() if state is None else state.copy()
+        if model.contact is not None and st.contact is None:
+            st.contact = model.contact.initial_state()  # a state saved without contact
         self.dy1: np.ndarray | None = None  # the linear predictor, set by start()
         self.y = model.amap.reduce(st.u)
         self.lam0 = st.lam
