@@ -419,11 +419,7 @@ class Contact:
         np.add.at(grad, self.dofs.vertex(self.v).ravel(), -f.ravel())
         if order == 1:
             return E, grad, None
-        # generalised Hessian of the kink max(0, .): a pair counts as active also within
-        # the gap tolerance on the open side, so that a vertex that sits at the kink (a
-        # contact about to open or close) is not left to a Newton step that sees no
-        # stiffness and runs it into the other side, where the line search stalls
-        act = (cs.lam_n - rho * g > -rho * self.tol * 2.0 * self.h).astype(float)
+        act = (q > 0).astype(float)  # the generalised Hessian of max(0, .)
         blocks = (act * rho)[:, None, None] * n[:, :, None] * n[:, None, :] \
             - q[:, None, None] * H
         blocks += (rho * cs.stuck)[:, None, None] * P

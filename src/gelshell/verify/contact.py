@@ -139,7 +139,7 @@ def convergence_table(ns: Sequence[int] = (8, 16, 32), delta: float = 1e-4) -> s
     rows = ["| n | triangles | F / F_Reissner | contact vertices | wall (s) |",
             "|---|---|---|---|---|"]
     for n in ns:
-        r = sphere_plate(n, [delta])
+        r = sphere_plate(n, [delta], grade=2.5)
         rows.append(f"| {n} | {r.n_triangles} | {r.force[0] / reissner_force(delta):.4f} | "
                     f"{r.in_contact[0]} | {r.seconds:.1f} |")
     return "\n".join(rows)
