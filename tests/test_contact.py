@@ -54,11 +54,8 @@ def test_unloading_opens_the_contact_and_the_force_returns_to_zero():
 
 
 def test_frictionless_plate_sliding_changes_nothing():
-    """A frictionless plane slid along itself exerts the same normal force and no
-    tangential force (here: slid along the symmetry plane y = 0 direction x is not
-    allowed, so along the plate normal's plane in the direction (1, 1, 0)/sqrt 2 would
-    break the symmetry too; the eighth model admits no slide at the pole, so the slide is
-    of the plate far from it: a plate with a second stage that moves it along x)."""
+    """A frictionless plane slid along itself (a second stage of its path, along x)
+    exerts the same normal force as before the slide and no tangential force."""
     from gelshell.bcs import Symmetry
     from gelshell.verify.contact import octant_sphere_mesh
 
@@ -167,13 +164,15 @@ def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
     opts = _options(cfg)
     res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts)
     f = res.column("force")
-    n_in = [r.obstacles["plate"][3] for r in res.history]
+    n_in = [r.obstacles["plate"][4] for r in res.history]
     assert np.all(np.diff(f) > 0) and n_in[-1] > n_in[1] >= 1
     t = cfg.parts[0].thickness
     for st in res.states:
         assert model.contact.gaps(st.u, st.lam).min() > -1e-6 * t
     row = _row(res.history[-1])
-    assert row["obstacle_plate_normal"] == pytest.approx(f[-1])
+    assert row["obstacle_plate_force"] == pytest.approx(f[-1])
+    assert row["obstacle_plate_normal"] == pytest.approx(f[-1])  # pressing along -z
+    assert row["obstacle_plate_tangential"] <= 1e-9 * f[-1]
     assert row["obstacle_plate_travel"] == pytest.approx(0.065 * res.history[-1].lam)
     ck = {k: np.asarray(v) for k, v in res.states[1].to_arrays().items()}
     again = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts,

@@ -82,7 +82,9 @@ class Obstacle:
     vertices). ``rough``: no slip while in contact. ``path``: the translation at the end of
     each stage, reached at the load factors ``at`` (increasing, default 1/k, 2/k, ..., 1
     for k stages); linear in between, from 0 at lam = 0; beyond the last stage it stays,
-    below 0 the first stage is extended.
+    below 0 the first stage is extended. ``along``: the direction its force and travel are
+    reported along (the run's force monitor; default the first stage's direction, e.g. a
+    press-then-slide plate reports the slide with ``along = [1, 0, 0]``).
     """
 
     name: str
@@ -96,6 +98,7 @@ class Obstacle:
     rough: bool = False
     path: tuple[Vec3, ...] = ()
     at: tuple[float, ...] = ()
+    along: Vec3 | None = None
 
     def __post_init__(self) -> None:
         if self.shape not in SHAPES:
@@ -131,14 +134,30 @@ class Obstacle:
             return pts[1] * (lam / knots[1])
         return np.array([np.interp(lam, knots, pts[:, c]) for c in range(3)])
 
-    def direction(self) -> np.ndarray:
-        """(3,) unit direction of the first stage (the approach; zero without a path): the
-        direction its force and travel are reported along."""
+    def approach(self) -> np.ndarray:
+        """(3,) unit direction of the first stage (zero without a path)."""
         if not self.path:
             return np.zeros(3)
         d = np.asarray(self.path[0], float)
         n = np.linalg.norm(d)
         return d / n if n > 0 else d
+
+    def direction(self) -> np.ndarray:
+        """(3,) the unit direction its force and travel are reported along: ``along``, else
+        the approach (zero without either)."""
+        if self.along is not None:
+            d = np.asarray(self.along, float)
+            return d / np.linalg.norm(d)
+        return self.approach()
+
+    def pressing(self) -> np.ndarray:
+        """(3,) the unit direction of a pressing force on the shell, which splits the
+        contact force into normal and tangential parts: a plane's normal; for a sphere or
+        cylinder the approach (zero without a path)."""
+        if self.shape == "plane":
+            n = np.asarray(self.normal, float)
+            return n / np.linalg.norm(n)
+        return self.approach()
 
     # ------------------------------------------------------------------ geometry
     def distance(self, X: np.ndarray, d: np.ndarray, lam: float
@@ -188,11 +207,13 @@ class Obstacle:
             out["path"] = [list(p) for p in self.path]
         if self.at:
             out["at"] = list(self.at)
+        if self.along is not None:
+            out["along"] = list(self.along)
         return out
 
 
 _OBSTACLE_KEYS = {"name", "shape", "point", "normal", "axis", "radius", "inside", "set",
-                  "friction", "path", "at"}
+                  "friction", "path", "at", "along"}
 
 
 def obstacle_from_config(i: int, raw: Any) -> Obstacle:
@@ -238,6 +259,10 @@ def obstacle_from_config(i: int, raw: Any) -> Obstacle:
                                              and not isinstance(a, bool) for a in at)):
             raise ConfigError(f"{path}.at = {at!r}: must be a list of load factors")
         kw["at"] = tuple(float(a) for a in at)
+    if "along" in t:
+        kw["along"] = _vec3(f"{path}.along", t["along"])
+        if not any(kw["along"]):
+            raise ConfigError(f"{path}.along = [0, 0, 0]: must be non-zero")
     try:
         return Obstacle(**kw)
     except ValueError as exc:
@@ -480,26 +505,24 @@ class Contact:
 
     def obstacle_forces(self, u: np.ndarray, lam: float, cs: ContactState,
                         weights: np.ndarray | None = None) -> list[dict[str, Any]]:
-        """Per obstacle: name, total force (3,) of the obstacle on the shell, its normal
-        part (along the approach direction: positive when the obstacle presses, the force
-        its drive exerts) and tangential part (its magnitude across the approach), the
-        travel along the approach direction, and the number of vertices in contact. ``weights`` (n,)
-        multiply vertex forces (symmetry images; default 1)."""
+        """Per obstacle: ``name``, ``force`` (3,) the total force of the obstacle on the
+        shell; ``normal`` its part along :meth:`Obstacle.pressing` (a plane's normal: >= 0
+        for frictionless contact) and ``tangential`` the magnitude of the rest; ``along``
+        its component along :meth:`Obstacle.direction` (the reported force), ``travel``
+        the translation along that direction, ``in_contact`` the number of vertices with
+        a positive normal force. ``weights`` (n,) multiply vertex forces (default 1)."""
         f = self._pair_f(u, lam, cs)
         if weights is not None:
             f = f * np.asarray(weights, float)[self.v][:, None]
-        x, g, n, H, T = self._geometry(u, lam)
         out = []
         for i, o in enumerate(self.obstacles):
             m = self.ob == i
             F = f[m].sum(axis=0)
-            d = o.direction()
-            if not np.any(d) and o.shape == "plane":
-                d = -np.asarray(o.normal, float) / np.linalg.norm(o.normal)
-            fn = float(F @ d)
-            ft = float(np.linalg.norm(F - fn * d))
-            out.append({"name": o.name, "force": F, "normal": fn, "tangential": ft,
-                        "travel": float(o.translation(lam) @ d),
+            nref, d = o.pressing(), o.direction()
+            fn = float(F @ nref)
+            out.append({"name": o.name, "force": F, "normal": fn,
+                        "tangential": float(np.linalg.norm(F - fn * nref)),
+                        "along": float(F @ d), "travel": float(o.translation(lam) @ d),
                         "in_contact": int(np.count_nonzero(cs.lam_n[m] > 0))})
         return out
 

@@ -150,10 +150,12 @@ def _row(rec: Any) -> dict[str, Any]:
                  "residual", "running", "converged", "broken", "wall"):
         v = getattr(rec, name)
         row[name] = int(v) if isinstance(v, (bool, np.bool_)) else v
-    for name, (fn, ft, travel, n_in) in getattr(rec, "obstacles", {}).items():
-        # per obstacle: normal and tangential contact force against its travel
+    for name, (fn, ft, along, travel, n_in) in getattr(rec, "obstacles", {}).items():
+        # per obstacle: normal and tangential contact force, the force along its reported
+        # direction and its travel along it (gelshell.contact)
         row[f"obstacle_{name}_normal"] = fn
         row[f"obstacle_{name}_tangential"] = ft
+        row[f"obstacle_{name}_force"] = along
         row[f"obstacle_{name}_travel"] = travel
         row[f"obstacle_{name}_contact_vertices"] = n_in
     return row

@@ -63,7 +63,8 @@ class FractureModel:
         :meth:`separated`.
     obstacles : rigid obstacles (:mod:`gelshell.contact`); without a displacement-controlled
         or radial monitor the first obstacle with a path is monitored: "the force" is its
-        normal contact force (along its approach), "the displacement" its travel.
+        contact force along its reported direction (:meth:`Obstacle.direction`: its
+        approach unless ``along`` is given), "the displacement" its travel along it.
     contact : keyword arguments of :class:`~gelshell.contact.Contact` (penalty, tol, rtol).
     """
 
@@ -291,7 +292,7 @@ class FractureModel:
             if u is None or contact is None:
                 return float("nan")
             return float(self.contact.obstacle_forces(u, lam, contact)[self._obstacle]
-                         ["normal"])
+                         ["along"])
         if self.monitor is None:
             return float("nan")
         dofs = self.shell.dofs
@@ -319,18 +320,16 @@ class FractureModel:
         pm = np.where(mask, state.p, np.inf)
         k = int(np.argmin(pm))
         cracked = (state.p < opts.crack_threshold) & self.can_crack(opts)
-        obstacles: dict[str, tuple[float, float, float, int]] = {}
+        obstacles: dict[str, tuple[float, float, float, float, int]] = {}
         if self.contact is not None and state.contact is not None:
-            for i, d in enumerate(self.contact.obstacle_forces(state.u, state.lam,
-                                                               state.contact)):
-                obstacles[d["name"]] = (d["normal"], d["tangential"], d["travel"],
-                                        d["in_contact"])
+            for d in self.contact.obstacle_forces(state.u, state.lam, state.contact):
+                obstacles[d["name"]] = (d["normal"], d["tangential"], d["along"],
+                                        d["travel"], d["in_contact"])
         if self.monitor is not None:
             force = float(self._along_monitor(rr).sum())
             dmon = float(self._along_monitor(disp).mean())
         elif self._obstacle is not None and obstacles:
-            fn, _, travel, _ = obstacles[self.contact.obstacles[self._obstacle].name]  # type: ignore[union-attr]
-            force, dmon = fn, travel
+            _, _, force, dmon, _ = obstacles[self.contact.obstacles[self._obstacle].name]  # type: ignore[union-attr]
         else:
             force, dmon = float("nan"), float("nan")
         return StepRecord(step=step, lam=state.lam, displacement=dmean, reaction=reac,

@@ -156,8 +156,9 @@ class StepRecord:
     broken: bool
     wall: float                   # seconds for this step, rejected attempts included
     initiation: "Initiation | None" = None  # set on the step at which the crack starts
-    # obstacle name -> (normal force, tangential force, travel, vertices in contact)
-    obstacles: dict[str, tuple[float, float, float, int]] = dataclasses.field(
+    # obstacle name -> (normal force, tangential force, force along its reported
+    # direction, travel along it, vertices in contact) (gelshell.contact)
+    obstacles: dict[str, tuple[float, float, float, float, int]] = dataclasses.field(
         default_factory=dict)
 
 
