@@ -373,7 +373,18 @@ class Contact:
         return len(self.v)
 
     def initial_state(self) -> ContactState:
-        return ContactState.zeros(self.n_pairs)
+        """Zero multipliers; rough pairs that touch in the reference state (gap within the
+        tolerance at lam = 0) start stuck where they are. Why: a model held only by
+        friction (the sheared quarter capsule, whose rotation about the half-turn axis
+        only the rough plates stop) has no stiffness against that motion until a pair
+        sticks, so the first solve would be singular."""
+        cs = ContactState.zeros(self.n_pairs)
+        if self.rough.any():
+            _, g, _, _, T = self._geometry(np.zeros(self.dofs.n_dof), 0.0)
+            start = self.rough & (g <= self.tol * 2.0 * self.h)
+            cs.stuck[start] = True
+            cs.anchor[start] = (self.mesh.points[self.v] - T)[start]
+        return cs
 
     # ------------------------------------------------------------------ geometry
     def _geometry(self, u: np.ndarray, lam: float
