@@ -181,3 +181,28 @@ def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
     # the secant predictor, the continued one from the state: measured 4e-6); without the
     # multipliers (penalty only) the force would be off by ~1/penalty
     np.testing.assert_allclose(again.column("force")[1:], f[2:], rtol=1e-4)
+
+
+@pytest.mark.parametrize("size", [0.14])
+def test_monolithic_scheme_updates_the_multipliers_as_the_staggered_one(size):
+    """The monolithic scheme with contact (Uzawa updates between its Newton solves)
+    reaches the staggered scheme's contact force at the same load (to the staggered
+    tolerance tol_r = 1e-4; measured 1e-7 at h = 0.1), and nothing penetrates."""
+    from gelshell.config import load_config
+    from gelshell.examples import example_path
+    from gelshell.fracture import run_fracture
+    from gelshell.run import _options, build_mesh, build_model
+
+    out = {}
+    for scheme in ("staggered", "monolithic"):
+        cfg = load_config(example_path("capsule-compression-plates"),
+                          [f"geometry.params.size={size}", "solver.lam_end=0.1",
+                           "solver.steps=1", f"solver.scheme={scheme}"])
+        mesh = build_mesh(cfg)
+        model = build_model(cfg, mesh)
+        res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg))
+        assert res.completed
+        assert model.contact.gaps(res.state.u, res.state.lam).min() > -1e-6 * 0.03
+        out[scheme] = res.history[-1].force
+    assert out["monolithic"] == pytest.approx(out["staggered"], rel=1e-4)
+    assert out["staggered"] > 0

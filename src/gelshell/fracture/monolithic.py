@@ -46,6 +46,10 @@ __all__ = ["CoupledSystem", "CoupledPoint", "Monolithic"]
 #: crawled at |R_u| ~ const with alpha 1e-3...1e-1)
 STAGNATION = 2
 
+#: monolithic solves per increment with contact (Uzawa updates of the multipliers between
+#: them, gelshell.contact): two or three are typical
+MAX_UZAWA = 30
+
 
 @dataclass
 class CoupledPoint:
@@ -110,6 +114,9 @@ class CoupledSystem:
         self._pattern: tuple[np.ndarray, np.ndarray] | None = None
         # (indptr, indices) of the last assembled J and its entries' positions in the pattern
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        # the frozen contact multipliers of the current Newton solve (None: no obstacles);
+        # the Monolithic solver updates them between solves (gelshell.contact)
+        self.contact_state = None
 
     # ------------------------------------------------------------------ fields
     def p_of(self, q: np.ndarray) -> np.ndarray:
@@ -130,7 +137,7 @@ class CoupledSystem:
         p = self.p_of(q)
         u = model.amap.expand(y, lam)
         pe = pf.element_field(p)
-        E, r, level = model.forces(u, p, lam)
+        E, r, level = model.forces(u, p, lam, self.contact_state)
         W = model.shell.driving_energy(u, pe)
         return self._finish(Hn, lam, y, q, u, p, pe, E, r, level, W)
 
@@ -149,7 +156,7 @@ class CoupledSystem:
         calls so that PARDISO keeps its symbolic analysis."""
         model, pf, f = self.model, self.pf, self.free
         amap, shell = model.amap, model.shell
-        problem = model.problem.with_phase(pt.pe)
+        problem = model.problem.with_phase(pt.pe).with_contact(self.contact_state)
         _, _, K = problem.energy_gradient_hessian(pt.u, pt.lam)
         ct = coupling_terms(shell, pt.u, pt.pe)
         T = amap.T
@@ -242,7 +249,10 @@ class Monolithic:
             self.system, self.fac = CoupledSystem(model), None
         if self.solver is None:
             self.solver = make_general_solver(opts.newton.linear_solver)
-        out = self._newton(st, lam, y0, opts, can_cut, watch)
+        if model.contact is not None and st.contact is not None:
+            out = self._with_contact(model, st, lam, y0, opts, can_cut, watch)
+        else:
+            out = self._newton(st, lam, y0, opts, can_cut, watch)
         if out.status == "failed" and y_fallback is not None and out.newton <= 2:
             # the predictor led nowhere (as the staggered scheme, try the last solution)
             again = self._newton(st, lam, y_fallback, opts, can_cut, watch)
@@ -268,14 +278,48 @@ class Monolithic:
         att.tangents += out.tangents
         return att
 
+    def _with_contact(self, model: FractureModel, st: FractureState, lam: float,
+                      y0: np.ndarray, opts: FractureOptions, can_cut: bool,
+                      watch: np.ndarray | None) -> Attempt:
+        """Newton on (y, q) at frozen contact multipliers, Uzawa update, repeated (each
+        solve from the last) until the update is feasible (no penetration, no pair
+        changed status: :meth:`gelshell.contact.Contact.update`) and the solve at the
+        updated multipliers needs no iteration (the acceptance test passes at once: the
+        multipliers changed by less than tol_r of the force level)."""
+        assert self.system is not None and model.contact is not None
+        cs = st.contact
+        y, p0 = np.array(y0, float), st.p
+        newton = tangents = 0
+        out = Attempt("failed", reason="contact multipliers not converged")
+        for _ in range(MAX_UZAWA):
+            self.system.contact_state = cs
+            out = self._newton(st, lam, y, opts, can_cut, watch, p0=p0)
+            steps = out.newton
+            newton += steps
+            tangents += out.tangents
+            out.newton, out.tangents = newton, tangents
+            if out.status != "converged":
+                break
+            new, rep = model.contact.update(out.u, lam, cs)  # type: ignore[arg-type]
+            out.contact, out.contact_ok = new, rep.feasible
+            if rep.feasible and steps == 0:
+                break
+            cs, y, p0 = new, out.y, out.p  # type: ignore[assignment]
+        else:
+            out.status, out.reason = "failed", (f"contact multipliers not converged in "
+                                                f"{MAX_UZAWA} monolithic solves")
+        self.system.contact_state = None
+        return out
+
     def _newton(self, st: FractureState, lam: float, y0: np.ndarray, opts: FractureOptions,
-                can_cut: bool, watch: np.ndarray | None) -> Attempt:
-        """Newton on (y, q) from (y0, q(p_n)); status converged, cut (p moved too far) or
-        failed (not converged: the caller decides)."""
+                can_cut: bool, watch: np.ndarray | None,
+                p0: np.ndarray | None = None) -> Attempt:
+        """Newton on (y, q) from (y0, q(p0)) (p0 default: p_n); status converged, cut (p
+        moved too far) or failed (not converged: the caller decides)."""
         cs = self.system
         assert cs is not None and self.solver is not None
         out = Attempt("failed")
-        pt = cs.point(st.H, lam, np.array(y0, float), cs.q_of(st.p))
+        pt = cs.point(st.H, lam, np.array(y0, float), cs.q_of(st.p if p0 is None else p0))
         tol_u = opts.tol_r * pt.level + opts.newton.atol
         merits: list[float] = []
         fresh = False
@@ -339,7 +383,7 @@ class Monolithic:
         p_star = cs.pf.solve(pt.H)
         if not float(np.max(np.abs(p_star - pt.p))) <= opts.tol_p:
             return False
-        E, r, level = cs.model.forces(pt.u, p_star, pt.lam)
+        E, r, level = cs.model.forces(pt.u, p_star, pt.lam, cs.contact_state)
         rn = float(np.linalg.norm(cs.model.amap.reduce_vector(r)))
         if not rn <= opts.tol_r * level + opts.newton.atol:
             return False

@@ -108,9 +108,6 @@ class _Stepper:
         self.model, self.opts, self.lam_end = model, opts, lam_end
         self.tan = TangentCache(make_solver(opts.newton.linear_solver))
         # the increment solver (FractureOptions.scheme); both return an Attempt
-        if opts.scheme == "monolithic" and model.contact is not None:
-            raise ValueError("obstacles (contact) need solver.scheme = \"staggered\": the "
-                             "monolithic scheme does not update contact multipliers yet")
         self.solve = Monolithic(opts) if opts.scheme == "monolithic" else stagger
         st = model.initial_state() if state is None else state.copy()
         if model.contact is not None and st.contact is None:
