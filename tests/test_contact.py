@@ -157,8 +157,8 @@ def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
     from gelshell.run import _options, _row, build_mesh, build_model
 
     cfg = load_config(example_path("capsule-compression-plates"),
-                      ["geometry.params.size=0.1", "solver.lam_end=0.225",
-                       "solver.steps=3", "solver.dlam_max=0.075"])
+                      ["geometry.params.size=0.1", "solver.lam_end=0.1125",
+                       "solver.steps=3", "solver.dlam_max=0.0375"])
     mesh = build_mesh(cfg)
     model = build_model(cfg, mesh)
     opts = _options(cfg)
@@ -173,7 +173,7 @@ def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
     assert row["obstacle_plate_force"] == pytest.approx(f[-1])
     assert row["obstacle_plate_normal"] == pytest.approx(f[-1])  # pressing along -z
     assert row["obstacle_plate_tangential"] <= 1e-9 * f[-1]
-    assert row["obstacle_plate_travel"] == pytest.approx(0.065 * res.history[-1].lam)
+    assert row["obstacle_plate_travel"] == pytest.approx(0.13 * res.history[-1].lam)
     ck = {k: np.asarray(v) for k, v in res.states[1].to_arrays().items()}
     again = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts,
                          state=FractureState.from_arrays(ck))
@@ -196,7 +196,7 @@ def test_monolithic_scheme_updates_the_multipliers_as_the_staggered_one(size):
     out = {}
     for scheme in ("staggered", "monolithic"):
         cfg = load_config(example_path("capsule-compression-plates"),
-                          [f"geometry.params.size={size}", "solver.lam_end=0.1",
+                          [f"geometry.params.size={size}", "solver.lam_end=0.05",
                            "solver.steps=1", f"solver.scheme={scheme}"])
         mesh = build_mesh(cfg)
         model = build_model(cfg, mesh)
