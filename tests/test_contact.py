@@ -206,3 +206,29 @@ def test_monolithic_scheme_updates_the_multipliers_as_the_staggered_one(size):
         out[scheme] = res.history[-1].force
     assert out["monolithic"] == pytest.approx(out["staggered"], rel=1e-4)
     assert out["staggered"] > 0
+
+
+@pytest.mark.slow
+def test_capsule_plates_coarse_run_cracks_in_the_contact_region():
+    """The whole coarse capsule-compression-plates run (h = 0.05 R, ~3-5 min): the force
+    rises while the contact region grows, peaks, and drops by > 40 % in one step when the
+    crack runs (measured: 1.89e-4 -> 9.3e-5 at u/R = 0.115); the crack starts in the
+    flattened contact region near the pole (measured: at the pole, H largest at polar
+    angle 0.148 rad), not at a hole as with the glued cap (docs/seed_devices.md)."""
+    from gelshell.config import load_config
+    from gelshell.examples import example_path
+    from gelshell.fracture import run_fracture
+    from gelshell.run import _options, build_mesh, build_model
+
+    cfg = load_config(example_path("capsule-compression-plates"),
+                      ["geometry.params.size=0.05"])
+    mesh = build_mesh(cfg)
+    model = build_model(cfg, mesh)
+    res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg))
+    assert res.initiation is not None
+    k = res.initiation.step
+    f = res.column("force")
+    assert f[k] < 0.6 * f[k - 1]
+    x = np.asarray(res.initiation.point)
+    assert np.arccos(x[2] / np.linalg.norm(x)) < 0.2
+    assert res.history[k - 1].obstacles["plate"][4] > 20  # a contact region, not a point
