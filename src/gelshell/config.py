@@ -50,6 +50,14 @@ Schema (all sections but ``geometry`` and ``parts`` optional)::
     type = "pressure"
     value = 0.01
 
+    [[obstacle]]                          # a rigid obstacle in contact (docs/contact.md):
+    name = "plate"                        #   shape = plane | sphere | cylinder
+    shape = "plane"
+    point = [0, 0, 1.015]
+    normal = [0, 0, -1]                   # towards the shell
+    friction = "frictionless"             # or "rough" (no slip while in contact)
+    path = [[0, 0, -0.1]]                 # translation at the end of each stage
+
     [solver]                              # load path, and the staggered solver's options:
     lam_end = 1.0                         # the load factor to reach
     steps = 50                            # sets the first increment, lam_end / steps

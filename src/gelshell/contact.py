@@ -598,11 +598,10 @@ def solve_contact_step(problem: Any, amap: Any, y0: np.ndarray, lam: float,
         nr = newton(pk, amap, y, lam, opts, solver, force_scale=fs)
         its += nr.iterations
         if not nr.converged:
-            # an update that corrects the multipliers (or opens a contact) by so little
-            # that the energy change
-            # of the correction is below the energy's round-off (measured: 1e-22 of an
-            # energy of 3e-13 on the sphere pressed by 0.01 t), and the energy line
-            # search stalls; the problem is then quadratic to round-off: full steps
+            # an update that corrects the multipliers by so little that the energy
+            # change of the correction is below the energy's round-off (measured: 1e-22
+            # of an energy of 3e-13 on the sphere pressed by 0.01 t) stalls the energy
+            # line search; the problem is then quadratic to round-off: full Newton steps
             nr = newton(pk, amap, y, lam, dataclasses.replace(opts, line_search=False),
                         solver, force_scale=fs)
             its += nr.iterations
