@@ -232,3 +232,26 @@ def test_capsule_plates_coarse_run_cracks_in_the_contact_region():
     x = np.asarray(res.initiation.point)
     assert np.arccos(x[2] / np.linalg.norm(x)) < 0.2
     assert res.history[k - 1].obstacles["plate"][4] > 20  # a contact region, not a point
+
+
+@pytest.mark.slow
+def test_capsule_between_rough_plates_rolls_when_sheared():
+    """The coarse capsule-shear-plates run (h = 0.06 R, ~3 min): squeezed by 0.05 R and
+    then slid by 0.1 R, the capsule rolls between the rough plates: the force along the
+    slide stays below 5 % of the normal force (measured 1.8e-6 against 1.5e-4; the glued
+    cap's shear force peaks at 2.1e-4), the patch stays stuck (no pair slips: the run
+    converged with rough contact), and no crack starts (docs/seed_devices.md)."""
+    from gelshell.config import load_config
+    from gelshell.examples import example_path
+    from gelshell.fracture import run_fracture
+    from gelshell.run import _options, build_mesh, build_model
+
+    cfg = load_config(example_path("capsule-shear-plates"), ["geometry.params.size=0.06"])
+    mesh = build_mesh(cfg)
+    model = build_model(cfg, mesh)
+    res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg))
+    assert res.completed and res.initiation is None
+    normal = np.array([r.obstacles["plate"][0] for r in res.history])
+    along = np.abs(res.column("force"))
+    assert along.max() < 0.05 * normal.max()
+    assert res.state.contact.stuck.sum() > 10
