@@ -11,6 +11,8 @@ can be drawn again, e.g. at other contour levels. The PNGs (as the seed's figure
   against the mean radial displacement; the manifest's ``monitor`` entry says which), with
   crack initiation marked; a run without a monitored force plots the strain energy against
   the load factor;
+* ``contact_forces.png`` (runs with rigid obstacles): each obstacle's normal and
+  tangential contact force against its travel;
 * ``stress_<tag>.png``, ``phase_<tag>.png``: contours of the effective stress / mu (cell
   data ``von_mises_over_mu``, each part divided by its own mu) and of the phase field
   (point data ``p``) on the deformed surface, for tag ``at_<level>`` at each contour level,
@@ -67,6 +69,7 @@ def draw_pictures(folder: Path, levels: Sequence[float] | None = None) -> list[P
             marks.append(("crack initiation", x[sel[0]], y[sel[0]]))
     written = [plot_curves([(name, x, y)], folder / "force_displacement.png", xlabel=xlabel,
                            ylabel=ylabel, title=name, marks=marks)]
+    written += _contact_forces(name, rows, folder)
     series = _series_files(folder / "fields.pvd")
     if not series:
         log.info("pictures: %s has no ParaView series (output.vtu = false): no contours",
@@ -127,8 +130,31 @@ def _curve(rows: list[dict[str, Any]], monitor: Any = None
     if np.isfinite(f).any() and np.isfinite(d).any():
         if isinstance(monitor, dict) and monitor.get("kind") == "radial":
             return d, f, f"radial displacement of {monitor.get('set')}", "radial reaction"
+        if isinstance(monitor, dict) and monitor.get("kind") == "obstacle":
+            ob = monitor.get("obstacle")
+            return d, f, f"travel of {ob}", f"contact force of {ob}"
         return d, f, "displacement", "force"
     return col("lam"), col("strain_energy"), "load factor", "strain energy"
+
+
+def _contact_forces(name: str, rows: list[dict[str, Any]], folder: Path) -> list[Path]:
+    """``contact_forces.png``: each obstacle's normal and tangential contact force against
+    its travel (the obstacle_* columns of history.csv, gelshell.contact); none without
+    obstacles."""
+    from .plots import plot_curves
+
+    obstacles = sorted(k[len("obstacle_"):-len("_normal")] for k in rows[0]
+                       if k.startswith("obstacle_") and k.endswith("_normal"))
+    if not obstacles:
+        return []
+    curves = []
+    for ob in obstacles:
+        travel = np.array([_number(r.get(f"obstacle_{ob}_travel")) for r in rows])
+        for part in ("normal", "tangential"):
+            curves.append((f"{ob}: {part}", travel,
+                           np.array([_number(r.get(f"obstacle_{ob}_{part}")) for r in rows])))
+    return [plot_curves(curves, folder / "contact_forces.png", xlabel="travel",
+                        ylabel="contact force", title=f"{name}: contact forces")]
 
 
 def _number(v: Any) -> float:
