@@ -57,6 +57,7 @@ from .newton import NewtonOptions
 log = logging.getLogger(__name__)
 
 from .bcs import BoundaryCondition, bc_from_config
+from .contact import Obstacle, obstacle_from_config
 from .loads import ConfigLoad, load_from_config
 from .materials import MATERIALS, Hydrogel, Material
 from .schema import ConfigError, _fmt, _keys, _num, _str, _table
@@ -137,6 +138,7 @@ class SimulationConfig:
     parts: tuple[PartConfig, ...]
     bcs: tuple[BoundaryCondition, ...] = ()  # gelshell.bcs objects
     loads: tuple[ConfigLoad, ...] = ()       # gelshell.loads objects
+    obstacles: tuple[Obstacle, ...] = ()     # gelshell.contact obstacles ([[obstacle]])
     solver: SolverConfig = SolverConfig()
     phasefield: PhaseFieldConfig = PhaseFieldConfig()
     output: OutputConfig = OutputConfig()
@@ -145,9 +147,10 @@ class SimulationConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """The configuration as the tables of its TOML file (the manifest's "config"): the
-        same sections and keys ([[bc]], [[load]], [solver.newton], crack_threshold in
-        [phasefield]), unset keys left out, so that a config copied out of a manifest
-        parses to this one (``source``, the file it came from, is not part of it)."""
+        same sections and keys ([[bc]], [[load]], [[obstacle]], [solver.newton],
+        crack_threshold in [phasefield]), unset keys left out, so that a config copied out
+        of a manifest parses to this one (``source``, the file it came from, is not part of
+        it)."""
         opts = self.solver.options
         solver: dict[str, Any] = {"lam_end": self.solver.lam_end, "steps": self.solver.steps,
                                   "max_steps": self.solver.max_steps}
@@ -160,6 +163,7 @@ class SimulationConfig:
             "name": self.name, "description": self.description or None,
             "geometry": asdict(self.geometry), "parts": [p.to_config() for p in self.parts],
             "bc": [b.to_config() for b in self.bcs], "load": [ld.to_config() for ld in self.loads],
+            "obstacle": [o.to_config() for o in self.obstacles],
             "solver": solver, "phasefield": phase, "output": asdict(self.output)}
         return _plain(out)
 
@@ -403,8 +407,8 @@ def _solver(raw: Any, phase: Any) -> SolverConfig:
 
 def parse_config(raw: Mapping[str, Any], source: str | None = None) -> SimulationConfig:
     """Validate a configuration given as nested dicts (e.g. parsed TOML)."""
-    _keys("", raw, {"name", "description", "geometry", "parts", "bc", "load", "solver",
-                    "phasefield", "output"}, {"geometry", "parts"})
+    _keys("", raw, {"name", "description", "geometry", "parts", "bc", "load", "obstacle",
+                    "solver", "phasefield", "output"}, {"geometry", "parts"})
     name = _str("name", raw.get("name", Path(source).stem if source else "run"))
     # a plain folder name: no separator, and no leading dot ("." and ".." would put the
     # results into the working folder or its parent, ".x" would hide them)
@@ -419,7 +423,8 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
     dup = sorted({i for i in ids if ids.count(i) > 1})
     if dup:
         raise ConfigError(f"parts: part id {dup[0]} is given twice")
-    for key, what in (("bc", "boundary conditions"), ("load", "loads")):
+    for key, what in (("bc", "boundary conditions"), ("load", "loads"),
+                      ("obstacle", "rigid obstacles")):
         if key in raw and not isinstance(raw[key], list):
             raise ConfigError(f"{key}: must be a list of tables ([[{key}]]) of {what}")
     return SimulationConfig(
@@ -429,6 +434,7 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
         parts=parts,
         bcs=tuple(bc_from_config(i, b) for i, b in enumerate(raw.get("bc", []))),
         loads=tuple(load_from_config(i, b) for i, b in enumerate(raw.get("load", []))),
+        obstacles=_obstacles(raw.get("obstacle", [])),
         solver=_solver(raw.get("solver", {}), raw.get("phasefield", {})),
         phasefield=_section("phasefield", _without(raw.get("phasefield", {}),
                                                    ("crack_threshold", "initiation_threshold")),
@@ -440,7 +446,8 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
 
 def check_sets(cfg: SimulationConfig, mesh: Any) -> None:
     """Every set name the configuration uses exists in ``mesh`` (a SurfaceMesh): the
-    ``set`` (tie: ``slave``, ``master``) of each [[bc]] and [[load]], ``phasefield.precrack``
+    ``set`` (tie: ``slave``, ``master``) of each [[bc]], [[load]] and [[obstacle]],
+    ``phasefield.precrack``
     and ``phasefield.separate``. Why here and before the model is built: the message can
     then name the table the user wrote (``bc[2].set``) and the file, which the constraint
     builder, seeing only a set name, cannot (issue 19 item 6). Whether a set is of the
@@ -452,6 +459,9 @@ def check_sets(cfg: SimulationConfig, mesh: Any) -> None:
             for attr in ("set", "slave", "master"):
                 if isinstance(getattr(item, attr, None), str):
                     uses.append((f"{key}[{i}].{attr}", getattr(item, attr)))
+    for i, ob in enumerate(cfg.obstacles):
+        if ob.set is not None:
+            uses.append((f"obstacle[{i}].set", ob.set))
     pc = cfg.phasefield
     if pc.precrack:
         uses.append(("phasefield.precrack", pc.precrack))
@@ -464,6 +474,14 @@ def check_sets(cfg: SimulationConfig, mesh: Any) -> None:
                                 for kind, names in mesh.set_names().items())
             raise ConfigError(f"{where}{path} = {name!r}: the mesh has no set {name!r} "
                               f"({listing})")
+def _obstacles(raw: list[Any]) -> tuple[Obstacle, ...]:
+    """The [[obstacle]] tables (gelshell.contact); ConfigError for a repeated name."""
+    out = tuple(obstacle_from_config(i, o) for i, o in enumerate(raw))
+    names = [o.name for o in out]
+    for i, n in enumerate(names):
+        if n in names[:i]:
+            raise ConfigError(f"obstacle[{i}].name = {n!r}: given twice")
+    return out
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
@@ -628,6 +646,13 @@ def schema_keys() -> list[SchemaKey]:
         d = _field_defaults(cls)
         out += [SchemaKey(f"load:{kind}", k, REQUIRED if k in required else d.get(k))
                 for k in sorted(allowed - {"type"}, key=_key_order)]
+    from .contact import OBSTACLE_KEYS, Obstacle
+
+    ob = _field_defaults(Obstacle)
+    ob["friction"] = "frictionless"
+    kinds = {"shape": "str", "friction": "str", "along": "Sequence[float]"}
+    out += [SchemaKey("obstacle", k, REQUIRED if k in ("name", "shape", "point") else
+                      ob.get(k), kinds.get(k, "")) for k in OBSTACLE_KEYS]
     out += [SchemaKey("solver", k, v) for k, v in _field_defaults(SolverConfig).items()
             if k != "options"]
     out += [SchemaKey("solver", k, v) for k, v in _field_defaults(FractureOptions).items()

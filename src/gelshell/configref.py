@@ -240,6 +240,22 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
                          "the force monitor against the sets that hold the structure)"),
         "crack_threshold": ("-", "a vertex is cracked when p is below this"),
     },
+    "obstacle": {
+        "name": ("", "the obstacle's name (history columns obstacle_NAME_*)"),
+        "shape": ("", "\"plane\", \"sphere\" or \"cylinder\""),
+        "point": ("length", "a point of the plane / the sphere's centre / a point of the "
+                            "cylinder's axis, at lam = 0"),
+        "normal": ("-", "plane: its normal, pointing to the side of the shell"),
+        "axis": ("-", "cylinder: the direction of its axis"),
+        "radius": ("length", "sphere, cylinder: the radius (> 0)"),
+        "inside": ("", "sphere, cylinder: the shell is inside it (a vessel wall)"),
+        "set": ("", "the vertex set that may touch it (default: every vertex)"),
+        "friction": ("", "\"frictionless\" or \"rough\" (no slip while in contact)"),
+        "path": ("length", "the translation at the end of each stage, [[x, y, z], ...]"),
+        "at": ("-", "the load factors that end the stages (default 1/k, ..., 1)"),
+        "along": ("-", "the direction its force and travel are reported along (default: "
+                       "the first stage's)"),
+    },
     "output": {
         "folder": ("", "results folder (default results/NAME; `--out` wins)"),
         "contour_levels": ("as the curve's x", "monitored displacements at which stress "
@@ -259,6 +275,7 @@ TABLES: dict[str, str] = {
     "parts": "[[parts]]",
     "bc": "[[bc]]",
     "load": "[[load]]",
+    "obstacle": "[[obstacle]]: rigid obstacles in contact (docs/contact.md)",
     "solver": "[solver]",
     "solver.newton": "[solver.newton]",
     "phasefield": "[phasefield]",

@@ -11,6 +11,8 @@ can be drawn again, e.g. at other contour levels. The PNGs (as the seed's figure
   against the mean radial displacement; the manifest's ``monitor`` entry says which), with
   crack initiation marked; a run without a monitored force plots the strain energy against
   the load factor;
+* ``contact_forces.png`` (runs with rigid obstacles): each obstacle's normal and
+  tangential contact force against its travel;
 * ``stress_<tag>.png``, ``phase_<tag>.png``: contours of the effective stress / mu (cell
   data ``von_mises_over_mu``: the largest value over the thickness points, i.e. of either
   face, each part divided by its own mu) and of the phase field (point data ``p``; the
@@ -86,6 +88,7 @@ def draw_pictures(folder: Path, levels: Sequence[float] | None = None) -> list[P
                       x[bad], y[bad], "warning"))
     written = [plot_curves([("", x, y)], folder / "force_displacement.png", xlabel=xlabel,
                            ylabel=ylabel, title=name, marks=marks)]
+    written += _contact_forces(name, rows, folder)
     series = _series_files(folder / "fields.pvd")
     if not series:
         log.info("pictures: %s has no ParaView series (output.vtu = false): no contours",
@@ -252,6 +255,9 @@ def _curve(rows: list[dict[str, Any]], monitor: Any = None
         if isinstance(monitor, dict) and monitor.get("kind") == "radial":
             return (d, f, f"radial displacement of {monitor.get('set')} {LENGTH}",
                     f"radial reaction {FORCE}")
+        if isinstance(monitor, dict) and monitor.get("kind") == "obstacle":
+            ob = monitor.get("obstacle")
+            return d, f, f"travel of {ob} {LENGTH}", f"contact force of {ob} {FORCE}"
         if isinstance(monitor, dict) and monitor.get("set"):
             along = _direction(monitor.get("direction"))
             return (d, f, f"displacement u{along} of {monitor['set']} {LENGTH}",
@@ -279,6 +285,26 @@ def _direction(d: Any) -> str:
         if a[k] > 0 and np.isclose(a[k], np.linalg.norm(a)):
             return "_" + "xyz"[k]
     return ""
+
+
+def _contact_forces(name: str, rows: list[dict[str, Any]], folder: Path) -> list[Path]:
+    """``contact_forces.png``: each obstacle's normal and tangential contact force against
+    its travel (the obstacle_* columns of history.csv, gelshell.contact); none without
+    obstacles."""
+    from .plots import plot_curves
+
+    obstacles = sorted(k[len("obstacle_"):-len("_normal")] for k in rows[0]
+                       if k.startswith("obstacle_") and k.endswith("_normal"))
+    if not obstacles:
+        return []
+    curves = []
+    for ob in obstacles:
+        travel = np.array([_number(r.get(f"obstacle_{ob}_travel")) for r in rows])
+        for part in ("normal", "tangential"):
+            curves.append((f"{ob}: {part}", travel,
+                           np.array([_number(r.get(f"obstacle_{ob}_{part}")) for r in rows])))
+    return [plot_curves(curves, folder / "contact_forces.png", xlabel=f"travel {LENGTH}",
+                        ylabel=f"contact force {FORCE}", title=f"{name}: contact forces")]
 
 
 def _number(v: Any) -> float:

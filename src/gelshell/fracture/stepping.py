@@ -94,7 +94,7 @@ def _linear_predictor(model: FractureModel, st: FractureState, tan: TangentCache
 def _start_record(model: FractureModel, st: FractureState, opts: FractureOptions
                   ) -> tuple[StepRecord, float]:
     """The record of the starting state (no iterations) and its force level."""
-    E, r, level = model.forces(st.u, st.p, st.lam)
+    E, r, level = model.forces(st.u, st.p, st.lam, st.contact)
     rn0 = float(np.linalg.norm(model.amap.reduce_vector(r)))
     info0 = dict(newton_iterations=0, tangents=0, stagger_iterations=0, cutbacks=0, dp=0.0,
                  running=False, converged=True, broken=False, wall=0.0)
@@ -111,8 +111,14 @@ class _Stepper:
         # the increment solver (FractureOptions.scheme); both return an Attempt
         self.solve = Monolithic(opts) if opts.scheme == "monolithic" else stagger
         st = model.initial_state() if state is None else state.copy()
-        self.restart = st.restart  # the stepping's state saved with st (empty: a new run)
+        # the stepping's state saved with st (empty: a new run). A continuation towards
+        # another lam_end (e.g. unloading from a loaded state) is a new load path: it starts
+        # afresh from st, with its own start, predictor and increment bounds
+        self.restart = st.restart if float(st.restart.get("lam_end", lam_end)) == lam_end \
+            else {}
         st.restart = {}
+        if model.contact is not None and st.contact is None:
+            st.contact = model.contact.initial_state()  # a state saved without contact
         self.dy1: np.ndarray | None = None  # the linear predictor, set by start()
         self.y = model.amap.reduce(st.u)
         # the load path's start: a resumed run keeps the uninterrupted run's, so that its
@@ -143,7 +149,7 @@ class _Stepper:
         """What the stepping carries from the accepted step ``rec`` to the next increment,
         as plain arrays (kept in ``FractureState.restart``, so in a checkpoint):
 
-        lam0 (the run's start), prev_lam / prev_y (the step before: the secant predictor),
+        lam0 / lam_end (the run's load path), prev_lam / prev_y (the step before: the secant predictor),
         prev_smooth, fnorm (the force level), stalls (unconverged steps in a row),
         before_force (``rec.force``: the break test compares the next step with it),
         tan_y / tan_lam / tan_pe (where the cached mechanics tangent was assembled, if one
@@ -152,7 +158,8 @@ class _Stepper:
         Why: a run continued from a state without these starts with another predictor and
         another tangent, so its Newton iterations and its last digits differ from the
         uninterrupted run's (docs/results.md#exact-resume)."""
-        out: dict[str, object] = {"lam0": self.lam0, "prev_smooth": self.prev_smooth,
+        out: dict[str, object] = {"lam0": self.lam0, "lam_end": self.lam_end,
+                                  "prev_smooth": self.prev_smooth,
                                   "fnorm": self.fnorm, "stalls": self.stalls,
                                   "before_force": rec.force}
         if self.prev is not None:
@@ -262,7 +269,8 @@ class _Stepper:
         self.y = att.y  # type: ignore[assignment]
         st = FractureState(lam=self.lam_try, u=att.u, p=att.p, H=att.H,  # type: ignore[arg-type]
                            step=old.step + 1, dlam=None, initiated=old.initiated,
-                           peak_force=old.peak_force, peak_lam=old.peak_lam)
+                           peak_force=old.peak_force, peak_lam=old.peak_lam,
+                           contact=att.contact)  # type: ignore[arg-type]
         info = dict(newton_iterations=att.newton, tangents=att.tangents,
                     stagger_iterations=att.stagger,
                     cutbacks=n_cut, dp=att.dp, running=att.running,

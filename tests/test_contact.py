@@ -1,0 +1,257 @@
+"""Rigid obstacles and contact (gelshell.contact, docs/contact.md): Reissner's point-load
+stiffness of a thin sphere pressed by a plate, independence of the penalty, unloading,
+frictionless and rough sliding, the [[obstacle]] table."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gelshell.bcs import Clamp, build_constraints
+from gelshell.config import ConfigError
+from gelshell.contact import Contact, Obstacle, obstacle_from_config, solve_contact_path
+from gelshell.geometry.simple import rectangle
+from gelshell.problem import ShellProblem
+from gelshell.shell.model import Section, ShellModel
+from gelshell.verify.contact import reissner_force, sphere_plate
+from gelshell.verify.obstacle import linear_material
+
+D = 1e-4  # plate approach 0.01 t (delta << t)
+
+
+def test_sphere_plate_reissner_within_5_percent():
+    """A full sphere t/R = 0.01 pressed by a frictionless plate: F = 4 E t^2 delta / (R
+    sqrt(3 (1 - nu^2))) within 5 % (16 x 16 octant, graded), the plate touches only the
+    pole, nothing penetrates, no tangential force."""
+    r = sphere_plate(16, [D, 2 * D], grade=2.5)
+    ratio = r.force / np.array([reissner_force(d) for d in r.delta])
+    assert np.all(np.abs(ratio - 1.0) < 0.05), ratio
+    assert abs(ratio[1] / ratio[0] - 1.0) < 0.01  # linear in delta
+    assert np.all(r.in_contact == 1)
+    assert r.min_gap.min() > -1e-6                # tolerance 1e-6 t
+    assert np.all(np.abs(r.tangential) <= 1e-9 * np.abs(r.force))
+
+
+def test_answer_does_not_depend_on_the_penalty():
+    """The augmented Lagrangian's fixed point is the constrained equilibrium: a 100-fold
+    change of the penalty changes the force by no more than the multiplier tolerance,
+    while the first (penalty-only) solve's penetration differs by about that factor."""
+    a = sphere_plate(8, [D], penalty=10.0, grade=2.5)
+    b = sphere_plate(8, [D], penalty=1000.0, grade=2.5)
+    assert abs(a.force[0] / b.force[0] - 1.0) < 1e-5
+    assert a.uzawa[0] >= b.uzawa[0]  # a smaller penalty needs more updates
+
+
+def test_unloading_opens_the_contact_and_the_force_returns_to_zero():
+    """The plate moves back: the force retraces the loading branch (elastic), and once
+    the plate is above the pole the contact is open, the force is zero and the shell is
+    back in its reference state (the gap is the plate's lift)."""
+    r = sphere_plate(8, [0.5 * D, D, 2 * D, D, 0.5 * D, -D], grade=2.5)
+    assert r.force[3] == pytest.approx(r.force[1], rel=1e-6)
+    assert r.force[4] == pytest.approx(r.force[0], rel=1e-6)
+    assert r.force[5] == 0.0 and r.in_contact[5] == 0
+    assert r.min_gap[5] == pytest.approx(D / 0.01, rel=1e-6)
+
+
+def test_frictionless_plate_sliding_changes_nothing():
+    """A frictionless plane slid along itself (a second stage of its path, along x)
+    exerts the same normal force as before the slide and no tangential force."""
+    from gelshell.bcs import Symmetry
+    from gelshell.verify.contact import octant_sphere_mesh
+
+    mesh = octant_sphere_mesh(8, 2.5)
+    bcs = [Symmetry(s, n) for s, n in (("sym_x", (1.0, 0, 0)), ("sym_y", (0, 1.0, 0)),
+                                       ("sym_z", (0, 0, 1.0)))]
+    mirror, amap = build_constraints(mesh, bcs)
+    sec = Section(0.01, linear_material(1.0, 0.3))
+    model = ShellModel(mesh, sec, mirror_edges=mirror)
+    K0 = model.energy_gradient_hessian(np.zeros(model.n_dof))[2]
+    plate = Obstacle("plate", point=(0, 0, 1.005), normal=(0, 0, -1.0),
+                     path=((0, 0, -D), (0.3, 0.0, -D)))
+    contact = Contact.build(mesh, {0: sec}, [plate], K0)
+    problem = ShellProblem(model, contact=contact)
+    steps = solve_contact_path(problem, amap, [0.5, 1.0])
+    f = [contact.obstacle_forces(amap.expand(s.y, s.lam), s.lam, s.state)[0] for s in steps]
+    assert f[1]["normal"] == pytest.approx(f[0]["normal"], rel=1e-8)
+    assert f[1]["tangential"] <= 1e-9 * f[1]["normal"]
+
+
+def _indented_sheet(rough: bool, slide: float):
+    """A clamped flat 1 x 1 sheet (t = 0.05) pressed at its centre by a rigid sphere of
+    radius 0.5 by 0.02, then slid by ``slide`` along x."""
+    mesh = rectangle(12, 12, 1.0, 1.0)
+    t = 0.05
+    bcs = [Clamp(s) for s in ("left", "right", "bottom", "top")]
+    mirror, amap = build_constraints(mesh, bcs)
+    sec = Section(t, linear_material(1.0, 0.3))
+    model = ShellModel(mesh, sec, mirror_edges=mirror)
+    K0 = model.energy_gradient_hessian(np.zeros(model.n_dof))[2]
+    ball = Obstacle("ball", "sphere", point=(0.5, 0.5, 0.5 + t / 2), radius=0.5,
+                    rough=rough, path=((0.0, 0.0, -0.02), (slide, 0.0, -0.02)))
+    contact = Contact.build(mesh, {0: sec}, [ball], K0)
+    problem = ShellProblem(model, contact=contact)
+    steps = solve_contact_path(problem, amap, [0.25, 0.5, 0.75, 1.0])
+    return mesh, model, amap, problem, contact, steps
+
+
+def test_rough_sliding_carries_a_tangential_force_in_equilibrium():
+    """A rough sphere pressed into a clamped sheet and slid along x drags the sheet: the
+    tangential force on the sheet points along the slide, the stuck vertices move with
+    the sphere (no slip beyond the tolerance), and the clamps' reactions balance the
+    contact force (global equilibrium). Frictionless, the same slide gives a far smaller
+    tangential force (only from the inclined normals of the curved indenter)."""
+    mesh, model, amap, problem, contact, steps = _indented_sheet(True, 0.004)
+    s = steps[-1]
+    u = amap.expand(s.y, s.lam)
+    rep = contact.obstacle_forces(u, s.lam, s.state)[0]
+    F = rep["force"]
+    assert F[0] > 0.1 * abs(F[2]) and F[2] < 0
+    assert s.state.stuck.any()
+    # global equilibrium: the clamps' reactions balance the contact force (the shell's
+    # internal forces at the clamped vertices sum to minus the force at the contact)
+    r = model.energy_gradient(u)[1]
+    reac = model.dofs.displacements(amap.reactions(r))
+    held = np.unique(np.concatenate([mesh.vertex_set(s) for s in
+                                     ("left", "right", "bottom", "top")]))
+    # (normal: to 1e-6; tangential to 1e-3: the clamps' director slots are planes fixed in
+    # space, so the energy is not exactly translation invariant and they carry 8e-4 of
+    # the tangential force; measured)
+    R = reac[held].sum(axis=0)
+    assert R[2] == pytest.approx(-F[2], rel=1e-6)
+    assert np.allclose(R[:2], -F[:2], rtol=1e-3, atol=1e-3 * abs(F[0]))
+    # stuck vertices: their position relative to the sphere is the anchor
+    x = mesh.points[contact.v] + model.dofs.displacements(u)[contact.v]
+    T = contact.obstacles[0].translation(s.lam)
+    st = s.state.stuck
+    slip = x[st] - T - s.state.anchor[st]
+    assert np.abs(slip[:, :2]).max() < 1e-5 * 0.05
+    _, _, amap2, _, contact2, steps2 = _indented_sheet(False, 0.004)
+    s2 = steps2[-1]
+    rep2 = contact2.obstacle_forces(amap2.expand(s2.y, s2.lam), s2.lam, s2.state)[0]
+    assert abs(rep2["force"][0]) < 0.2 * F[0]
+
+
+def test_obstacle_table():
+    ob = obstacle_from_config(0, {"name": "top", "shape": "plane", "point": [0, 0, 1],
+                                  "normal": [0, 0, -1], "friction": "rough",
+                                  "path": [[0, 0, -0.1], [0.1, 0, -0.1]], "at": [0.5, 1]})
+    assert ob.rough and ob.translation(0.75).tolist() == pytest.approx([0.05, 0, -0.1])
+    assert ob.translation(0.25).tolist() == pytest.approx([0, 0, -0.05])
+    assert obstacle_from_config(0, ob.to_config()) == ob
+    with pytest.raises(ConfigError, match="radius"):
+        obstacle_from_config(1, {"name": "b", "shape": "sphere", "point": [0, 0, 0]})
+    with pytest.raises(ConfigError, match="obstacle\\[2\\]"):
+        obstacle_from_config(2, {"name": "b", "shape": "plane", "point": [0, 0, 0],
+                                 "normal": [0, 0, 1], "colour": 1})
+
+
+def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
+    """capsule-compression-plates on a coarse mesh (h = 0.1 R), three steps: the plate's
+    force and its contact region grow, nothing penetrates by more than the tolerance
+    (1e-6 t), the history has the obstacle's columns, and a run continued from the
+    checkpoint arrays of step 1 (the multipliers are part of the state) reproduces
+    steps 2-3 (~10 s)."""
+    from gelshell.config import load_config
+    from gelshell.examples import example_path
+    from gelshell.fracture import FractureState, run_fracture
+    from gelshell.run import _options, _row, build_mesh, build_model
+
+    cfg = load_config(example_path("capsule-compression-plates"),
+                      ["geometry.params.size=0.1", "solver.lam_end=0.1125",
+                       "solver.steps=3", "solver.dlam_max=0.0375"])
+    mesh = build_mesh(cfg)
+    model = build_model(cfg, mesh)
+    opts = _options(cfg)
+    res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts)
+    f = res.column("force")
+    n_in = [r.obstacles["plate"][4] for r in res.history]
+    assert np.all(np.diff(f) > 0) and n_in[-1] > n_in[1] >= 1
+    t = cfg.parts[0].thickness
+    for st in res.states:
+        assert model.contact.gaps(st.u, st.lam).min() > -1e-6 * t
+    row = _row(res.history[-1])
+    assert row["obstacle_plate_force"] == pytest.approx(f[-1])
+    assert row["obstacle_plate_normal"] == pytest.approx(f[-1])  # pressing along -z
+    assert row["obstacle_plate_tangential"] <= 1e-9 * f[-1]
+    assert row["obstacle_plate_travel"] == pytest.approx(0.13 * res.history[-1].lam)
+    ck = {k: np.asarray(v) for k, v in res.states[1].to_arrays().items()}
+    again = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts,
+                         state=FractureState.from_arrays(ck))
+    # to the staggered tolerance tol_r = 1e-4 (the uninterrupted run starts step 2 from
+    # the secant predictor, the continued one from the state: measured 4e-6); without the
+    # multipliers (penalty only) the force would be off by ~1/penalty
+    np.testing.assert_allclose(again.column("force")[1:], f[2:], rtol=1e-4)
+
+
+@pytest.mark.parametrize("size", [0.14])
+def test_monolithic_scheme_updates_the_multipliers_as_the_staggered_one(size):
+    """The monolithic scheme with contact (Uzawa updates between its Newton solves)
+    reaches the staggered scheme's contact force at the same load (to the staggered
+    tolerance tol_r = 1e-4; measured 1e-7 at h = 0.1), and nothing penetrates."""
+    from gelshell.config import load_config
+    from gelshell.examples import example_path
+    from gelshell.fracture import run_fracture
+    from gelshell.run import _options, build_mesh, build_model
+
+    out = {}
+    for scheme in ("staggered", "monolithic"):
+        cfg = load_config(example_path("capsule-compression-plates"),
+                          [f"geometry.params.size={size}", "solver.lam_end=0.05",
+                           "solver.steps=1", f"solver.scheme={scheme}"])
+        mesh = build_mesh(cfg)
+        model = build_model(cfg, mesh)
+        res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg))
+        assert res.completed
+        assert model.contact.gaps(res.state.u, res.state.lam).min() > -1e-6 * 0.03
+        out[scheme] = res.history[-1].force
+    assert out["monolithic"] == pytest.approx(out["staggered"], rel=1e-4)
+    assert out["staggered"] > 0
+
+
+@pytest.mark.slow
+def test_capsule_plates_coarse_run_cracks_in_the_contact_region():
+    """The whole coarse capsule-compression-plates run (h = 0.05 R, ~3-5 min): the force
+    rises while the contact region grows, peaks, and drops by > 40 % in one step when the
+    crack runs (measured: 1.89e-4 -> 9.3e-5 at u/R = 0.115); the crack starts in the
+    flattened contact region near the pole (measured: at the pole, H largest at polar
+    angle 0.148 rad), not at a hole as with the glued cap (docs/seed_devices.md)."""
+    from gelshell.config import load_config
+    from gelshell.examples import example_path
+    from gelshell.fracture import run_fracture
+    from gelshell.run import _options, build_mesh, build_model
+
+    cfg = load_config(example_path("capsule-compression-plates"),
+                      ["geometry.params.size=0.05"])
+    mesh = build_mesh(cfg)
+    model = build_model(cfg, mesh)
+    res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg))
+    assert res.initiation is not None
+    k = res.initiation.step
+    f = res.column("force")
+    assert f[k] < 0.6 * f[k - 1]
+    x = np.asarray(res.initiation.point)
+    assert np.arccos(x[2] / np.linalg.norm(x)) < 0.2
+    assert res.history[k - 1].obstacles["plate"][4] > 20  # a contact region, not a point
+
+
+@pytest.mark.slow
+def test_capsule_between_rough_plates_rolls_when_sheared():
+    """The coarse capsule-shear-plates run (h = 0.06 R, ~3 min): squeezed by 0.05 R and
+    then slid by 0.1 R, the capsule rolls between the rough plates: the force along the
+    slide stays below 5 % of the normal force (measured 1.8e-6 against 1.5e-4; the glued
+    cap's shear force peaks at 2.1e-4), the patch stays stuck (no pair slips: the run
+    converged with rough contact), and no crack starts (docs/seed_devices.md)."""
+    from gelshell.config import load_config
+    from gelshell.examples import example_path
+    from gelshell.fracture import run_fracture
+    from gelshell.run import _options, build_mesh, build_model
+
+    cfg = load_config(example_path("capsule-shear-plates"), ["geometry.params.size=0.06"])
+    mesh = build_mesh(cfg)
+    model = build_model(cfg, mesh)
+    res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg))
+    assert res.completed and res.initiation is None
+    normal = np.array([r.obstacles["plate"][0] for r in res.history])
+    along = np.abs(res.column("force"))
+    assert along.max() < 0.05 * normal.max()
+    assert res.state.contact.stuck.sum() > 10
