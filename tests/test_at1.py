@@ -271,3 +271,59 @@ def test_fine_versions() -> None:
               + homogeneous_tension_at1(fine=True, scheme="monolithic")
               + notched_plate_at1(fine=True))
     assert all(c.passed for c in checks), [c for c in checks if not c.passed]
+
+
+def test_monolithic_at1_jacobian_equals_central_differences() -> None:
+    """The AT1 coupled residual (R_p replaced by 2 D (q - bound) on the unknowns that the
+    bounds hold) has the assembled Jacobian as its derivative: central differences at a
+    damaged, perturbed state with held and free unknowns, active and inactive history
+    (away from the kinks of the clip and of the max)."""
+    from test_monolithic import plate
+
+    from gelshell.fracture.monolithic import CoupledSystem
+
+    mesh_model = plate()
+    model = type(mesh_model)(mesh_model.mesh, mesh_model.shell.sections,
+                             PhaseFieldParams(0.15, 0.1, "AT1"), mesh_model._bcs)
+    amap, mesh, pf = model.amap, model.mesh, model.phasefield
+    rng = np.random.default_rng(0)
+    lam = 1.0
+    X = mesh.points
+    u0 = np.zeros(model.shell.n_dof)
+    u0[:3 * len(X)] = np.column_stack([0.25 * X[:, 0], -0.05 * X[:, 1],
+                                       np.zeros(len(X))]).ravel()
+    y = u0[amap.free] + 3e-3 * rng.standard_normal(amap.n_free)
+    p = rng.uniform(0.4, 0.9, mesh.n_vertices)
+    cs = CoupledSystem(model)
+    assert cs.bounded
+    q = cs.q_of(p)
+    S = pf.nodal_driving(model.shell.driving_energy(amap.expand(y, lam), pf.element_field(p)))
+    Hn = S * np.where(rng.random(len(S)) < 0.5, 0.6, 1.4)
+    cs.set_bounds(None)
+    free_pt = cs.point(Hn, lam, y, q)
+    step = free_pt.Rp / (2 * free_pt.diag)  # q - step is the unclipped update
+    held = step < -0.05                    # pushed up: held at p_prev = p
+    inside = (q - step > 0.05) & (q - step < 0.95)
+    assert held.sum() >= 3 and (inside & ~held).sum() >= 3
+    keep = held | inside
+    p_prev = np.ones(mesh.n_vertices)
+    p_prev[pf.free] = np.where(held, p[pf.free], 1.0)
+    cs.set_bounds(p_prev)
+    pt = cs.point(Hn, lam, y, q)
+    assert np.array_equal(pt.at_bound, held)
+    J = cs.jacobian(pt).toarray()
+    x0 = np.concatenate([y, q])
+    ny = len(y)
+    h = 1e-6
+    Jfd = np.zeros_like(J)
+    for j in range(len(x0)):
+        e = np.zeros(len(x0))
+        e[j] = h
+        Jfd[:, j] = (cs.point(Hn, lam, x0[:ny] + e[:ny], x0[ny:] + e[ny:]).residual()
+                     - cs.point(Hn, lam, x0[:ny] - e[:ny], x0[ny:] - e[ny:]).residual()) / (2 * h)
+    rows = np.concatenate([np.arange(ny), ny + np.nonzero(keep)[0]])
+    err = np.abs(J[rows] - Jfd[rows]).max() / np.abs(Jfd[rows]).max()
+    assert err < 1e-6, err
+    hr = ny + np.nonzero(held)[0]
+    assert np.allclose(J[hr][:, :ny], 0.0)  # held rows: no coupling to u
+    assert np.allclose(np.diag(J[hr][:, hr]), 2 * pt.diag[held])
