@@ -72,7 +72,8 @@ from .mesh import MeshError, SurfaceMesh
 
 log = logging.getLogger(__name__)
 
-__all__ = ["PhaseFieldParams", "PhaseField", "LAPLACIANS", "MODELS", "AT1_GRADIENT", "cotangent_weights",
+__all__ = ["PhaseFieldParams", "PhaseField", "LAPLACIANS", "MODELS", "AT1_GRADIENT",
+           "cotangent_weights",
            "cotangent_laplacian", "intrinsic_laplacian", "triangle_vertex_areas",
            "vertex_areas", "homogeneous_phase_field", "homogeneous_uniaxial_tension",
            "at1_threshold", "critical_stress", "length_from_strength",
@@ -327,7 +328,7 @@ class PhaseField:
         self.e = np.where(self.at1, AT1_GRADIENT * d, 0.0)
         self.rhs = self.d + 0.5 * self.e  # (n,) right-hand side of S p = rhs (= d for AT2)
         self.weights = W.data  # (k,) edge weights of the chosen Laplacian (for reports)
-        self.last_box = None  # the BoxQPResult of the last bound-constrained solve
+        self.last_box: Any = None  # the BoxQPResult of the last bound-constrained solve
         self.set_precrack(precrack)
 
     # ------------------------------------------------------------------ building

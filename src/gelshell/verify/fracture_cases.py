@@ -384,10 +384,11 @@ def notched_plate_at1(fine: bool = False) -> list[Check]:
     l/4): the crack starts at the notch, runs straight to the far edge
     (:func:`notched_plate_checks` without its AT2 energy check), no diffuse damage (the
     crack energy further than 6 l from the crack line and from the far edge below 1 % of
-    Gc t b, :func:`notched_plate_energy`: AT1 is elastic below its threshold), the dissipated energy within 10 % of
-    Gc t (b + pi l / 2)(1 + 3 h / (16 l)) (the crack, the half-disc cap of AT1's profile
-    around the slit tip where the crack starts, and the core excess of a crack one element
-    wide; docs/phasefield.md#6-at1-an-elastic-threshold), and the bounds 0 <= p <= 1, p
+    Gc t b, :func:`notched_plate_energy`: AT1 is elastic below its threshold), the
+    dissipated energy within 10 % of Gc t (b + pi l / 2)(1 + 3 h / (16 l)) (the crack,
+    the half-disc cap of AT1's profile around the slit tip where the crack starts, and the
+    core excess of a crack one element wide; docs/phasefield.md#6-at1-an-elastic-threshold),
+    and the bounds 0 <= p <= 1, p
     non-increasing, in every step (shown as 1 + violation). The issue's criterion, the
     total within 10 % of Gc t b, is not met at b/l = 10 (1.22-1.32 over h = l/8 ... l/2,
     measured in docs/phasefield.md): the tip cap alone is pi l/(2 b) = 0.16 of it."""
