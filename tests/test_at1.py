@@ -327,3 +327,24 @@ def test_monolithic_at1_jacobian_equals_central_differences() -> None:
     hr = ny + np.nonzero(held)[0]
     assert np.allclose(J[hr][:, :ny], 0.0)  # held rows: no coupling to u
     assert np.allclose(np.diag(J[hr][:, hr]), 2 * pt.diag[held])
+
+
+def test_tied_pairs_take_one_value_and_one_bound() -> None:
+    """Tied vertex pairs (a half-turn cut) are one unknown with the tighter of their two
+    bounds: with data symmetric under x -> -x, tying each vertex to its mirror image does
+    not change the bound-constrained minimiser."""
+    l = 0.1
+    mesh = strip_mesh(l / 4, 10 * l, 0.5)  # structured, symmetric under x -> -x
+    x = mesh.points
+    key = {tuple(np.round(v, 9)): i for i, v in enumerate(x)}
+    pairs = np.array([(i, key[(round(-v[0], 9), round(v[1], 9), 0.0)])
+                      for i, v in enumerate(x) if v[0] > 1e-9])
+    H = 40.0 * np.exp(-((np.abs(x[:, 0]) - 0.3) ** 2 + (x[:, 1] - 0.25) ** 2) / 0.01)
+    free = PhaseField(mesh, 1.0, l, 1e-3, 0.05, model="AT1")
+    tied = PhaseField(mesh, 1.0, l, 1e-3, 0.05, model="AT1", tied=pairs)
+    p_prev = free.solve(0.5 * H)
+    assert (p_prev < 1).any() and (p_prev == 1).any()
+    pf, pt = free.solve(H, p_prev), tied.solve(H, p_prev)
+    assert np.abs(pf - pt).max() < 1e-12
+    assert np.array_equal(pt[pairs[:, 0]], pt[pairs[:, 1]])
+    assert np.all(pt <= p_prev)
