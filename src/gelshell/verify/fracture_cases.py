@@ -259,7 +259,7 @@ def homogeneous_tension_at1(fine: bool = False, scheme: str = "staggered") -> li
     from scipy.optimize import brentq
 
     smax = 1.385
-    # elastic up to stretch 1.37 in four steps, then increments of 1e-3 in stretch so
+    # elastic up to stretch 1.37 in eight steps, then increments of 1e-3 in stretch so
     # that the kinked peak is sampled; the homogeneous softening state is unstable in a
     # bar this long (L = 5 ell) and the jittered mesh localises it at stretch 1.3854
     model, legs, mat, fp, W, t = _homogeneous_strip(fine, "AT1", smax,
