@@ -130,14 +130,22 @@ def test_critical_stress_and_length() -> None:
                                                             rel=1e-4)
     Eeff = hydrogel_split_modulus(mu, chi)
     # a large l puts the elastic limit at a small strain: the formula becomes exact
+    from scipy.optimize import brentq
+
     Gc, l = 1e-6, 0.1
-    hom = homogeneous_uniaxial_tension(np.linspace(1.0, 1.01, 4001), np.array([mu, chi, K]),
-                                       Gc, l, model="AT1")
-    peak = hom["P11"].max()
-    assert peak == pytest.approx(critical_stress(Gc, l, Eeff, "AT1"), rel=2e-3)
-    assert hom["p"][np.argmax(hom["P11"])] > 0.999  # the peak is the elastic limit
-    hom2 = homogeneous_uniaxial_tension(np.linspace(1.0, 1.01, 4001),
-                                        np.array([mu, chi, K]), Gc, l)
+    prm = np.array([mu, chi, K])
+    Hc = at1_threshold(Gc, l, K)
+    s_c = brentq(lambda s: float(homogeneous_uniaxial_tension(s, prm, Gc, l, model="AT1")
+                                 ["Wplus"]) - Hc, 1.0 + 1e-12, 1.01)
+    assert s_c - 1 < 1.5e-3  # small strain
+    hom = homogeneous_uniaxial_tension(np.linspace(1.0, 1.003, 601), prm, Gc, l,
+                                       model="AT1")
+    at_c = homogeneous_uniaxial_tension(s_c, prm, Gc, l, model="AT1")
+    # the peak is the elastic limit (p = 1 there, to brentq's tolerance on s_c)
+    assert at_c["p"] > 1 - 1e-9 and hom["P11"].max() <= at_c["P11"] * (1 + 1e-9)
+    assert at_c["P11"] == pytest.approx(critical_stress(Gc, l, Eeff, "AT1"), rel=2e-3)
+    assert np.all(hom["p"][hom["Wplus"] > Hc] < 1.0)  # beyond the limit: damaged
+    hom2 = homogeneous_uniaxial_tension(np.linspace(1.0, 1.003, 601), prm, Gc, l)
     # AT2 peaks at p = 3/4, where the split (only W+ degraded) has changed the lateral
     # contraction: the linear formula with the undamaged E_eff is 5.9 % low (measured)
     ratio = hom2["P11"].max() / critical_stress(Gc, l, Eeff, "AT2")
