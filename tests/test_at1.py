@@ -130,14 +130,22 @@ def test_critical_stress_and_length() -> None:
                                                             rel=1e-4)
     Eeff = hydrogel_split_modulus(mu, chi)
     # a large l puts the elastic limit at a small strain: the formula becomes exact
+    from scipy.optimize import brentq
+
     Gc, l = 1e-6, 0.1
-    hom = homogeneous_uniaxial_tension(np.linspace(1.0, 1.01, 4001), np.array([mu, chi, K]),
-                                       Gc, l, model="AT1")
-    peak = hom["P11"].max()
-    assert peak == pytest.approx(critical_stress(Gc, l, Eeff, "AT1"), rel=2e-3)
-    assert hom["p"][np.argmax(hom["P11"])] > 0.999  # the peak is the elastic limit
-    hom2 = homogeneous_uniaxial_tension(np.linspace(1.0, 1.01, 4001),
-                                        np.array([mu, chi, K]), Gc, l)
+    prm = np.array([mu, chi, K])
+    Hc = at1_threshold(Gc, l, K)
+    s_c = brentq(lambda s: float(homogeneous_uniaxial_tension(s, prm, Gc, l, model="AT1")
+                                 ["Wplus"]) - Hc, 1.0 + 1e-12, 1.01)
+    assert s_c - 1 < 1.5e-3  # small strain
+    hom = homogeneous_uniaxial_tension(np.linspace(1.0, 1.003, 601), prm, Gc, l,
+                                       model="AT1")
+    at_c = homogeneous_uniaxial_tension(s_c, prm, Gc, l, model="AT1")
+    # the peak is the elastic limit (p = 1 there, to brentq's tolerance on s_c)
+    assert at_c["p"] > 1 - 1e-9 and hom["P11"].max() <= at_c["P11"] * (1 + 1e-9)
+    assert at_c["P11"] == pytest.approx(critical_stress(Gc, l, Eeff, "AT1"), rel=2e-3)
+    assert np.all(hom["p"][hom["Wplus"] > Hc] < 1.0)  # beyond the limit: damaged
+    hom2 = homogeneous_uniaxial_tension(np.linspace(1.0, 1.003, 601), prm, Gc, l)
     # AT2 peaks at p = 3/4, where the split (only W+ degraded) has changed the lateral
     # contraction: the linear formula with the undamaged E_eff is 5.9 % low (measured)
     ratio = hom2["P11"].max() / critical_stress(Gc, l, Eeff, "AT2")
@@ -271,3 +279,80 @@ def test_fine_versions() -> None:
               + homogeneous_tension_at1(fine=True, scheme="monolithic")
               + notched_plate_at1(fine=True))
     assert all(c.passed for c in checks), [c for c in checks if not c.passed]
+
+
+def test_monolithic_at1_jacobian_equals_central_differences() -> None:
+    """The AT1 coupled residual (R_p replaced by 2 D (q - bound) on the unknowns that the
+    bounds hold) has the assembled Jacobian as its derivative: central differences at a
+    damaged, perturbed state with held and free unknowns, active and inactive history
+    (away from the kinks of the clip and of the max)."""
+    from test_monolithic import plate
+
+    from gelshell.fracture.monolithic import CoupledSystem
+
+    mesh_model = plate()
+    model = type(mesh_model)(mesh_model.mesh, mesh_model.shell.sections,
+                             PhaseFieldParams(0.15, 0.1, "AT1"), mesh_model._bcs)
+    amap, mesh, pf = model.amap, model.mesh, model.phasefield
+    rng = np.random.default_rng(0)
+    lam = 1.0
+    X = mesh.points
+    u0 = np.zeros(model.shell.n_dof)
+    u0[:3 * len(X)] = np.column_stack([0.25 * X[:, 0], -0.05 * X[:, 1],
+                                       np.zeros(len(X))]).ravel()
+    y = u0[amap.free] + 3e-3 * rng.standard_normal(amap.n_free)
+    p = rng.uniform(0.4, 0.9, mesh.n_vertices)
+    cs = CoupledSystem(model)
+    assert cs.bounded
+    q = cs.q_of(p)
+    S = pf.nodal_driving(model.shell.driving_energy(amap.expand(y, lam), pf.element_field(p)))
+    Hn = S * np.where(rng.random(len(S)) < 0.5, 0.6, 1.4)
+    cs.set_bounds(None)
+    free_pt = cs.point(Hn, lam, y, q)
+    step = free_pt.Rp / (2 * free_pt.diag)  # q - step is the unclipped update
+    held = step < -0.05                    # pushed up: held at p_prev = p
+    inside = (q - step > 0.05) & (q - step < 0.95)
+    assert held.sum() >= 3 and (inside & ~held).sum() >= 3
+    keep = held | inside
+    p_prev = np.ones(mesh.n_vertices)
+    p_prev[pf.free] = np.where(held, p[pf.free], 1.0)
+    cs.set_bounds(p_prev)
+    pt = cs.point(Hn, lam, y, q)
+    assert np.array_equal(pt.at_bound, held)
+    J = cs.jacobian(pt).toarray()
+    x0 = np.concatenate([y, q])
+    ny = len(y)
+    h = 1e-6
+    Jfd = np.zeros_like(J)
+    for j in range(len(x0)):
+        e = np.zeros(len(x0))
+        e[j] = h
+        Jfd[:, j] = (cs.point(Hn, lam, x0[:ny] + e[:ny], x0[ny:] + e[ny:]).residual()
+                     - cs.point(Hn, lam, x0[:ny] - e[:ny], x0[ny:] - e[ny:]).residual()) / (2 * h)
+    rows = np.concatenate([np.arange(ny), ny + np.nonzero(keep)[0]])
+    err = np.abs(J[rows] - Jfd[rows]).max() / np.abs(Jfd[rows]).max()
+    assert err < 1e-6, err
+    hr = ny + np.nonzero(held)[0]
+    assert np.allclose(J[hr][:, :ny], 0.0)  # held rows: no coupling to u
+    assert np.allclose(np.diag(J[hr][:, hr]), 2 * pt.diag[held])
+
+
+def test_tied_pairs_take_one_value_and_one_bound() -> None:
+    """Tied vertex pairs (a half-turn cut) are one unknown with the tighter of their two
+    bounds: with data symmetric under x -> -x, tying each vertex to its mirror image does
+    not change the bound-constrained minimiser."""
+    l = 0.1
+    mesh = strip_mesh(l / 4, 10 * l, 0.5)  # structured, symmetric under x -> -x
+    x = mesh.points
+    key = {tuple(np.round(v, 9)): i for i, v in enumerate(x)}
+    pairs = np.array([(i, key[(round(-v[0], 9), round(v[1], 9), 0.0)])
+                      for i, v in enumerate(x) if v[0] > 1e-9])
+    H = 40.0 * np.exp(-((np.abs(x[:, 0]) - 0.3) ** 2 + (x[:, 1] - 0.25) ** 2) / 0.01)
+    free = PhaseField(mesh, 1.0, l, 1e-3, 0.05, model="AT1")
+    tied = PhaseField(mesh, 1.0, l, 1e-3, 0.05, model="AT1", tied=pairs)
+    p_prev = free.solve(0.5 * H)
+    assert (p_prev < 1).any() and (p_prev == 1).any()
+    pf, pt = free.solve(H, p_prev), tied.solve(H, p_prev)
+    assert np.abs(pf - pt).max() < 1e-12
+    assert np.array_equal(pt[pairs[:, 0]], pt[pairs[:, 1]])
+    assert np.all(pt <= p_prev)
