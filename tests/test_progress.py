@@ -40,10 +40,10 @@ def _progress(**kw) -> Progress:
     return Progress(1.0, stream=io.StringIO(), **kw)
 
 
-def test_header_names_each_column_with_its_unit_and_the_flags(monkeypatch):
+def test_header_names_each_column_with_its_unit_and_the_flags(monkeypatch, tmp_path):
     import gelshell.run as run
 
-    monkeypatch.setattr(run, "_compile_pending", lambda: False)
+    monkeypatch.setattr(run, "_compile_note", lambda: None)
     pr = _progress(monitor={"set": "top", "kind": "direction", "direction": [0, 0, 1.0]})
     text = "\n".join(pr.header_lines())
     for word in ("load factor lam", "set 'top' along (0, 0, 1) [length]",
@@ -54,8 +54,12 @@ def test_header_names_each_column_with_its_unit_and_the_flags(monkeypatch):
     radial = "\n".join(_progress(monitor={"set": "vessel", "kind": "radial"}).header_lines())
     assert "set 'vessel' radially" in radial
     # the compile line only when the kernels will be compiled
-    monkeypatch.setattr(run, "_compile_pending", lambda: True)
-    assert any(ln.startswith("compiling element kernels") for ln in pr.header_lines())
+    monkeypatch.undo()
+    monkeypatch.setenv("GELSHELL_JAX_CACHE", str(tmp_path))  # exists, but empty
+    assert any(ln.startswith("compiling") for ln in pr.header_lines())
+    (tmp_path / "entry").write_text("x")
+    notes = [ln for ln in pr.header_lines() if ln.startswith("compiling")]
+    assert notes == [] or notes[0].startswith("compiling element kernels (first run")
 
 
 def test_time_left_is_the_recent_cost_per_load_and_uncertain_while_a_crack_may_run():

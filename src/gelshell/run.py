@@ -161,9 +161,9 @@ class Progress:
                  "iterations of the step; elapsed, left: h:mm:ss of the whole run, left "
                  "from the recent steps' cost, '?' while a crack may start or run",
                  "flags: " + "; ".join(f"{k} = {v}" for k, v in FLAGS.items())]
-        if _compile_pending():
-            lines.append("compiling element kernels (first run on this machine, ~1 min) "
-                         "before step 0 ...")
+        note = _compile_note()
+        if note:
+            lines.append(note)
         lines.append(f"{'step':>5s} {'lam':>9s} {'disp':>11s} {'force':>11s} {'min p':>7s} "
                      f"{'newton':>6s} {'stagger':>7s} {'elapsed':>8s} {'left':>9s}  flags")
         return lines
@@ -198,24 +198,32 @@ class Progress:
                 + ("  " + " ".join(flags) if flags else ""))
 
 
-def _compile_pending() -> bool:
-    """Whether the numba element kernels will be compiled by this process (a cache miss:
-    their on-disk cache index is missing, e.g. the first run after installing). Why a
-    check of the cache files and not a timer: the line must appear before the silence,
-    and only when the compilation will really happen."""
+def _compile_note() -> str | None:
+    """The line saying that the element kernels will be compiled before step 0, or None.
+
+    numba: a cache miss (the kernels' on-disk cache index is missing, e.g. the first run
+    after installing; ~1 min on the 2-core machine). JAX: no persistent compilation cache
+    (``GELSHELL_JAX_CACHE`` unset, as in a script, or an empty folder), so this process
+    compiles its kernels itself. Why a check of the caches and not a timer: the line must
+    come before the silence, and only when a compilation will really happen (a JAX cache
+    that exists may still miss for a new mesh size: then nothing is said)."""
     import os
 
     try:
         from .shell import fastforms
     except Exception:  # noqa: BLE001 - no kernels, nothing to say
-        return False
+        return None
     for obj in vars(fastforms).values():
         cache = getattr(obj, "_cache", None)
         index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
         inline = getattr(obj, "targetoptions", {}).get("inline") == "always"
         if index is not None and not inline and not os.path.exists(index):
-            return True
-    return False
+            return ("compiling element kernels (first run on this machine, ~1 min) before "
+                    "step 0 ...")
+    jax_cache = os.environ.get("GELSHELL_JAX_CACHE")
+    if not jax_cache or not Path(jax_cache).is_dir() or not any(Path(jax_cache).iterdir()):
+        return "compiling the JAX element kernels (no compilation cache yet) before step 0 ..."
+    return None
 
 
 def _hms(t: float) -> str:
