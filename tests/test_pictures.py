@@ -73,6 +73,8 @@ def test_manifest_monitor_and_fracturing_parts_are_used_when_present(results, tm
         ("radial displacement of vessel_wall [length]", "radial reaction [mu x length^2]")
     assert _curve(rows, {"set": "right", "kind": "direction", "direction": [1, 0, 0]})[2:] \
         == ("displacement u_x of right [length]", "force F_x on right [mu x length^2]")
+    assert _curve(rows, {"set": "top", "kind": "direction", "direction": [0, 0, -1]})[2:] \
+        == ("displacement -u_z of top [length]", "force -F_z on top [mu x length^2]")
     # without a monitored force: strain energy against the load factor
     no_force = [{**r, "force": "nan", "strain_energy": 1.0} for r in rows]
     x, _, xl, yl = _curve(no_force, None)

@@ -253,9 +253,9 @@ def _curve(rows: list[dict[str, Any]], monitor: Any = None
             return (d, f, f"radial displacement of {monitor.get('set')} {LENGTH}",
                     f"radial reaction {FORCE}")
         if isinstance(monitor, dict) and monitor.get("set"):
-            along = _direction(monitor.get("direction"))
-            return (d, f, f"displacement u{along} of {monitor['set']} {LENGTH}",
-                    f"force F{along} on {monitor['set']} {FORCE}")
+            sign, along = _direction(monitor.get("direction"))
+            return (d, f, f"displacement {sign}u{along} of {monitor['set']} {LENGTH}",
+                    f"force {sign}F{along} on {monitor['set']} {FORCE}")
         return d, f, f"displacement {LENGTH}", f"force {FORCE}"
     return col("lam"), col("strain_energy"), "load factor", f"strain energy {ENERGY}"
 
@@ -271,14 +271,16 @@ P_LABEL = "phase field p  (1 = intact, 0 = broken; d = 1 - p)"
 STRESS_LABEL = "effective stress / mu  (largest over the thickness: either face)"
 
 
-def _direction(d: Any) -> str:
-    """"_x" / "_y" / "_z" for a coordinate direction, "" otherwise (a label suffix)."""
+def _direction(d: Any) -> tuple[str, str]:
+    """(sign, suffix) of a coordinate direction for the curve's labels: ("-", "_z") for
+    (0, 0, -1) (the monitor's quantities are components along it, so a plate pushing
+    down reads -u_z > 0), ("", "") for any other direction."""
     if isinstance(d, (list, tuple)) and len(d) == 3:
-        a = np.abs(np.asarray(d, float))
-        k = int(np.argmax(a))
-        if a[k] > 0 and np.isclose(a[k], np.linalg.norm(a)):
-            return "_" + "xyz"[k]
-    return ""
+        v = np.asarray(d, float)
+        k = int(np.argmax(np.abs(v)))
+        if v[k] != 0 and np.isclose(abs(v[k]), np.linalg.norm(v)):
+            return ("-" if v[k] < 0 else "", "_" + "xyz"[k])
+    return ("", "")
 
 
 def _number(v: Any) -> float:
