@@ -152,8 +152,11 @@ def check_declared_counts(path: Path, size: int) -> None:
             _check(path, m.group(1).decode().lower(), int(m.group(2)), size, ZLIB_RATIO)
     elif ext == ".ply":
         head = _head(path)
-        end = head.find(b"end_header")
-        for m in _PLY_COUNTS.finditer(head[:end if end >= 0 else len(head)]):
+        end = re.search(rb"^[ \t]*end_header[ \t]*\r?$", head, re.MULTILINE)
+        if end is None:  # meshio 5.3.5 reads on past the end of the file for ever
+            raise MeshFormatError(f"{path}: a PLY header without 'end_header' (in its first "
+                                  f"{_HEAD} bytes); the file is truncated or not PLY")
+        for m in _PLY_COUNTS.finditer(head[:end.start()]):
             _check(path, f"{m.group(1).decode(errors='replace')} elements", int(m.group(2)),
                    size, 1.0)
     elif ext == ".stl":

@@ -1,0 +1,194 @@
+"""Fuzzed mesh files and configurations are refused cleanly: no traceback, no hang, bounded
+memory.
+
+Seeded mutations (byte flips, insertions, truncations, repeated chunks, numbers replaced by
+huge / negative / non-finite ones, lines dropped or repeated, deep nesting) of small valid
+files of every mesh format (.vtu .vtk .msh .inp .stl .obj .ply) and of TOML configurations
+are read the way ``gelshell info`` and ``gelshell run`` read them (read_mesh + validate;
+load_config). Every input must give a mesh or one of the project's one-line errors
+(MeshError, ConfigError) whose message names the file; no other exception, no input
+taking more than INPUT_SECONDS, and a peak resident memory of the worker process under
+1 GB (resource.getrusage; the worker runs in its own process so that its peak is its own).
+
+The default suite runs a few hundred inputs; the slow test 10,000.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+HERE = Path(__file__).resolve().parent
+SRC = HERE.parent / "src"
+FORMATS = (".vtu", ".vtk", ".msh", ".inp", ".stl", ".obj", ".ply")
+INPUT_SECONDS = 10
+PEAK_BYTES = 1 << 30
+_NUMBERS = [b"2000000000", b"-1", b"0", b"4294967297", b"99999999999999999999", b"1e308",
+            b"-1e308", b"1e154", b"nan", b"inf", b"1.5", b"-2147483648", b"18446744073709551615"]
+
+
+def _mutate(rng: random.Random, data: bytes) -> bytes:
+    """One to three random mutations of ``data``."""
+    for _ in range(rng.randint(1, 3)):
+        kind = rng.randrange(8)
+        n = len(data)
+        i = rng.randrange(n + 1)
+        if kind == 0 and n:  # flip bytes
+            b = bytearray(data)
+            for _ in range(rng.randint(1, 8)):
+                b[rng.randrange(n)] = rng.randrange(256)
+            data = bytes(b)
+        elif kind == 1:  # insert random bytes
+            data = data[:i] + bytes(rng.randrange(256) for _ in range(rng.randint(1, 16))) \
+                + data[i:]
+        elif kind == 2:  # truncate
+            data = data[:i]
+        elif kind == 3 and n:  # repeat a chunk
+            j = min(n, i + rng.randint(1, 200))
+            data = data[:j] + data[i:j] * rng.randint(1, 50) + data[j:]
+        elif kind in (4, 5):  # replace a number by a hostile one
+            nums = list(re.finditer(rb"-?\d+(\.\d+)?([eE][-+]?\d+)?", data))
+            if nums:
+                m = rng.choice(nums)
+                data = data[:m.start()] + rng.choice(_NUMBERS) + data[m.end():]
+        elif kind == 6:  # drop or repeat a line
+            lines = data.split(b"\n")
+            k = rng.randrange(len(lines))
+            if rng.random() < 0.5:
+                del lines[k]
+            else:
+                lines[k:k] = [lines[k]] * rng.randint(1, 5)
+            data = b"\n".join(lines)
+        else:  # delete a span
+            data = data[:i] + data[i + rng.randint(1, 64):]
+    return data
+
+
+def _seeds(folder: Path) -> dict[str, list[bytes]]:
+    """Valid files to mutate: a small meshed rectangle with sets in every format, and TOML
+    configurations (the tests' strip and a built-in example)."""
+    sys.path[:0] = [str(SRC), str(HERE)]
+    from gelshell.examples import example_path
+    from gelshell.geometry.simple import rectangle
+    from gelshell.io import write_mesh
+    from meshes import strip_config
+
+    mesh = rectangle(3, 2, 2.0, 1.0)
+    out: dict[str, list[bytes]] = {}
+    for ext in FORMATS:
+        f = folder / f"seed{ext}"
+        write_mesh(f, mesh)
+        out[ext] = [f.read_bytes()]
+    out[".toml"] = [strip_config(Gc=0.01, x=0.5, steps=4).encode(),
+                    example_path("notched-plate").read_bytes()]
+    return out
+
+
+def _inputs(folder: Path, n: int, seed: int) -> list[str]:
+    """``n`` fuzzed files in ``folder`` (names: index and extension)."""
+    rng = random.Random(seed)
+    seeds = _seeds(folder)
+    kinds = [*FORMATS, ".toml", ".toml"]
+    deep = [b"a = " + b"[" * 5000, b"[geometry]\nparams = " + b"{x = " * 3000,
+            b"name = 'x'\n" + b"[a]\n" * 5000]
+    paths = []
+    for i in range(n):
+        ext = kinds[i % len(kinds)]
+        if ext == ".toml" and i % 97 == 0:
+            data = deep[(i // 97) % len(deep)]
+        else:
+            data = _mutate(rng, rng.choice(seeds[ext]))
+        p = folder / f"in{i:05d}{ext}"
+        p.write_bytes(data)
+        paths.append(str(p))
+    (folder / "strip.vtu").write_bytes(seeds[".vtu"][0])  # the configs' mesh
+    return paths
+
+
+def _worker(paths: list[str]) -> dict[str, object]:
+    """Read each input as the CLI would; the failures and the peak memory."""
+    import resource
+    import signal
+
+    from gelshell.config import load_config
+    from gelshell.io import read_mesh
+    from gelshell.mesh import MeshError
+    from gelshell.schema import ConfigError
+    from gelshell.validate import validate
+
+    class Hang(BaseException):  # not an Exception: no reader may turn it into an error
+        pass
+
+    def alarm(*_: object) -> None:
+        raise Hang
+
+    signal.signal(signal.SIGALRM, alarm)
+    failures = []
+    counts = {"ok": 0, "refused": 0}
+    for p in paths:
+        signal.alarm(INPUT_SECONDS)
+        try:
+            if p.endswith(".toml"):
+                load_config(p)
+            else:
+                validate(read_mesh(p), raise_on_error=False)
+            counts["ok"] += 1
+        except (MeshError, ConfigError) as exc:
+            msg = str(exc)
+            if "\n" in msg or Path(p).name not in msg or "too large to read" in msg:
+                failures.append([p, type(exc).__name__, msg[:300]])
+            counts["refused"] += 1
+        except Hang:
+            failures.append([p, "hang", f"more than {INPUT_SECONDS} s"])
+        except BaseException as exc:  # noqa: BLE001 - what the test is looking for
+            failures.append([p, type(exc).__name__, str(exc)[:300]])
+        finally:
+            signal.alarm(0)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # KiB on Linux
+    return {"failures": failures, "counts": counts, "peak": peak}
+
+
+def _fuzz(tmp_path: Path, n: int, seed: int) -> dict[str, object]:
+    paths = _inputs(tmp_path, n, seed)
+    listing = tmp_path / "inputs.json"
+    listing.write_text(json.dumps(paths))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(SRC), str(HERE)])}
+    p = subprocess.run([sys.executable, __file__, str(listing)], env=env, capture_output=True,
+                       text=True, timeout=INPUT_SECONDS * n + 120)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def _check(res: dict[str, object], n: int) -> None:
+    assert not res["failures"], res["failures"][:10]
+    counts = res["counts"]
+    assert counts["ok"] + counts["refused"] == n  # type: ignore[index]
+    assert counts["refused"] > n // 4  # type: ignore[index] - the mutations do break files
+    assert res["peak"] < PEAK_BYTES, f"peak memory {res['peak'] / 2**20:.0f} MiB"
+
+
+def test_fuzzed_meshes_and_configs_are_refused_cleanly(tmp_path):
+    n = 700
+    _check(_fuzz(tmp_path, n, seed=18), n)
+
+
+@pytest.mark.slow
+def test_ten_thousand_fuzzed_inputs(tmp_path):
+    n = 10_000
+    _check(_fuzz(tmp_path, n, seed=1018), n)
+
+
+if __name__ == "__main__":
+    import logging
+    import warnings
+
+    logging.disable(logging.CRITICAL)
+    warnings.simplefilter("ignore")
+    print(json.dumps(_worker(json.loads(Path(sys.argv[1]).read_text()))))
