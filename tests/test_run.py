@@ -196,3 +196,78 @@ def test_last_step_is_in_the_series_and_the_manifest_has_the_monitor(tmp_path):
                               "direction": [1.0, 0.0, 0.0]}
     assert man["fracturing_parts"] == [0]
     assert out.steps == len(rows)
+
+
+def test_failed_start_leaves_no_folder_and_a_failed_write_is_recorded(strip_config_file,
+                                                                      tmp_path, monkeypatch):
+    """A configuration that fails before the first step leaves no results folder; a write
+    that fails during the run (a full disk, a file-size limit) ends it with the manifest
+    saying "failed" and naming the file, and the error raised."""
+    import errno
+
+    import gelshell.io.series as series
+
+    text = strip_config_file.read_text().replace('set = "right"', 'set = "nowhere"')
+    bad = write_strip(tmp_path, text)
+    with pytest.raises(Exception, match="nowhere"):
+        run_config(load_config(bad), tmp_path / "never", quiet=True)
+    assert not (tmp_path / "never").exists()
+
+    cfg = load_config(write_strip(tmp_path, CONFIG))
+    real = series._write_vtu
+    calls = []
+
+    def full_disk(path, *a, **k):
+        calls.append(path)
+        if len(calls) == 3:
+            raise OSError(errno.EFBIG, "File too large")
+        return real(path, *a, **k)
+
+    monkeypatch.setattr(series, "_write_vtu", full_disk)
+    with pytest.raises(OSError, match="fields_00002.vtu"):
+        run_config(cfg, tmp_path / "full", quiet=True)
+    man = json.loads((tmp_path / "full" / "manifest.json").read_text())
+    assert man["status"] == "failed" and "File too large" in man["reason"]
+    assert "fields_00002.vtu" in man["reason"]
+    assert not (tmp_path / "full" / ".lock").exists()
+
+
+def test_second_run_on_a_locked_folder_is_refused(strip_config_file, tmp_path):
+    """Two runs on one folder at once: the second is refused naming the first's pid."""
+    import os
+
+    from gelshell._lock import FolderLocked
+
+    cfg = load_config(strip_config_file)
+    seen = []
+
+    def second(rec):
+        if rec.step == 1:
+            with pytest.raises(FolderLocked, match=f"pid {os.getpid()}"):
+                run_config(cfg, tmp_path / "out", quiet=True, resume=True)
+            seen.append(True)
+            raise KeyboardInterrupt
+
+    part = run_config(cfg, tmp_path / "out", quiet=True, on_step=second)
+    assert seen and part.status == "interrupted"
+
+
+def test_results_files_have_the_umask_mode_and_the_manifest_config_runs(strip_config_file,
+                                                                        tmp_path):
+    """Every file of a results folder has the mode of a file the user creates (0666 less
+    the umask); the manifest's config, written back as TOML, is the same configuration."""
+    import os
+    import stat
+
+    cfg = load_config(strip_config_file)
+    run_config(cfg, tmp_path / "out", quiet=True)
+    umask = os.umask(0)
+    os.umask(umask)
+    modes = {p.name: stat.S_IMODE(p.stat().st_mode) for p in (tmp_path / "out").iterdir()}
+    assert set(modes.values()) == {0o666 & ~umask}, modes
+    man = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    from gelshell.config import parse_config
+
+    again = parse_config(man["config"], source=cfg.source)
+    assert again == cfg  # the manifest's config uses the TOML's keys ([[bc]], [[load]])
+    assert "bc" in man["config"] and "bcs" not in man["config"]
