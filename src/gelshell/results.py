@@ -1,19 +1,23 @@
 """A results folder per run, written as the run goes and never left corrupt.
 
-Layout of a folder::
+Layout of a folder (docs/results.md)::
 
-    manifest.json      config, versions, mesh statistics, timings, convergence, initiation
-    history.csv        one row per converged step (columns fixed by the first row)
-    checkpoint.npz     the solver state needed to resume (written at every checkpoint)
+    manifest.json      config (the TOML's keys), versions, mesh statistics, status, timings
+    history.csv        one row per accepted step (columns fixed by the first row)
+    checkpoint.npz     the last commit point: the state to resume from
     fields.pvd         ParaView time series (fields_00000.vtu, ...), see gelshell.io
     *.png              pictures
+    .lock              the lock of the run writing into it (gelshell._lock)
 
 Every file is written to a temporary file in the same folder and moved over the old one
 with ``os.replace`` (:mod:`gelshell._atomic`, which also flushes file and folder to disk): a
 crash or Ctrl-C at any moment leaves either the previous or the new version, never a
-half-written file. The history is rewritten whole at each step (a few hundred rows: cheap),
-so it always matches the checkpoint that goes with it. Every JSON file gelshell writes goes
-through :func:`to_json` (strict JSON: NaN and inf as ``null``); history.csv keeps ``nan``.
+half-written file. The checkpoint is the folder's commit point: it records how many history
+rows belong to it, and :class:`ResultsFolder` brings a folder opened for a resume back to
+it (the run's writer, :mod:`gelshell.run`, does the same for its ParaView series). The
+history is rewritten whole at each step (a few hundred rows: cheap). Every JSON file
+gelshell writes goes through :func:`to_json` (strict JSON: NaN and inf as ``null``);
+history.csv keeps ``nan``.
 """
 
 from __future__ import annotations

@@ -3,11 +3,14 @@
 ``run_config(cfg, folder)`` builds the mesh (a built-in device or a file, validated), the
 parts' sections and fracture properties, the boundary conditions and loads, and follows the
 load with the staggered fracture solver (:func:`gelshell.fracture.run_fracture`). Every
-accepted step is written at once (atomically, :mod:`gelshell.results`): a row of
-history.csv, a ParaView step (every ``output.every`` steps; the last step is always in the
-series), and a checkpoint of the solver state. The manifest names the force monitor and
-the fracturing parts (what the pictures need besides the series). Ctrl-C stops cleanly
-after the last written step; ``resume=True`` continues from the checkpoint. Pictures
+accepted step is written at once, with one commit point (the checkpoint; see
+:class:`_StepWriter` and docs/results.md): a row of history.csv, a ParaView step (every
+``output.every`` steps; the last step is always in the series), and the checkpoint of the
+solver state. The manifest names the force monitor and the fracturing parts (what the
+pictures need besides the series). Ctrl-C stops cleanly after the last written step;
+``resume=True`` continues from the checkpoint to the same result as an uninterrupted run,
+after checking that the configuration and the mesh are the checkpoint's. A new run's folder
+is created only once the model is built, and locked while the run writes. Pictures
 (force-displacement, contours of effective stress and phase field) are drawn at the end.
 """
 

@@ -10,12 +10,15 @@ def add_parser(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> No
     p = sub.add_parser("run", help="run a built-in example or a configuration file",
                        description="Run a simulation. Results go to OUT (default "
                                    "results/<name>) as they are computed; Ctrl-C stops "
-                                   "cleanly and --resume continues.")
+                                   "cleanly, and after a kill at any moment --resume "
+                                   "continues to the uninterrupted run's result (the "
+                                   "configuration must be the run's; docs/results.md).")
     p.add_argument("config", help="built-in example name (gelshell examples) or a .toml file")
     p.add_argument("--out", "-o", type=Path, default=None, help="results folder")
     p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                    help="override a configuration value, e.g. --set parts[0].Gc=1e-4")
-    p.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted or killed run from its last checkpoint")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress lines")
     p.add_argument("--no-pictures", action="store_true", help="skip the PNG pictures")
     p.set_defaults(func=run)
