@@ -49,9 +49,10 @@ def test_run_writes_results_and_resume_matches_uninterrupted(strip_config_file, 
     a = read_history(tmp_path / "full" / "history.csv")
     b = read_history(tmp_path / "part" / "history.csv")
     assert [r["step"] for r in a] == [r["step"] for r in b]
-    for key in ("lam", "force", "min_p", "crack_energy"):
-        np.testing.assert_allclose([r[key] for r in b], [r[key] for r in a], rtol=1e-6,
-                                   atol=1e-10, err_msg=key)
+    # exact resume: every column but the wall time, to the last digit
+    for ra, rb in zip(a, b):
+        assert {k: v for k, v in rb.items() if k != "wall"} == \
+            {k: v for k, v in ra.items() if k != "wall"}
 
 
 def test_bad_config_part_id(strip_config_file, tmp_path):

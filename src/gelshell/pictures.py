@@ -67,7 +67,7 @@ def draw_pictures(folder: Path, levels: Sequence[float] | None = None) -> list[P
             marks.append(("crack initiation", x[sel[0]], y[sel[0]]))
     written = [plot_curves([(name, x, y)], folder / "force_displacement.png", xlabel=xlabel,
                            ylabel=ylabel, title=name, marks=marks)]
-    series = _series_files(folder / "fields.pvd")
+    series = _series_files(folder / "fields.pvd", rows)
     if not series:
         log.info("pictures: %s has no ParaView series (output.vtu = false): no contours",
                  folder)
@@ -183,12 +183,18 @@ def _picture_view(mesh: SurfaceMesh, sel: np.ndarray) -> tuple[float, float]:
     return (float(np.clip(elev, -60.0, 60.0)), azim)
 
 
-def _series_files(pvd: Path) -> dict[int, Path]:
+def _series_files(pvd: Path, rows: Sequence[dict[str, Any]] = ()) -> dict[int, Path]:
     """step -> .vtu file of a ParaView series written by the run (empty if none): the
-    run writes the step number as the series time."""
+    run writes |load factor| as the series time (docs/results.md), found in the history
+    ``rows``; in a folder of an older gelshell the time is the step number."""
     from .io import read_series
 
-    return {int(round(t)): f for t, f in read_series(pvd)}
+    series = read_series(pvd)
+    step_of = {abs(float(r["lam"])): int(float(r["step"])) for r in rows
+               if "lam" in r and "step" in r}
+    if series and all(t in step_of for t, _ in series):
+        return {step_of[t]: f for t, f in series}
+    return {int(round(t)): f for t, f in series}
 
 
 def _contours(name: str, mesh: SurfaceMesh, disp: np.ndarray, p: np.ndarray,

@@ -35,10 +35,13 @@ def resolve_config(name: str) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..config import load_config
+    from ..config import ConfigError, load_config
     from ..run import run_config
 
-    cfg = load_config(resolve_config(args.config), overrides=args.set)
+    path = resolve_config(args.config)
+    if path.exists() and not path.is_file():  # a FIFO or a device: reading may never end
+        raise ConfigError(f"{path}: not a regular file; give a configuration file (.toml)")
+    cfg = load_config(path, overrides=args.set)
     summary = run_config(cfg, args.out, resume=args.resume, quiet=args.quiet,
                          pictures=False if args.no_pictures else None)
     ini = summary.initiation
