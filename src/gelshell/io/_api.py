@@ -38,6 +38,9 @@ def _read(path: PathLike) -> _Read:
         raise MeshFormatError(f"{p}: cannot read ({exc.strerror or exc})") from None
     except RecursionError:
         raise MeshFormatError(f"{p}: nested too deeply to read") from None
+    except (ValueError, UnicodeError) as exc:  # a header that is not text where it must be
+        raise MeshFormatError(f"{p}: cannot read as {fmt.name} (a malformed header: "
+                              f"{' '.join(str(exc).split())[:200]})") from None
     try:
         with _meshio_output(p):
             return fmt.reader(p)

@@ -83,37 +83,56 @@ def _head(path: Path, n: int = _HEAD) -> bytes:
 _VTK_COUNTS = re.compile(rb"^[ \t]*(POINTS|CELLS|POLYGONS|TRIANGLE_STRIPS|LINES|VERTICES|"
                          rb"CELL_TYPES|POINT_DATA|CELL_DATA|OFFSETS|CONNECTIVITY)[ \t]+(\d+)",
                          re.MULTILINE)
+_VTK_TYPES = (rb"bit|unsigned_char|char|unsigned_short|short|unsigned_int|int|unsigned_long|"
+              rb"long|float|double|vtktypeint64|vtktypeuint64|vtkidtype|int64|uint64|int8|"
+              rb"uint8|int16|uint16|int32|uint32|float32|float64")
+#: a FIELD array: name, components, tuples, type (allocated as components x tuples)
+_VTK_FIELD = re.compile(rb"^[ \t]*\S+[ \t]+(\d+)[ \t]+(\d+)[ \t]+(" + _VTK_TYPES +
+                        rb")[ \t]*\r?$", re.MULTILINE | re.IGNORECASE)
+_VTK_TABLE = re.compile(rb"^[ \t]*(LOOKUP_TABLE|COLOR_SCALARS)[ \t]+\S+[ \t]+(\d+)",
+                        re.MULTILINE)
 _VTU_COUNTS = re.compile(rb"Number(?:Of)?(Points|Cells|Tuples)=\"\s*(\d+)\s*\"")
 _PLY_COUNTS = re.compile(rb"^element[ \t]+(\S+)[ \t]+(\d+)", re.MULTILINE)
 _GENERATE = re.compile(r"^\s*(-?\d+)\s*,\s*(-?\d+)\s*(?:,\s*(-?\d+))?\s*,?\s*$")
 
 
 def _msh_counts(path: Path, size: int) -> None:
-    """gmsh: the counts after $Nodes / $Elements (MSH 2: one number; MSH 4 text: the second
-    of the block header; MSH 4 binary headers are size_t, checked by the size alone)."""
-    data = _scan_sections(path)
-    for section, line in data:
-        words = line.split()
-        if not words or not all(w.lstrip(b"-").isdigit() for w in words):
-            continue
-        counts = [int(w) for w in words[:2]]
-        n = counts[1] if len(counts) > 1 and len(words) >= 4 else counts[0]
-        _check(path, f"{section.decode()} entries", n, size, 0.5)
-
-
-def _scan_sections(path: Path) -> list[tuple[bytes, bytes]]:
-    """(section, its first line) of every $Nodes / $Elements section of a .msh file, read
-    line by line (a section's data is skipped without being kept)."""
-    out: list[tuple[bytes, bytes]] = []
+    """gmsh (text): the counts after $Nodes / $Elements (MSH 2: one number; MSH 4: the
+    second of the section header, and each block's node count), and the node tags (meshio
+    indexes arrays by them: a tag of 2e9 in a 1-kB file allocated 16 GB). Binary MSH data
+    is checked by the file size alone."""
+    limit = max_entities()
+    version = 2
+    section: bytes | None = None
+    first = False
     with open(path, "rb") as fh:
-        want: bytes | None = None
         for line in fh:
-            if want is not None:
-                out.append((want, line[:200]))
-                want = None
-            elif line.startswith((b"$Nodes", b"$Elements")):
-                want = line.strip()[1:]
-    return out
+            if line.startswith(b"$"):
+                name = line.strip()
+                section = name[1:] if not name.startswith(b"$End") else None
+                first = True
+                continue
+            if section == b"MeshFormat" and first:
+                version = int(line[:1]) if line[:1].isdigit() else version
+            if section not in (b"Nodes", b"Elements"):
+                first = False
+                continue
+            words = line.split()
+            ints = [w for w in words if w.lstrip(b"-").isdigit()]
+            if first:
+                first = False
+                if words and len(ints) == len(words):
+                    n = int(ints[1]) if version >= 4 and len(ints) >= 2 else int(ints[0])
+                    _check(path, f"{section.decode()} entries", n, size, 0.5)
+                continue
+            if section == b"Nodes" and ints and words and words[0] == ints[0]:
+                tag = int(ints[0])
+                if tag > limit:
+                    raise MeshFormatError(f"{path}: node tag {tag} is above the limit of "
+                                          f"{limit} (set GELSHELL_MAX_MESH_ENTITIES to allow "
+                                          f"more)")
+                if version >= 4 and len(words) == 4 and len(ints) == 4:  # a block header
+                    _check(path, "nodes in a block", int(ints[3]), size, 0.5)
 
 
 def _inp_counts(path: Path, size: int) -> None:
@@ -145,8 +164,13 @@ def check_declared_counts(path: Path, size: int) -> None:
     limit; MeshFormatError naming the file and the count."""
     ext = path.suffix.lower()
     if ext == ".vtk":
-        for m in _VTK_COUNTS.finditer(_head_and_all_lines(path)):
+        lines = _head_and_all_lines(path)
+        for m in _VTK_COUNTS.finditer(lines):
             _check(path, f"{m.group(1).decode().lower()} entries", int(m.group(2)), size, 0.5)
+        for m in _VTK_FIELD.finditer(lines):
+            _check(path, "field-data values", int(m.group(1)) * int(m.group(2)), size, 0.5)
+        for m in _VTK_TABLE.finditer(lines):
+            _check(path, "lookup-table entries", int(m.group(2)), size, 0.5)
     elif ext == ".vtu":
         for m in _VTU_COUNTS.finditer(_head(path)):
             _check(path, m.group(1).decode().lower(), int(m.group(2)), size, ZLIB_RATIO)
@@ -176,6 +200,6 @@ def _head_and_all_lines(path: Path) -> bytes:
     keep: list[bytes] = []
     with open(path, "rb") as fh:
         for line in fh:
-            if _VTK_COUNTS.match(line):
-                keep.append(line[:200])
+            if _VTK_COUNTS.match(line) or _VTK_FIELD.match(line) or _VTK_TABLE.match(line):
+                keep.append(line[:200].rstrip(b"\r\n"))
     return b"\n".join(keep)
