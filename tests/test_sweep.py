@@ -71,15 +71,16 @@ def test_dask_sweep_equals_serial_and_reports_failures(strip, tmp_path) -> None:
 
 
 def test_task_raising_at_run_time_is_retried_then_reported(strip, tmp_path) -> None:
-    """A missing mesh file raises inside the run (after the results folder is made): the
-    retry keeps the failed attempt's folder beside the new one."""
+    """A missing mesh file raises inside the run, before its results folder is made: the
+    task is retried, then reported, and leaves no empty folder (docs/results.md)."""
     res = run_sweep(strip, parse_sweep(["geometry.file=missing.vtu,strip.vtu",
                                         "solver.lam_end=0.05"]), tmp_path / "sw")
     bad, good = res.rows
     assert bad["status"] == "failed" and bad["attempts"] == 2
     assert "missing.vtu" in bad["error"] and "\n" not in bad["error"]
     assert good["status"] == "completed" and good["attempts"] == 1
-    assert (tmp_path / "sw" / "000-file-missing.vtu.attempt-1").is_dir()
+    assert not (tmp_path / "sw" / "000-file-missing.vtu").exists()
+    assert not (tmp_path / "sw" / "000-file-missing.vtu.attempt-1").exists()
 
 
 def test_transient_failure_succeeds_on_retry(strip, tmp_path, monkeypatch) -> None:
