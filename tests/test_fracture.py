@@ -234,7 +234,8 @@ def test_state_round_trips_through_checkpoint_arrays() -> None:
     back = FractureState.from_arrays({k: np.asarray(v) for k, v in d.items()})
     assert back.dlam is None and back.step == 0 and np.array_equal(back.u, st.u)
     st2 = FractureState(lam=0.3, u=st.u + 1.0, p=st.p * 0.5, H=st.H + 2.0, step=7,
-                        dlam=-0.05, initiated=True, peak_force=1.5, peak_lam=0.25)
+                        dlam=-0.05, initiated=True, peak_force=1.5, peak_lam=0.25,
+                        restart={"prev_y": np.arange(3.0), "stalls": np.asarray(2)})
     buf = io.BytesIO()  # as gelshell.results.ResultsFolder.save_checkpoint writes it
     np.savez(buf, **{k: np.asarray(v) for k, v in st2.to_arrays().items()}, rows=8)
     buf.seek(0)
@@ -243,6 +244,9 @@ def test_state_round_trips_through_checkpoint_arrays() -> None:
     for name in ("lam", "u", "p", "H", "step", "dlam", "initiated", "peak_force",
                  "peak_lam"):
         assert np.array_equal(getattr(back, name), getattr(st2, name)), name
+    # the stepping's own state (exact resume) as restart.<key> entries
+    assert set(back.restart) == {"prev_y", "stalls"}
+    assert np.array_equal(back.restart["prev_y"], np.arange(3.0))
 
 
 def test_model_reports_its_monitor_and_fracturing_parts() -> None:

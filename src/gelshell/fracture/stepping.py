@@ -111,7 +111,10 @@ class _Stepper:
         # the increment solver (FractureOptions.scheme); both return an Attempt
         self.solve = Monolithic(opts) if opts.scheme == "monolithic" else stagger
         st = model.initial_state() if state is None else state.copy()
-        self.restart = st.restart  # the stepping's state saved with st (empty: a new run)
+        # the stepping's state saved with st: continued only along the same load path (a
+        # state taken on to another lam_end, e.g. unloading, starts a new path from it)
+        self.restart = st.restart if "lam_end" in st.restart and \
+            float(st.restart["lam_end"]) == float(lam_end) else {}
         st.restart = {}
         self.dy1: np.ndarray | None = None  # the linear predictor, set by start()
         self.y = model.amap.reduce(st.u)
@@ -143,7 +146,8 @@ class _Stepper:
         """What the stepping carries from the accepted step ``rec`` to the next increment,
         as plain arrays (kept in ``FractureState.restart``, so in a checkpoint):
 
-        lam0 (the run's start), prev_lam / prev_y (the step before: the secant predictor),
+        lam0 / lam_end (the run's load path; a state continued on another path does not
+        use the rest), prev_lam / prev_y (the step before: the secant predictor),
         prev_smooth, fnorm (the force level), stalls (unconverged steps in a row),
         before_force (``rec.force``: the break test compares the next step with it),
         tan_y / tan_lam / tan_pe (where the cached mechanics tangent was assembled, if one
@@ -152,7 +156,8 @@ class _Stepper:
         Why: a run continued from a state without these starts with another predictor and
         another tangent, so its Newton iterations and its last digits differ from the
         uninterrupted run's (docs/results.md#exact-resume)."""
-        out: dict[str, object] = {"lam0": self.lam0, "prev_smooth": self.prev_smooth,
+        out: dict[str, object] = {"lam0": self.lam0, "lam_end": self.lam_end,
+                                  "prev_smooth": self.prev_smooth,
                                   "fnorm": self.fnorm, "stalls": self.stalls,
                                   "before_force": rec.force}
         if self.prev is not None:
