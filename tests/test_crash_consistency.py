@@ -212,4 +212,6 @@ def test_twenty_random_kills_resume_to_the_uninterrupted_run(strip, reference):
     with ThreadPoolExecutor(2) as pool:
         results = list(pool.map(one, range(len(plans)), plans))
     killed = sum(k for _, k in results)
+    print(f"\n{killed} of {len(results)} runs killed (the others ended first), every one "
+          f"resumed to the uninterrupted run: {results}")
     assert killed >= 15, results  # the others ended before their moment came

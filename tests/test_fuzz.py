@@ -179,6 +179,71 @@ def test_fuzzed_meshes_and_configs_are_refused_cleanly(tmp_path):
     _check(_fuzz(tmp_path, n, seed=18), n)
 
 
+HOSTILE = {
+    # the issue's 104-byte .inp that grew past 3.8 GB
+    "generate.inp": (b"*NODE\n1, 0, 0, 0\n2, 1, 0, 0\n3, 0, 1, 0\n*ELEMENT, TYPE=S3\n1, 1, 2, 3\n"
+                     b"*NSET, NSET=N, GENERATE\n1, 2000000000, 1\n", "GENERATE"),
+    # headers claiming 2e9 nodes (44-60 GiB allocations)
+    "nodes.msh": (b"$MeshFormat\n2.2 0 8\n$EndMeshFormat\n$Nodes\n2000000000\n1 0 0 0\n"
+                  b"$EndNodes\n", "2000000000 Nodes"),
+    "tag.msh": (b"$MeshFormat\n2.2 0 8\n$EndMeshFormat\n$Nodes\n3\n1 0 0 0\n2 1 0 0\n"
+                b"2000000000 0 1 0\n$EndNodes\n$Elements\n1\n1 2 0 1 2 2000000000\n"
+                b"$EndElements\n", "node tag 2000000000"),
+    "points.vtk": (b"# vtk DataFile Version 4.2\nx\nASCII\nDATASET UNSTRUCTURED_GRID\n"
+                   b"POINTS 2000000000 double\n0 0 0\n", "2000000000 points"),
+    "field.vtk": (b"# vtk DataFile Version 4.2\nx\nBINARY\nDATASET UNSTRUCTURED_GRID\n"
+                  b"FIELD FieldData 1\nf 12 4294967297 unsigned_char\n", "field-data"),
+    "vertex.ply": (b"ply\nformat ascii 1.0\nelement vertex 2000000000\nproperty float x\n"
+                   b"property float y\nproperty float z\nend_header\n0 0 0\n",
+                   "2000000000 vertex"),
+    "no-end.ply": (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n",
+                   "end_header"),  # meshio read on for ever
+    "count.stl": (b"\0" * 80 + (2000000000).to_bytes(4, "little") + b"\0" * 50,
+                  "2000000000 triangles"),
+    "points.vtu": (b'<?xml version="1.0"?>\n<VTKFile type="UnstructuredGrid"><UnstructuredGrid>'
+                   b'<Piece NumberOfPoints="2000000000" NumberOfCells="1"></Piece>'
+                   b"</UnstructuredGrid></VTKFile>\n", "2000000000 points"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(HOSTILE))
+def test_hostile_headers_are_refused_before_allocating(tmp_path, name):
+    """The issue's inputs: declared counts far beyond the file are one-line errors naming
+    the file, before any reader allocates (each of these took GiBs or hung)."""
+    from gelshell.io import read_mesh
+    from gelshell.mesh import MeshError
+
+    data, what = HOSTILE[name]
+    f = tmp_path / name
+    f.write_bytes(data)
+    with pytest.raises(MeshError) as err:
+        read_mesh(f)
+    msg = str(err.value)
+    assert "\n" not in msg and name in msg and what in msg, msg
+
+
+def test_non_regular_files_and_huge_coordinates_are_refused(tmp_path):
+    """A FIFO and a link to /dev/zero are refused at once (``gelshell info`` hung on them);
+    coordinates of 1e154 are "out of range" naming the vertex, not an overflow."""
+    from gelshell.geometry.simple import rectangle
+    from gelshell.io import read_mesh, write_mesh
+    from gelshell.mesh import MeshError
+    from gelshell.validate import validate
+
+    os.mkfifo(tmp_path / "pipe.vtu")
+    with pytest.raises(MeshError, match="pipe.vtu: is a FIFO"):
+        read_mesh(tmp_path / "pipe.vtu")
+    os.symlink("/dev/zero", tmp_path / "zero.stl")
+    with pytest.raises(MeshError, match="zero.stl: is a character device"):
+        read_mesh(tmp_path / "zero.stl")
+    mesh = rectangle(2, 1, 1.0, 1.0)
+    pts = mesh.points.copy()
+    pts[3, 0] = 1e154
+    write_mesh(tmp_path / "far.vtu", type(mesh)(pts, mesh.triangles))
+    _, report = validate(read_mesh(tmp_path / "far.vtu"), raise_on_error=False)
+    assert report.first_error_line().startswith("vertex 3 has coordinates out of range")
+
+
 @pytest.mark.slow
 def test_ten_thousand_fuzzed_inputs(tmp_path):
     n = 10_000

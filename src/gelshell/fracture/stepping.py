@@ -170,7 +170,8 @@ class _Stepper:
                 out["tan_pe"] = pe
         if isinstance(self.solve, Monolithic):
             out.update(self.solve.snapshot())
-        return {k: np.array(v, copy=True) for k, v in out.items()}
+        # references, not copies: none of these arrays is changed in place later
+        return {k: np.asarray(v) for k, v in out.items()}
 
     def _restore(self, r: dict[str, np.ndarray], rec: StepRecord) -> None:
         """The inverse of :meth:`snapshot` (the cached tangents are rebuilt by start())."""
@@ -288,6 +289,9 @@ class _Stepper:
         self.st = st
         self.history.append(rec)
         if opts.keep_states:
+            # only the last state is continued from: the earlier ones need no restart
+            # entries (they would hold a few extra vectors per step)
+            self.states[-1].restart = {}
             self.states.append(st.copy())
         else:
             self.states[-1:] = [st.copy()]
