@@ -11,15 +11,18 @@ def add_parser(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> No
     p = sub.add_parser("run", help="run a built-in example or a configuration file",
                        description="Run a simulation. Results go to OUT (default "
                                    "results/<name>) as they are computed; Ctrl-C stops "
-                                   "cleanly and --resume continues. Exit status: 0 "
-                                   "completed or broken; 3 the same but with steps "
-                                   "that did not converge; 1 stopped early, "
+                                   "cleanly, and after a kill at any moment --resume "
+                                   "continues to the uninterrupted run's result (the "
+                                   "configuration must be the run's; docs/results.md). "
+                                   "Exit status: 0 completed or broken; 3 the same but "
+                                   "with steps that did not converge; 1 stopped early, "
                                    "interrupted or failed; 2 bad input.")
     p.add_argument("config", help="built-in example name (gelshell examples) or a .toml file")
     p.add_argument("--out", "-o", type=Path, default=None, help="results folder")
     p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                    help="override a configuration value, e.g. --set parts[0].Gc=1e-4")
-    p.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted or killed run from its last checkpoint")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress lines")
     p.add_argument("--no-pictures", action="store_true", help="skip the PNG pictures")
     p.set_defaults(func=run)
@@ -39,7 +42,10 @@ def run(args: argparse.Namespace) -> int:
     from ..config import ConfigError, blame, load_config
     from ..run import run_config
 
-    cfg = load_config(resolve_config(args.config), overrides=args.set)
+    path = resolve_config(args.config)
+    if path.exists() and not path.is_file():  # a FIFO or a device: reading may never end
+        raise ConfigError(f"{path}: not a regular file; give a configuration file (.toml)")
+    cfg = load_config(path, overrides=args.set)
     try:
         summary = run_config(cfg, args.out, resume=args.resume, quiet=args.quiet,
                              pictures=False if args.no_pictures else None)

@@ -111,11 +111,10 @@ class _Stepper:
         # the increment solver (FractureOptions.scheme); both return an Attempt
         self.solve = Monolithic(opts) if opts.scheme == "monolithic" else stagger
         st = model.initial_state() if state is None else state.copy()
-        # the stepping's state saved with st (empty: a new run). A continuation towards
-        # another lam_end (e.g. unloading from a loaded state) is a new load path: it starts
-        # afresh from st, with its own start, predictor and increment bounds
-        self.restart = st.restart if float(st.restart.get("lam_end", lam_end)) == lam_end \
-            else {}
+        # the stepping's state saved with st: continued only along the same load path (a
+        # state taken on to another lam_end, e.g. unloading, starts a new path from it)
+        self.restart = st.restart if "lam_end" in st.restart and \
+            float(st.restart["lam_end"]) == float(lam_end) else {}
         st.restart = {}
         if model.contact is not None and st.contact is None:
             st.contact = model.contact.initial_state()  # a state saved without contact
@@ -149,7 +148,8 @@ class _Stepper:
         """What the stepping carries from the accepted step ``rec`` to the next increment,
         as plain arrays (kept in ``FractureState.restart``, so in a checkpoint):
 
-        lam0 / lam_end (the run's load path), prev_lam / prev_y (the step before: the secant predictor),
+        lam0 / lam_end (the run's load path; a state continued on another path does not
+        use the rest), prev_lam / prev_y (the step before: the secant predictor),
         prev_smooth, fnorm (the force level), stalls (unconverged steps in a row),
         before_force (``rec.force``: the break test compares the next step with it),
         tan_y / tan_lam / tan_pe (where the cached mechanics tangent was assembled, if one
@@ -172,7 +172,8 @@ class _Stepper:
                 out["tan_pe"] = pe
         if isinstance(self.solve, Monolithic):
             out.update(self.solve.snapshot())
-        return {k: np.array(v, copy=True) for k, v in out.items()}
+        # references, not copies: none of these arrays is changed in place later
+        return {k: np.asarray(v) for k, v in out.items()}
 
     def _restore(self, r: dict[str, np.ndarray], rec: StepRecord) -> None:
         """The inverse of :meth:`snapshot` (the cached tangents are rebuilt by start())."""
@@ -291,6 +292,9 @@ class _Stepper:
         self.st = st
         self.history.append(rec)
         if opts.keep_states:
+            # only the last state is continued from: the earlier ones need no restart
+            # entries (they would hold a few extra vectors per step)
+            self.states[-1].restart = {}
             self.states.append(st.copy())
         else:
             self.states[-1:] = [st.copy()]
