@@ -255,3 +255,53 @@ def test_capsule_between_rough_plates_rolls_when_sheared():
     along = np.abs(res.column("force"))
     assert along.max() < 0.05 * normal.max()
     assert res.state.contact.stuck.sum() > 10
+
+
+@pytest.mark.parametrize("shape,inside,rough", [("plane", False, False),
+                                                ("sphere", False, True),
+                                                ("cylinder", False, False),
+                                                ("cylinder", True, True)])
+def test_contact_energy_gradient_and_hessian_are_consistent(shape, inside, rough):
+    """The contact term's gradient and (generalised) Hessian against central differences
+    of the energy / gradient at a state with pairs in contact, open and (rough) stuck:
+    Newton's tangent is consistent. For curved obstacles the stuck pairs' projector is
+    held fixed in the derivatives (module docstring), so rough curved cases compare the
+    normal part only (stuck slip zero)."""
+    mesh = rectangle(3, 3, 1.0, 1.0)
+    rng = np.random.default_rng(1)
+    if shape == "plane":
+        ob = Obstacle("o", "plane", point=(0.5, 0.5, 0.01), normal=(0.2, 0.1, -1.0),
+                      rough=rough, path=((0.0, 0.0, -0.01),))
+    elif shape == "sphere":
+        ob = Obstacle("o", "sphere", point=(1 / 3, 1 / 3, 0.52), radius=0.5, rough=rough,
+                      path=((0.0, 0.0, -0.03),))
+    else:
+        ob = Obstacle("o", "cylinder", point=(0.5, 0.5, -0.45 if inside else 0.5),
+                      axis=(1.0, 0.2, 0.0), radius=0.5, inside=inside, rough=rough,
+                      path=((0.0, 0.0, -0.03),))
+    h = np.full(mesh.n_vertices, 0.01)
+    c = Contact(mesh, [ob], h, np.full(mesh.n_vertices, 1.0), penalty=3.0)
+    n = c.dofs.n_dof
+    u = np.zeros(n)
+    u[:3 * mesh.n_vertices] = 0.01 * rng.standard_normal(3 * mesh.n_vertices)
+    cs = c.initial_state()
+    cs.stuck[:] = False  # (rough pairs touching in the reference start stuck)
+    cs.lam_n[:] = np.abs(rng.standard_normal(c.n_pairs)) * 0.02 * (rng.random(c.n_pairs) > 0.3)
+    if rough and shape == "plane":
+        cs.stuck[::2] = True
+        cs.anchor[:] = mesh.points[c.v] + 0.003 * rng.standard_normal((c.n_pairs, 3))
+        cs.mu_t[:] = 0.01 * rng.standard_normal((c.n_pairs, 3))
+    lam = 0.7
+    E, g, K = c.energy_gradient_hessian(u, lam, cs)
+    q = cs.lam_n - c.rho * c.gaps(u, lam)
+    assert (q > 1e-4).any() and (q < -1e-4).any()  # in contact and open pairs
+    eps = 1e-7
+    dofs = np.arange(3 * mesh.n_vertices)
+    gfd = np.array([(c.energy(u + eps * np.eye(n)[i], lam, cs)
+                     - c.energy(u - eps * np.eye(n)[i], lam, cs)) / (2 * eps) for i in dofs])
+    np.testing.assert_allclose(g[dofs], gfd, rtol=1e-5, atol=1e-7 * np.abs(g).max())
+    Kfd = np.column_stack([(c.energy_gradient(u + eps * np.eye(n)[i], lam, cs)[1]
+                            - c.energy_gradient(u - eps * np.eye(n)[i], lam, cs)[1])
+                           / (2 * eps) for i in dofs])
+    np.testing.assert_allclose(K.toarray()[np.ix_(dofs, dofs)], Kfd[dofs],
+                               rtol=1e-4, atol=1e-6 * np.abs(Kfd).max())

@@ -504,9 +504,6 @@ class Contact:
     def pair_forces(self, u: np.ndarray, lam: float, cs: ContactState) -> np.ndarray:
         """(k, 3) the force of each pair on the shell, as the frozen state applies it at u
         (at the Uzawa fixed point: the multipliers)."""
-        return self._pair_f(u, lam, cs)
-
-    def _pair_f(self, u: np.ndarray, lam: float, cs: ContactState) -> np.ndarray:
         x, g, n, H, T = self._geometry(u, lam)
         q = np.maximum(cs.lam_n - self.rho * g, 0.0)
         s, P = self._slip(x, T, n, cs)
@@ -522,7 +519,7 @@ class Contact:
         its component along :meth:`Obstacle.direction` (the reported force), ``travel``
         the translation along that direction, ``in_contact`` the number of vertices with
         a positive normal force. ``weights`` (n,) multiply vertex forces (default 1)."""
-        f = self._pair_f(u, lam, cs)
+        f = self.pair_forces(u, lam, cs)
         if weights is not None:
             f = f * np.asarray(weights, float)[self.v][:, None]
         out = []
