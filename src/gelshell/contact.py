@@ -63,7 +63,8 @@ from .dofs import DofLayout
 from .mesh import SurfaceMesh
 from .schema import ConfigError, _keys, _str, _table, _vec3
 
-__all__ = ["Obstacle", "Contact", "ContactState", "SHAPES", "obstacle_from_config"]
+__all__ = ["Obstacle", "Contact", "ContactState", "UzawaReport", "ContactStep", "SHAPES",
+           "obstacle_from_config", "solve_contact_step", "solve_contact_path"]
 
 #: obstacle shapes
 SHAPES = ("plane", "sphere", "cylinder")
