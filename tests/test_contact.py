@@ -169,6 +169,8 @@ def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
     t = cfg.parts[0].thickness
     for st in res.states:
         assert model.contact.gaps(st.u, st.lam).min() > -1e-6 * t
+    point, _ = model.output_fields(res.states[-1])  # the ParaView series' contact region
+    assert point["contact"].sum() == n_in[-1] and point["contact_pressure"].max() > 0
     row = _row(res.history[-1])
     assert row["obstacle_plate_force"] == pytest.approx(f[-1])
     assert row["obstacle_plate_normal"] == pytest.approx(f[-1])  # pressing along -z
