@@ -618,9 +618,11 @@ def solve_contact_step(problem: Any, amap: Any, y0: np.ndarray, lam: float,
 def solve_contact_path(problem: Any, amap: Any, lams: Sequence[float],
                        options: Any = None, y0: np.ndarray | None = None,
                        state: ContactState | None = None,
-                       max_uzawa: int = 50) -> list[ContactStep]:
+                       max_uzawa: int = 50, max_cutbacks: int = 6) -> list[ContactStep]:
     """The contact equilibria at the load factors ``lams`` in order (each from the last;
-    a static path without fracture, e.g. for verification)."""
+    a static path without fracture, e.g. for verification). A level that fails is
+    approached through intermediate levels (halving the step, at most ``max_cutbacks``
+    times in a row); only the requested levels are returned."""
     from .linsolve import make_solver
 
     solver = make_solver("auto")
@@ -628,9 +630,22 @@ def solve_contact_path(problem: Any, amap: Any, lams: Sequence[float],
     cs = problem.contact.initial_state() if state is None else state
     fs = problem.external.force_scale()
     out: list[ContactStep] = []
-    for lam in lams:
-        step = solve_contact_step(problem, amap, y, float(lam), cs, options, max_uzawa,
-                                  force_scale=abs(lam) * fs, solver=solver)
-        y, cs = step.y, step.state
+    lam0 = 0.0
+    for target in lams:
+        lam, cuts = float(target), 0
+        while True:
+            try:
+                step = solve_contact_step(problem, amap, y, lam, cs, options, max_uzawa,
+                                          force_scale=abs(lam) * fs, solver=solver)
+            except RuntimeError:
+                cuts += 1
+                if cuts > max_cutbacks:
+                    raise
+                lam = 0.5 * (lam0 + lam)
+                continue
+            y, cs, lam0 = step.y, step.state, lam
+            if lam == float(target):
+                break
+            lam, cuts = float(target), 0
         out.append(step)
     return out
