@@ -63,7 +63,8 @@ from .dofs import DofLayout
 from .mesh import SurfaceMesh
 from .schema import ConfigError, _keys, _str, _table, _vec3
 
-__all__ = ["Obstacle", "Contact", "ContactState", "SHAPES", "obstacle_from_config"]
+__all__ = ["Obstacle", "Contact", "ContactState", "UzawaReport", "ContactStep", "SHAPES",
+           "obstacle_from_config", "solve_contact_step", "solve_contact_path"]
 
 #: obstacle shapes
 SHAPES = ("plane", "sphere", "cylinder")
@@ -505,9 +506,6 @@ class Contact:
     def pair_forces(self, u: np.ndarray, lam: float, cs: ContactState) -> np.ndarray:
         """(k, 3) the force of each pair on the shell, as the frozen state applies it at u
         (at the Uzawa fixed point: the multipliers)."""
-        return self._pair_f(u, lam, cs)
-
-    def _pair_f(self, u: np.ndarray, lam: float, cs: ContactState) -> np.ndarray:
         x, g, n, H, T = self._geometry(u, lam)
         q = np.maximum(cs.lam_n - self.rho * g, 0.0)
         s, P = self._slip(x, T, n, cs)
@@ -523,7 +521,7 @@ class Contact:
         its component along :meth:`Obstacle.direction` (the reported force), ``travel``
         the translation along that direction, ``in_contact`` the number of vertices with
         a positive normal force. ``weights`` (n,) multiply vertex forces (default 1)."""
-        f = self._pair_f(u, lam, cs)
+        f = self.pair_forces(u, lam, cs)
         if weights is not None:
             f = f * np.asarray(weights, float)[self.v][:, None]
         out = []
@@ -621,9 +619,11 @@ def solve_contact_step(problem: Any, amap: Any, y0: np.ndarray, lam: float,
 def solve_contact_path(problem: Any, amap: Any, lams: Sequence[float],
                        options: Any = None, y0: np.ndarray | None = None,
                        state: ContactState | None = None,
-                       max_uzawa: int = 50) -> list[ContactStep]:
+                       max_uzawa: int = 50, max_cutbacks: int = 6) -> list[ContactStep]:
     """The contact equilibria at the load factors ``lams`` in order (each from the last;
-    a static path without fracture, e.g. for verification)."""
+    a static path without fracture, e.g. for verification). A level that fails is
+    approached through intermediate levels (halving the step, at most ``max_cutbacks``
+    times in a row); only the requested levels are returned."""
     from .linsolve import make_solver
 
     solver = make_solver("auto")
@@ -631,9 +631,22 @@ def solve_contact_path(problem: Any, amap: Any, lams: Sequence[float],
     cs = problem.contact.initial_state() if state is None else state
     fs = problem.external.force_scale()
     out: list[ContactStep] = []
-    for lam in lams:
-        step = solve_contact_step(problem, amap, y, float(lam), cs, options, max_uzawa,
-                                  force_scale=abs(lam) * fs, solver=solver)
-        y, cs = step.y, step.state
+    lam0 = 0.0
+    for target in lams:
+        lam, cuts = float(target), 0
+        while True:
+            try:
+                step = solve_contact_step(problem, amap, y, lam, cs, options, max_uzawa,
+                                          force_scale=abs(lam) * fs, solver=solver)
+            except RuntimeError:
+                cuts += 1
+                if cuts > max_cutbacks:
+                    raise
+                lam = 0.5 * (lam0 + lam)
+                continue
+            y, cs, lam0 = step.y, step.state, lam
+            if lam == float(target):
+                break
+            lam, cuts = float(target), 0
         out.append(step)
     return out
