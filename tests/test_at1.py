@@ -19,6 +19,7 @@ from gelshell.shell.model import Section
 from gelshell.verify.fracture_cases import (at1_profile, homogeneous_tension_at1,
                                             phasefield_profile_at1)
 from test_phasefield import bumpy_sphere, flat_triangle_mesh, strip_mesh
+from fdcheck import central_jacobian
 
 
 # ----------------------------------------------------------------------------- box QP
@@ -320,15 +321,9 @@ def test_monolithic_at1_jacobian_equals_central_differences() -> None:
     pt = cs.point(Hn, lam, y, q)
     assert np.array_equal(pt.at_bound, held)
     J = cs.jacobian(pt).toarray()
-    x0 = np.concatenate([y, q])
     ny = len(y)
-    h = 1e-6
-    Jfd = np.zeros_like(J)
-    for j in range(len(x0)):
-        e = np.zeros(len(x0))
-        e[j] = h
-        Jfd[:, j] = (cs.point(Hn, lam, x0[:ny] + e[:ny], x0[ny:] + e[ny:]).residual()
-                     - cs.point(Hn, lam, x0[:ny] - e[:ny], x0[ny:] - e[ny:]).residual()) / (2 * h)
+    Jfd = central_jacobian(lambda x: cs.point(Hn, lam, x[:ny], x[ny:]).residual(),
+                           np.concatenate([y, q]), 1e-6)
     rows = np.concatenate([np.arange(ny), ny + np.nonzero(keep)[0]])
     err = np.abs(J[rows] - Jfd[rows]).max() / np.abs(Jfd[rows]).max()
     assert err < 1e-6, err

@@ -19,6 +19,7 @@ from gelshell.phasefield import PhaseFieldParams
 from gelshell.shell.coupling import coupling_terms
 from gelshell.shell.model import Section
 from gelshell.verify.fracture_cases import notched_plate_model
+from fdcheck import central_jacobian
 
 
 def plate(nx: int = 6, ny: int = 3, jitter: float = 0.3, stretch: float = 1.25,
@@ -62,15 +63,9 @@ def test_coupled_jacobian_equals_central_differences() -> None:
     n_act = int(np.sum(pt.H[pf.free] > Hn[pf.free]))
     assert 0 < n_act < len(pf.free)
     J = cs.jacobian(pt).toarray()
-    x0 = np.concatenate([y, q])
     ny = len(y)
-    h = 1e-6
-    Jfd = np.zeros_like(J)
-    for j in range(len(x0)):
-        e = np.zeros(len(x0))
-        e[j] = h
-        Jfd[:, j] = (cs.point(Hn, lam, x0[:ny] + e[:ny], x0[ny:] + e[ny:]).residual()
-                     - cs.point(Hn, lam, x0[:ny] - e[:ny], x0[ny:] - e[ny:]).residual()) / (2 * h)
+    Jfd = central_jacobian(lambda x: cs.point(Hn, lam, x[:ny], x[ny:]).residual(),
+                           np.concatenate([y, q]), 1e-6)
     blocks = {"uu": (slice(0, ny), slice(0, ny)), "up": (slice(0, ny), slice(ny, None)),
               "pu": (slice(ny, None), slice(0, ny)), "pp": (slice(ny, None), slice(ny, None))}
     for name, (rows, cols) in blocks.items():
