@@ -189,24 +189,37 @@ class FractureModel:
 
     def is_broken(self, p: np.ndarray, force: float, state: "FractureState", lam: float,
                   opts: "FractureOptions", u: np.ndarray | None = None) -> bool:
-        """Separated (:meth:`separated`), or the force criterion of :mod:`gelshell.fracture`
-        (with u (n_dof,) the equilibrium at (p, lam) also its residual-stiffness share,
+        """Whether :meth:`broken_by` names a rule."""
+        return bool(self.broken_by(p, force, state, lam, opts, u=u))
+
+    def broken_by(self, p: np.ndarray, force: float, state: "FractureState", lam: float,
+                  opts: "FractureOptions", u: np.ndarray | None = None) -> str:
+        """The rule by which the structure is broken, "" if it is not: separated
+        (:meth:`separated`), or the force criterion of :mod:`gelshell.fracture` (with u
+        (n_dof,) the equilibrium at (p, lam) also its residual-stiffness share,
         :meth:`residual_share`). The force criterion needs a crack (a cracked vertex
         outside the pre-crack) and a load at or beyond the peak's (so unloading is not
-        mistaken for breaking)."""
+        mistaken for breaking). Why a name: the run's summary says which rule ended it,
+        so a user can tell a separation from a force judged to be the residual
+        stiffness's."""
         if self.separated(p, opts.crack_threshold):
-            return True
+            a, b = (self.separate if self.separate is not None
+                    else (self.monitor, " + ".join(self.holders)))
+            return f"separated: no uncracked path joins {a} and {b}"
         if not (np.isfinite(force) and state.peak_force > 0):
-            return False
+            return ""
         beyond = abs(lam) >= abs(state.peak_lam) and np.sign(lam) == np.sign(state.peak_lam)
         cracked = bool(np.any((p < opts.crack_threshold) & self.can_crack(opts)))
         if not (beyond and cracked):
-            return False
+            return ""
         if force < opts.broken_fraction * state.peak_force:
-            return True
+            return f"force below {opts.broken_fraction:g} of its peak"
         if u is None or opts.residual_share <= 0 or not force < state.peak_force:
-            return False
-        return self.residual_share(u, p, lam) >= opts.residual_share
+            return ""
+        share = self.residual_share(u, p, lam)
+        if share >= opts.residual_share:
+            return f"the residual stiffness K carries {share:.0%} of the force"
+        return ""
 
     def residual_share(self, u: np.ndarray, p: np.ndarray, lam: float) -> float:
         """s = (K / F) dF/dK at the equilibrium u (n_dof,) of (p, lam): the share of the
@@ -257,15 +270,18 @@ class FractureModel:
         return self._shell_dK
 
     def breaks_at(self, rec: StepRecord, before: StepRecord, state: "FractureState",
-                  opts: "FractureOptions", u: np.ndarray | None = None) -> bool:
-        """Whether the accepted step ``rec`` (state ``state``, equilibrium u (n_dof,),
-        after the step ``before``) is the break: :meth:`is_broken`, or, for a model
+                  opts: "FractureOptions", u: np.ndarray | None = None) -> str:
+        """The rule by which the accepted step ``rec`` (state ``state``, equilibrium u
+        (n_dof,), after the step ``before``) is the break ("" if it is not):
+        :meth:`broken_by`, or, for a model
         without a ``separate`` pair and with ``opts.unstable_is_broken``, an
         :meth:`unstable_drop`."""
-        if self.is_broken(state.p, rec.force, state, state.lam, opts, u=u):
-            return True
-        return bool(opts.unstable_is_broken and self.separate is None
-                    and self.unstable_drop(rec, before))
+        rule = self.broken_by(state.p, rec.force, state, state.lam, opts, u=u)
+        if rule:
+            return rule
+        if opts.unstable_is_broken and self.separate is None and self.unstable_drop(rec, before):
+            return "a running crack lowered the force"
+        return ""
 
     def unstable_drop(self, rec: StepRecord, before: StepRecord) -> bool:
         """True when the step ``rec`` is an unstable crack that took load off the

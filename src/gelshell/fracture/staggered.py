@@ -198,9 +198,10 @@ def _verdict(model: FractureModel, st: FractureState, lam: float, opts: Fracture
         out.status = "converged"
         return "return", limit
     if out.running and opts.stop_when_broken:
-        if model.is_broken(p, model.monitored_force(out.r, out.u, lam, out.contact),  # type: ignore[arg-type]
-                           st, lam, opts):
-            out.status, out.reason = "broken", "broken while the crack ran"
+        rule = model.broken_by(p, model.monitored_force(out.r, out.u, lam, out.contact),  # type: ignore[arg-type]
+                               st, lam, opts)
+        if rule:
+            out.status, out.reason = "broken", f"{rule} (while the crack ran)"
             out.p = p.copy()  # the p of the reported forces and energies
             return "return", limit
     if can_cut and k == opts.early_cut_check + 1:

@@ -139,6 +139,7 @@ class _Stepper:
         self.prev_smooth = False
         self.cuts = self.stalls = 0
         self.reason, self.completed, self.broken = "completed", True, False
+        self.broken_by = ""  # the rule that ended the structure, once it is broken
         self.step = 0.0      # the size of the last attempted increment
         self.lam_try = st.lam
         if self.restart:
@@ -281,8 +282,10 @@ class _Stepper:
         self.fnorm = max(att.force_level, 1e-300)
         if np.isfinite(rec.force) and rec.force > st.peak_force:
             st.peak_force, st.peak_lam = rec.force, st.lam
-        rec.broken = att.status == "broken" or model.breaks_at(rec, self.history[-1], st, opts,
-                                                               u=att.u)
+        # the rule that ended the structure (FractureModel.breaks_at; "" if it holds)
+        self.broken_by = att.reason if att.status == "broken" else \
+            model.breaks_at(rec, self.history[-1], st, opts, u=att.u)
+        rec.broken = bool(self.broken_by)
         if self.initiation is None and not st.initiated and att.first_crack is not None:
             self._initiate(st, rec, att.first_crack)
         st.dlam = self.sign * self._next_size(att)
@@ -344,7 +347,8 @@ class _Stepper:
         if rec.broken:
             self.broken = True
             if opts.stop_when_broken:
-                self.reason = f"broken at step {rec.step} (lam = {self.st.lam:.6g})"
+                self.reason = (f"broken at step {rec.step} (lam = {self.st.lam:.6g}): "
+                               f"{self.broken_by}")
                 self.completed = False
                 return True
         return False
