@@ -11,7 +11,8 @@ import pytest
 from gelshell.cli import main
 from gelshell.config import load_config
 from gelshell.geometry.simple import rectangle
-from gelshell.pictures import NotAResultsFolder, _curve, _picture_triangles, draw_pictures
+from gelshell.pictures import (NotAResultsFolder, P_LABEL, _curve, _picture_triangles,
+                                draw_pictures)
 from gelshell.run import run_config
 
 from meshes import strip_config, write_strip
@@ -131,7 +132,7 @@ def test_picture_labels_say_units_conventions_and_the_state(results, tmp_path, m
                         or a[2])
     out = _copy(results, tmp_path, initiation={"step": 2, "lam": 0.6,
                                                "point": [1.0, 0.5, 0.0]})
-    draw_pictures(out, levels=[])
+    draw_pictures(out, levels=[], renderer="matplotlib")
     (curve,) = [c for c in calls if c[0] == "curve"]
     assert curve[1][0][0][0] == "" and curve[2]["title"] == "strip"
     assert "[length]" in curve[2]["xlabel"] and "[mu x length^2]" in curve[2]["ylabel"]
@@ -167,7 +168,91 @@ def test_assembly_picture_when_some_parts_do_not_fracture(results, tmp_path, mon
         mesh, point, cell = read_mesh_with_data(f)
         part = (mesh.points[mesh.triangles].mean(axis=1)[:, 0] < 1.0).astype(np.int64)
         write_mesh(f, mesh.replace(part=part), point_data=point, cell_data=cell)
-    draw_pictures(out, levels=[])
+    draw_pictures(out, levels=[], renderer="matplotlib")
     (a, k), = [(a, k) for a, k in calls if a[3].name == "phase_assembly_final.png"]
     n_grey = len(k["context"])
     assert n_grey > 0 and n_grey + len(a[1]) == read_mesh_with_data(vtus[0])[0].n_triangles
+
+
+def _reset_renderer(monkeypatch):
+    """A fresh process's renderer state (not decided, no warning given yet)."""
+    from gelshell import render
+
+    monkeypatch.setitem(render._state, "off", None)
+
+
+def test_without_pyvista_matplotlib_draws_with_one_warning(results, tmp_path, monkeypatch,
+                                                           caplog):
+    """pyvista not importable: the same pictures, drawn by matplotlib, and one warning
+    for the whole run that names the extra to install."""
+    import sys
+
+    import gelshell.plots as plots
+
+    _reset_renderer(monkeypatch)
+    monkeypatch.setitem(sys.modules, "pyvista", None)  # import pyvista -> ImportError
+    drawn = []
+    real = plots.plot_field
+    monkeypatch.setattr(plots, "plot_field", lambda *a, **k: drawn.append(a[3].name)
+                        or real(*a, **k))
+    out = _copy(results, tmp_path)
+    with caplog.at_level("WARNING", logger="gelshell.render"):
+        names = sorted(f.name for f in draw_pictures(out))
+    assert names == sorted(["force_displacement.png"] + CONTOURS)
+    assert sorted(drawn) == sorted(CONTOURS)
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert len(warnings) == 1 and 'pip install "gelshell[viz]"' in warnings[0]
+
+
+def test_a_failing_rendering_falls_back_once(results, tmp_path, monkeypatch, caplog):
+    """A rendering that raises (no EGL here): matplotlib draws that picture and the rest,
+    one warning; with renderer="pyvista" the error is raised."""
+    from gelshell import render
+
+    _reset_renderer(monkeypatch)
+    monkeypatch.setitem(render._state, "off", "")  # pyvista "imports"
+    tries = []
+
+    def broken(*a, **k):
+        tries.append(a[3].name)
+        raise RuntimeError("no EGL display")
+
+    monkeypatch.setattr(render, "render_field", broken)
+    out = _copy(results, tmp_path)
+    with caplog.at_level("WARNING", logger="gelshell.render"):
+        names = sorted(f.name for f in draw_pictures(out))
+    assert names == sorted(["force_displacement.png"] + CONTOURS)
+    assert all((out / n).stat().st_size > 0 for n in names)
+    assert len(tries) == 1  # given up after the first failure
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert len(warnings) == 1 and "no EGL display" in warnings[0]
+    with pytest.raises(RuntimeError, match="no EGL display"):
+        draw_pictures(out, renderer="pyvista")
+    with pytest.raises(ValueError, match="renderer must be one of auto, pyvista, "
+                                         "matplotlib, got 'vtk'"):
+        draw_pictures(out, renderer="vtk")
+
+
+def test_with_pyvista_the_field_pictures_are_renderings(results, tmp_path, monkeypatch):
+    """pyvista installed: the phase and stress pictures are the two-view renderings
+    (gelshell.render's window size), the load curve stays matplotlib; the crack camera
+    looks at the lowest-p vertex of the last state."""
+    pytest.importorskip("pyvista")
+    from PIL import Image
+
+    from gelshell import render
+    from gelshell.io import read_mesh_with_data
+
+    _reset_renderer(monkeypatch)
+    seen = []
+    real = render.plotter
+    monkeypatch.setattr(render, "plotter", lambda *a, **k: seen.append((a, k)) or
+                        real(*a, **k))
+    out = _copy(results, tmp_path)
+    draw_pictures(out, levels=[])
+    for name in ("phase_final.png", "stress_final.png"):
+        assert Image.open(out / name).size == render.WINDOW, name
+    assert Image.open(out / "force_displacement.png").size != render.WINDOW
+    (a, k), = [(a, k) for a, k in seen if k["label"] == P_LABEL]
+    _, point, _ = read_mesh_with_data(sorted(out.glob("fields_*.vtu"))[-1])
+    assert np.asarray(a[2])[k["focus"].vertex] == pytest.approx(point["p"].min())

@@ -61,11 +61,17 @@ class NotAResultsFolder(FileNotFoundError):
     """A folder without the manifest and history a run writes."""
 
 
-def draw_pictures(folder: Path, levels: Sequence[float] | None = None) -> list[Path]:
+def draw_pictures(folder: Path, levels: Sequence[float] | None = None,
+                  renderer: str = "auto") -> list[Path]:
     """Draw the pictures of the results folder ``folder`` (module docstring) into it and
-    return the files written; ``levels`` replaces the run's ``output.contour_levels``.
+    return the files written; ``levels`` replaces the run's ``output.contour_levels``;
+    ``renderer`` of the 3D field pictures: "auto" (pyvista if it works here, else
+    matplotlib), "pyvista" (errors raised) or "matplotlib".
     :class:`NotAResultsFolder` when ``folder`` holds no run."""
     from .plots import plot_curves
+
+    if renderer not in RENDERERS:
+        raise ValueError(f"renderer must be one of {', '.join(RENDERERS)}, got {renderer!r}")
 
     folder = Path(folder)
     manifest, rows = _read_results(folder)
@@ -101,9 +107,10 @@ def draw_pictures(folder: Path, levels: Sequence[float] | None = None) -> list[P
                    if len(at_last) else "last state"))
     from .io import read_mesh_with_data
 
-    mesh = read_mesh_with_data(series[last])[0]
+    mesh, last_point, _ = read_mesh_with_data(series[last])
     sel_tri = _picture_triangles(mesh, manifest.get("fracturing_parts"))
     view = _crack_view(mesh, sel_tri, (initiation or {}).get("point"))
+    focus = _focus(mesh, sel_tri, last_point)
     for tag, step, what in wanted:
         f = series.get(step)
         if f is None:
@@ -120,13 +127,14 @@ def draw_pictures(folder: Path, levels: Sequence[float] | None = None) -> list[P
         written += _contours(name, mesh, point["displacement"], point["p"], stress,
                              sel_tri, view, folder, tag, what, stress_what,
                              disp_stress=None if before is None else
-                             read_mesh_with_data(series[before])[1]["displacement"])
+                             read_mesh_with_data(series[before])[1]["displacement"],
+                             renderer=renderer, focus=focus)
     if k_ini is not None:
         path = _crack_path(name, mesh, series, steps, x, xlabel, k_ini, sel_tri, view, folder)
         written += [path] if path is not None else []
     if not sel_tri.all():
         written.append(_assembly(name, mesh, series[last], sel_tri, view, folder,
-                                 wanted[-1][2]))
+                                 wanted[-1][2], renderer, focus))
     return written
 
 
@@ -164,12 +172,12 @@ def _crack_path(name: str, mesh: SurfaceMesh, series: dict[int, Path], steps: np
 
 
 def _assembly(name: str, mesh: SurfaceMesh, file: Path, sel: np.ndarray,
-              view: tuple[float, float], folder: Path, what: str) -> Path:
+              view: tuple[float, float], folder: Path, what: str, renderer: str = "auto",
+              focus: Any = None) -> Path:
     """phase_assembly_final.png: the whole assembly at the last step, the fracturing
     parts coloured by p and the others (the heart under a sensor) in grey, so that the
     part of interest is seen where it sits."""
     from .io import read_mesh_with_data
-    from .plots import plot_field
 
     _, point, _ = read_mesh_with_data(file)
     x = mesh.points + point["displacement"]
@@ -177,16 +185,17 @@ def _assembly(name: str, mesh: SurfaceMesh, file: Path, sel: np.ndarray,
     used = np.unique(tri)
     new = np.full(mesh.n_vertices, -1, np.int64)
     new[used] = np.arange(len(used))
-    # lifted towards the viewer by 1 % of the size: a part glued on another is coplanar
-    # with it, and matplotlib's depth sort would interleave the two
+    # for matplotlib lifted towards the viewer by 1 % of the size: a part glued on another
+    # is coplanar with it, and matplotlib's depth sort would interleave the two (VTK's
+    # depth buffer does not need it: the other parts are drawn translucent)
     e, a = np.radians(view)
     towards = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
     lift = 0.01 * float(np.ptp(x, axis=0).max()) * towards
-    return plot_field(x[used] + lift, new[tri], point["p"][used],
-                      folder / "phase_assembly_final.png",
-                      title=f"{name}: phase field p on the whole assembly (other parts grey)"
-                            f"\n{what}", label=P_LABEL, clim=(0.0, 1.0), cmap="inferno",
-                      view=view, context=x[mesh.triangles[~sel]])
+    return _field(renderer, x[used], new[tri], point["p"][used],
+                  folder / "phase_assembly_final.png",
+                  title=f"{name}: phase field p on the whole assembly (other parts grey)"
+                        f"\n{what}", label=P_LABEL, clim=(0.0, 1.0), cmap="inferno",
+                  view=view, context=x[mesh.triangles[~sel]], focus=focus, lift=lift)
 
 
 def _step_before(series: dict[int, Path], step: int) -> int | None:
@@ -378,11 +387,11 @@ def _series_files(pvd: Path, rows: Sequence[dict[str, Any]] = ()) -> dict[int, P
 def _contours(name: str, mesh: SurfaceMesh, disp: np.ndarray, p: np.ndarray,
               stress: np.ndarray, sel: np.ndarray, view: tuple[float, float], folder: Path,
               tag: str, what: str, stress_what: str | None = None,
-              disp_stress: np.ndarray | None = None) -> list[Path]:
+              disp_stress: np.ndarray | None = None, renderer: str = "auto",
+              focus: Any = None) -> list[Path]:
     """stress_<tag>.png and phase_<tag>.png on the deformed selected triangles: disp
     (n, 3), p (n,), stress (m,) per triangle; the stress may belong to another state
     (``stress_what``, drawn on its own displacement ``disp_stress``)."""
-    from .plots import plot_field
 
     tri = mesh.triangles[sel]
     used = np.unique(tri)
@@ -390,10 +399,56 @@ def _contours(name: str, mesh: SurfaceMesh, disp: np.ndarray, p: np.ndarray,
     new[used] = np.arange(len(used))
     x = (mesh.points + np.asarray(disp))[used]
     xs = x if disp_stress is None else (mesh.points + np.asarray(disp_stress))[used]
-    return [plot_field(xs, new[tri], np.asarray(stress)[sel], folder / f"stress_{tag}.png",
-                       title=f"{name}: effective stress / mu\n{stress_what or what}",
-                       label=STRESS_LABEL,
-                       cmap="viridis", view=view),
-            plot_field(x, new[tri], np.asarray(p)[used], folder / f"phase_{tag}.png",
-                       title=f"{name}: phase field p\n{what}", label=P_LABEL,
-                       clim=(0.0, 1.0), cmap="inferno", view=view)]
+    return [_field(renderer, xs, new[tri], np.asarray(stress)[sel],
+                   folder / f"stress_{tag}.png",
+                   title=f"{name}: effective stress / mu\n{stress_what or what}",
+                   label=STRESS_LABEL, cmap="viridis", view=view, focus=focus),
+            _field(renderer, x, new[tri], np.asarray(p)[used], folder / f"phase_{tag}.png",
+                   title=f"{name}: phase field p\n{what}", label=P_LABEL,
+                   clim=(0.0, 1.0), cmap="inferno", view=view, focus=focus)]
+
+
+#: the renderers of the 3D field pictures (:func:`draw_pictures`)
+RENDERERS = ("auto", "pyvista", "matplotlib")
+
+
+def _field(renderer: str, points: np.ndarray, triangles: np.ndarray, values: np.ndarray,
+           path: Path, *, title: str, label: str, cmap: str, view: tuple[float, float],
+           clim: tuple[float, float] | None = None, context: np.ndarray | None = None,
+           focus: Any = None, lift: np.ndarray | None = None) -> Path:
+    """One 3D field picture: rendered by :func:`gelshell.render.render_field` (the crack
+    face-on and an overview) when ``renderer`` allows and pyvista works, else drawn by
+    :func:`gelshell.plots.plot_field` from ``view`` (``lift`` added to the points
+    there). "auto" falls back to matplotlib on an import or rendering failure, logged
+    once per process by :mod:`gelshell.render`; "pyvista" raises."""
+    from . import plots, render
+
+    if renderer == "pyvista" or (renderer == "auto" and render.available()):
+        try:
+            return render.render_field(points, triangles, values, path, title=title,
+                                       label=label, clim=clim, cmap=cmap, focus=focus,
+                                       context=context)
+        except Exception as exc:  # noqa: BLE001 - any VTK/EGL failure: matplotlib instead
+            if renderer == "pyvista":
+                raise
+            render.give_up(exc)
+    return plots.plot_field(points if lift is None else points + lift, triangles, values,
+                            path, title=title, label=label, clim=clim, cmap=cmap,
+                            view=view, context=context)
+
+
+def _focus(mesh: SurfaceMesh, sel: np.ndarray, point_data: dict[str, np.ndarray]) -> Any:
+    """The crack focus of the 3D renderings (:func:`gelshell.render.crack_focus`: the
+    lowest-p vertex of the drawn triangles) in the last state of the series, in the
+    numbering of the drawn vertices; shared by the run's pictures so that they are seen
+    from one camera direction. None without a phase field in the file."""
+    if "p" not in point_data:
+        return None
+    from .render import crack_focus
+
+    tri = mesh.triangles[sel]
+    used = np.unique(tri)
+    new = np.full(mesh.n_vertices, -1, np.int64)
+    new[used] = np.arange(len(used))
+    x = (mesh.points + point_data["displacement"])[used]
+    return crack_focus(x, new[tri], np.asarray(point_data["p"])[used])

@@ -1,0 +1,235 @@
+"""3D renderings of a field on a run's deformed surface (pyvista, offscreen).
+
+:func:`render_field` draws one PNG of two views side by side: on the left the crack seen
+face-on (the camera looks at the crack vertex along the surface normal there, from the
+side away from the drawn surface's centroid, so that a tube's hole or a capsule's far
+side does not hide it), on the right an overview of the whole device from an oblique
+direction on the same side, with the crack vertex marked; parts that do not fracture
+(the heart under a sensor) are drawn translucent grey around it. :func:`crack_focus`
+chooses the crack vertex (lowest p; the pictures of one run share it). The colour-bar
+label, the title and the colour map are the caller's (:mod:`gelshell.pictures` owns the
+labels), so that the renderings read as the matplotlib pictures of :mod:`gelshell.plots`.
+
+Why pyvista is optional (the ``viz`` extra, ``pip install "gelshell[viz]"``): the VTK
+wheel is ~570 MB installed and adds about a minute to a fresh install, and a headless
+machine without EGL or OSMesa cannot render at all; the matplotlib pictures are readable
+without it. :func:`available` says whether pyvista imports (an import failure is logged
+once, naming the extra); a rendering that raises or comes out blank is logged once by
+:func:`give_up` and the caller draws the matplotlib picture instead.
+
+Offscreen: ``VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow`` (render on the GPU or
+Mesa's EGL without a display) is set when pyvista is first imported here, and only if the
+variable is unset, so that a user's own choice (e.g. ``vtkOSOpenGLRenderWindow`` for
+OSMesa, ``vtkXOpenGLRenderWindow`` with a display) wins; nothing is set at import time of
+this module.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .results import atomic_write_bytes
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Focus", "available", "crack_focus", "give_up", "plotter", "render_field"]
+
+#: why the renderer is off for the rest of the process (None: not decided yet, "": on)
+_state: dict[str, str | None] = {"off": None}
+
+#: the install hint of the log warning
+EXTRA = 'pip install "gelshell[viz]"'
+
+#: window size (pixels) of a rendering: two views of 620 x 560
+WINDOW = (1240, 560)
+
+
+def available() -> bool:
+    """True when pyvista imports and no rendering has failed in this process; the first
+    import failure is logged once (with the extra to install)."""
+    if _state["off"] is None:
+        try:
+            _pyvista()
+            _state["off"] = ""
+        except ImportError as exc:
+            _state["off"] = f"pyvista is not installed ({exc})"
+            log.warning("pictures: 3D renderings need pyvista (%s); drawing them with "
+                        "matplotlib", EXTRA)
+    return not _state["off"]
+
+
+def give_up(exc: BaseException) -> None:
+    """Switch the renderer off for the rest of the process after ``exc`` (logged once:
+    e.g. no EGL or OSMesa library, so no offscreen window)."""
+    if not _state["off"]:
+        _state["off"] = f"rendering failed ({exc})"
+        log.warning("pictures: 3D rendering with pyvista failed (%s: %s); drawing the "
+                    "pictures with matplotlib (set VTK_DEFAULT_OPENGL_WINDOW to a window "
+                    "class that works here, e.g. vtkOSOpenGLRenderWindow)",
+                    type(exc).__name__, exc)
+
+
+def _pyvista() -> Any:
+    """The pyvista module, with the offscreen window class chosen if the user did not."""
+    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    import pyvista
+
+    return pyvista
+
+
+@dataclass(frozen=True)
+class Focus:
+    """Where the crack camera looks: ``vertex`` (index into the drawn points), the unit
+    ``normal`` it looks against (pointing at the camera) and the ``radius`` of the
+    neighbourhood shown."""
+
+    vertex: int
+    normal: np.ndarray
+    radius: float
+
+
+def crack_focus(points: np.ndarray, triangles: np.ndarray, p: np.ndarray) -> Focus:
+    """The crack vertex (lowest p of ``p`` (n,); the most damaged point, where a crack is
+    or would start), its area-weighted normal turned away from the centroid of
+    ``points`` (n, 3), and a radius covering the broken region (p < 0.5) around it, at
+    least 20 % and at most 60 % of the device's size."""
+    points, triangles, p = np.asarray(points, float), np.asarray(triangles), np.asarray(p)
+    v = int(np.argmin(p))
+    return Focus(v, _normal(points, triangles, v), _radius(points, p, v))
+
+
+def _normal(points: np.ndarray, triangles: np.ndarray, v: int) -> np.ndarray:
+    """Unit normal at vertex ``v`` from the adjacent triangles, pointing away from the
+    centroid (+z if it cannot be decided, e.g. an isolated vertex)."""
+    tri = triangles[(triangles == v).any(axis=1)]
+    pts = points[tri]
+    n = np.cross(pts[:, 1] - pts[:, 0], pts[:, 2] - pts[:, 0]).sum(axis=0)
+    if not np.linalg.norm(n) > 0:
+        return np.array([0.0, 0.0, 1.0])
+    n = n / np.linalg.norm(n)
+    return -n if np.dot(n, points[v] - points.mean(axis=0)) < 0 else n
+
+
+def _size(points: np.ndarray) -> float:
+    return float(np.linalg.norm(np.ptp(points, axis=0))) or 1.0
+
+
+def _radius(points: np.ndarray, p: np.ndarray, v: int) -> float:
+    size = _size(points)
+    broken = points[p < 0.5]
+    reach = float(np.linalg.norm(broken - points[v], axis=1).max()) if len(broken) else 0.0
+    return float(np.clip(1.2 * reach, 0.2 * size, 0.6 * size))
+
+
+def _up(d: np.ndarray) -> np.ndarray:
+    """A view-up vector not parallel to the view direction ``d``: z, or y when looking
+    along z."""
+    return np.array([0.0, 1.0, 0.0]) if abs(d[2]) > 0.9 else np.array([0.0, 0.0, 1.0])
+
+
+def _surface(pv: Any, points: np.ndarray, triangles: np.ndarray) -> Any:
+    faces = np.hstack([np.full((len(triangles), 1), 3), triangles]).astype(np.int64)
+    return pv.PolyData(np.asarray(points, float), faces.ravel())
+
+
+def plotter(points: np.ndarray, triangles: np.ndarray, values: np.ndarray, *,
+            title: str = "", label: str = "", clim: tuple[float, float] | None = None,
+            cmap: str = "viridis", focus: Focus | None = None,
+            context: np.ndarray | None = None) -> Any:
+    """The offscreen pyvista Plotter of :func:`render_field` (not yet rendered; the tests
+    read its scalar bars and cameras). ``values`` (n,) per vertex or (m,) per triangle;
+    ``context`` (k, 3, 3) triangles of the parts drawn translucent grey; ``focus`` of
+    :func:`crack_focus` (default: that of the lowest value of ``values`` when they are
+    per vertex, else the vertex nearest the centroid)."""
+    pv = _pyvista()
+    points, triangles = np.asarray(points, float), np.asarray(triangles)
+    values = np.asarray(values, float)
+    if values.shape not in ((len(points),), (len(triangles),)):
+        raise ValueError(f"values must have shape ({len(points)},) or ({len(triangles)},),"
+                         f" got {values.shape}")
+    if focus is None:
+        focus = crack_focus(points, triangles, values if len(values) == len(points) else
+                            np.linalg.norm(points - points.mean(axis=0), axis=1))
+    surf = _surface(pv, points, triangles)
+    where = "point" if len(values) == len(points) else "cell"
+    surf[label or "value"] = values
+    grey = None
+    if context is not None and len(context):
+        ctx = np.asarray(context, float).reshape(-1, 3)
+        grey = _surface(pv, ctx, np.arange(len(ctx)).reshape(-1, 3))
+    every = points if grey is None else np.vstack([points, grey.points])
+    lo, hi = clim if clim is not None else (float(np.nanmin(values)),
+                                            float(np.nanmax(values)))
+    mesh_kw = dict(scalars=label or "value", preference=where, cmap=cmap,
+                   clim=(lo, hi if hi > lo else lo + 1e-12), smooth_shading=False)
+    # a title band over the two views (row 0, both columns), the views below it
+    pl = pv.Plotter(off_screen=True, window_size=WINDOW, shape=(2, 2), border=False,
+                    row_weights=[0.16, 1.0], groups=[(0, np.s_[:])])
+    pl.set_background("white")
+    pl.subplot(0, 0)
+    pl.add_text(title, position="upper_left", font_size=10, color="black")
+    crack = points[focus.vertex]
+    n = np.asarray(focus.normal, float)
+    for col in (0, 1):
+        pl.subplot(1, col)
+        bar = dict(title=label, vertical=False, position_x=0.25, position_y=0.03,
+                   width=0.7, height=0.08, title_font_size=13, label_font_size=12,
+                   n_labels=5, fmt="%.3g", color="black")
+        pl.add_mesh(surf, show_scalar_bar=col == 0, scalar_bar_args=bar, **mesh_kw)
+        if grey is not None:
+            pl.add_mesh(grey, color="lightgrey", opacity=0.35)
+        pl.add_axes(color="black", line_width=2)
+        if col == 0:  # the crack face-on: look against the normal at the crack vertex
+            dist = focus.radius / np.tan(np.radians(15.0))
+            pl.camera.focal_point = tuple(crack)
+            pl.camera.position = tuple(crack + dist * n)
+            pl.camera.up = tuple(_up(n))
+            pl.camera.view_angle = 30.0
+            pl.camera.clipping_range = (1e-3 * dist, dist + 2 * _size(every))
+            what = (f"at the crack, seen along -n, n = ({n[0]:.2f}, {n[1]:.2f}, "
+                    f"{n[2]:.2f});\nfield of view {2 * focus.radius:.3g} [length]")
+        else:  # overview: the device from 45 degrees off the crack's normal
+            u = _up(n)
+            side = u - np.dot(u, n) * n
+            d = n + side / (np.linalg.norm(side) or 1.0)
+            d /= np.linalg.norm(d)
+            centre = 0.5 * (every.min(axis=0) + every.max(axis=0))
+            pl.camera.focal_point = tuple(centre)
+            pl.camera.position = tuple(centre + _size(every) * 2.0 * d)
+            pl.camera.up = tuple(_up(d))
+            pl.reset_camera()
+            pl.add_points(crack[None], color="cyan", point_size=14,
+                          render_points_as_spheres=True)
+            what = (f"overview, 45 deg off n (cyan: the crack vertex);\nsize "
+                    f"{np.ptp(every, axis=0).max():.3g} [length]" +
+                    ("; translucent grey: parts without a phase field"
+                     if grey is not None else ""))
+        pl.add_text(what, position="upper_left", font_size=8, color="black")
+    return pl
+
+
+def render_field(points: np.ndarray, triangles: np.ndarray, values: np.ndarray,
+                 path: str | Path, **kw: Any) -> Path:
+    """Render the two views of :func:`plotter` (same arguments) into the PNG ``path``
+    (written atomically). RuntimeError when the image comes out blank (one colour: no
+    working offscreen window)."""
+    from PIL import Image
+
+    pl = plotter(points, triangles, values, **kw)
+    try:
+        img = pl.screenshot(return_img=True)
+    finally:
+        pl.close()
+    if img is None or not np.asarray(img).std() > 0:
+        raise RuntimeError("the offscreen rendering is blank")
+    buf = io.BytesIO()
+    Image.fromarray(np.asarray(img)).save(buf, format="png")
+    atomic_write_bytes(path, buf.getvalue())
+    return Path(path)
