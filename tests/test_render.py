@@ -61,11 +61,11 @@ def test_crack_vertex_is_at_the_image_centre_and_the_picture_is_not_blank(tmp_pa
     img = np.asarray(Image.open(out).convert("RGB"), float)
     assert img.shape[:2] == (render.WINDOW[1], render.WINDOW[0])
     assert img.std() > 20.0
-    # the left view: columns 0 .. W/2, rows below the title band (weights 0.16 : 1)
-    top = int(round(render.WINDOW[1] * 0.16 / 1.16))
+    # the left view: columns 0 .. W/2, rows below the title band (weights BAND : 1)
+    top = int(round(render.WINDOW[1] * render.BAND / (1 + render.BAND)))
     view = img[top:, : render.WINDOW[0] // 2]
     dark = np.argwhere(view.sum(axis=2) < 60)  # inferno's p ~ 0 end, not the text
-    dark = dark[(dark[:, 0] > 40) & (dark[:, 0] < view.shape[0] - 80)]  # no bar, no text
+    dark = dark[dark[:, 0] > 40]  # not the text
     centre = np.array(view.shape[:2]) / 2
     assert len(dark) and np.linalg.norm(dark.mean(axis=0) - centre) < 0.08 * view.shape[0]
 

@@ -37,8 +37,20 @@ skipped with a log message). Only the fracturing parts (the manifest's
 ``fracturing_parts``) are drawn when the mesh also has parts without a phase field (the
 sensor, not the heart). The view looks at the crack initiation point along the surface
 normal there, from the side away from the drawn surface's centroid (a tube's hole seen
-face-on); without an initiation, along the parts' mean outward normal. Drawn with
-matplotlib (no display needed); pyvista would render better but is not a dependency.
+face-on); without an initiation, along the parts' mean outward normal.
+
+Renderers: the 3D field pictures (``stress_*``, ``phase_*`` but the sheet
+``phase_path.png``, ``phase_assembly_final.png``) are rendered with pyvista when it is
+installed (the ``viz`` extra; :mod:`gelshell.render`): two views side by side, the crack
+face-on (the camera looks at the lowest-p vertex of the last state along the normal there)
+and an overview 45 degrees off it, the other parts of an assembly translucent grey, with
+the same titles and colour-bar labels as the matplotlib pictures (the constants below).
+Without pyvista, or when rendering fails (no EGL / OSMesa on a headless machine), they
+are drawn with matplotlib as described above, after one log warning. Why both: the
+matplotlib pictures need nothing beyond the main dependencies and are readable, but they
+sort triangles by depth (a curved device's far side can show through, a glued part must
+be lifted) and draw one view; VTK's depth buffer and two cameras show the crack and where
+it sits. The sheet stays matplotlib (six small panels of one colour scale).
 """
 
 from __future__ import annotations

@@ -47,8 +47,9 @@ _state: dict[str, str | None] = {"off": None}
 #: the install hint of the log warning
 EXTRA = 'pip install "gelshell[viz]"'
 
-#: window size (pixels) of a rendering: two views of 620 x 560
-WINDOW = (1240, 560)
+#: window size (pixels) of a rendering: a band for the title and the colour bar over two
+#: views; the band's share of the height (row weights BAND : 1)
+WINDOW, BAND = (1240, 640), 0.25
 
 
 def available() -> bool:
@@ -171,7 +172,7 @@ def plotter(points: np.ndarray, triangles: np.ndarray, values: np.ndarray, *,
                    clim=(lo, hi if hi > lo else lo + 1e-12), smooth_shading=False)
     # a title band over the two views (row 0, both columns), the views below it
     pl = pv.Plotter(off_screen=True, window_size=WINDOW, shape=(2, 2), border=False,
-                    row_weights=[0.16, 1.0], groups=[(0, np.s_[:])])
+                    row_weights=[BAND, 1.0], groups=[(0, np.s_[:])])
     pl.set_background("white")
     pl.subplot(0, 0)
     pl.add_text(title, position="upper_left", font_size=10, color="black")
@@ -179,10 +180,7 @@ def plotter(points: np.ndarray, triangles: np.ndarray, values: np.ndarray, *,
     n = np.asarray(focus.normal, float)
     for col in (0, 1):
         pl.subplot(1, col)
-        bar = dict(title=label, vertical=False, position_x=0.25, position_y=0.03,
-                   width=0.7, height=0.08, title_font_size=13, label_font_size=12,
-                   n_labels=5, fmt="%.3g", color="black")
-        pl.add_mesh(surf, show_scalar_bar=col == 0, scalar_bar_args=bar, **mesh_kw)
+        actor = pl.add_mesh(surf, show_scalar_bar=False, **mesh_kw)
         if grey is not None:
             pl.add_mesh(grey, color="lightgrey", opacity=0.35)
         pl.add_axes(color="black", line_width=2)
@@ -212,6 +210,11 @@ def plotter(points: np.ndarray, triangles: np.ndarray, values: np.ndarray, *,
                     ("; translucent grey: parts without a phase field"
                      if grey is not None else ""))
         pl.add_text(what, position="upper_left", font_size=8, color="black")
+    pl.subplot(0, 0)  # the colour bar in the band, right of the title, for both views
+    pl.add_scalar_bar(title=label, mapper=actor.mapper, vertical=False, position_x=0.52,
+                      position_y=0.42, width=0.45, height=0.4, title_font_size=13,
+                      label_font_size=12, n_labels=5, fmt="%.3g", color="black")
+    pl.scalar_bars[label].SetTextPositionToPrecedeScalarBar()  # labels under the bar
     return pl
 
 
