@@ -237,9 +237,10 @@ def test_with_pyvista_the_field_pictures_are_renderings(results, tmp_path, monke
     """pyvista installed: the phase and stress pictures are the two-view renderings
     (gelshell.render's window size), the load curve stays matplotlib; the crack camera
     looks at the lowest-p vertex of the last state."""
-    pytest.importorskip("pyvista")
+    from offscreen import require_offscreen
     from PIL import Image
 
+    require_offscreen()
     from gelshell import render
     from gelshell.io import read_mesh_with_data
 

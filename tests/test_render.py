@@ -14,8 +14,14 @@ from gelshell import render
 from gelshell.pictures import P_LABEL, STRESS_LABEL
 
 from meshes import grid, icosphere
+from offscreen import require_offscreen
 
-pv = pytest.importorskip("pyvista")
+pytest.importorskip("pyvista")
+
+
+@pytest.fixture(autouse=True)
+def _offscreen():
+    require_offscreen()
 
 
 def _sphere_with_crack(v: int = 7):
@@ -102,3 +108,16 @@ def test_the_window_class_is_set_only_if_unset_and_not_at_import(monkeypatch):
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                          text=True, check=True).stdout.strip()
     assert out == "False"
+
+
+def test_a_crashing_probe_switches_the_renderer_off_with_one_warning(monkeypatch, caplog):
+    """VTK without its OpenGL library crashes instead of raising: the probe runs in a
+    child, whose crash (here os.abort) means matplotlib, said once."""
+    monkeypatch.setitem(render._state, "off", None)
+    monkeypatch.setattr(render, "_PROBE", "import os; os.abort()")
+    with caplog.at_level("WARNING", logger="gelshell.render"):
+        assert not render.available() and not render.available()
+    (msg,) = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert "exited with status" in msg and "matplotlib" in msg
+    monkeypatch.setattr(render, "_PROBE", "import sys; sys.exit(0)")
+    assert render._probe() == ""

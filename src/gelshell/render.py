@@ -14,8 +14,9 @@ Why pyvista is optional (the ``viz`` extra, ``pip install "gelshell[viz]"``): th
 wheel is ~570 MB installed and adds about a minute to a fresh install, and a headless
 machine without EGL or OSMesa cannot render at all; the matplotlib pictures are readable
 without it. :func:`available` says whether pyvista imports (an import failure is logged
-once, naming the extra); a rendering that raises or comes out blank is logged once by
-:func:`give_up` and the caller draws the matplotlib picture instead.
+once, naming the extra) and renders here (a probe in a child process: VTK crashes rather
+than raises without its OpenGL library); a rendering that raises or comes out blank is
+logged once by :func:`give_up` and the caller draws the matplotlib picture instead.
 
 Offscreen: ``VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow`` (render on the GPU or
 Mesa's EGL without a display) is set when pyvista is first imported here, and only if the
@@ -53,17 +54,50 @@ WINDOW, BAND = (1240, 640), 0.25
 
 
 def available() -> bool:
-    """True when pyvista imports and no rendering has failed in this process; the first
-    import failure is logged once (with the extra to install)."""
+    """True when pyvista imports, a probe renders offscreen (:func:`_probe`) and no
+    rendering has failed in this process; the first failure is logged once (an import
+    failure with the extra to install)."""
     if _state["off"] is None:
         try:
             _pyvista()
-            _state["off"] = ""
         except ImportError as exc:
             _state["off"] = f"pyvista is not installed ({exc})"
             log.warning("pictures: 3D renderings need pyvista (%s); drawing them with "
                         "matplotlib", EXTRA)
+            return False
+        why = _probe()
+        _state["off"] = ""
+        if why:
+            give_up(RuntimeError(why))
     return not _state["off"]
+
+
+#: the probe's program: a sphere rendered offscreen; exit status 0 if it has contrast
+_PROBE = ("import pyvista as pv, sys; pl = pv.Plotter(off_screen=True, window_size=(48, "
+          "48)); pl.add_mesh(pv.Sphere(), color='red'); img = pl.screenshot(return_img="
+          "True); sys.exit(0 if img is not None and img.std() > 0 else 3)")
+
+
+def _probe(timeout: float = 120.0) -> str:
+    """"" when a sphere renders offscreen in a child Python with this environment, else
+    why not. A child, because VTK does not raise when its OpenGL library is missing: it
+    crashes the process (measured: vtkOSOpenGLRenderWindow without libOSMesa, SIGSEGV),
+    which would take a finished run's remaining pictures and exit status with it. Costs
+    one VTK import (~1-3 s) per process."""
+    import subprocess
+    import sys
+
+    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    try:
+        r = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True,
+                           timeout=timeout, check=False)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"the offscreen probe did not run ({exc})"
+    if r.returncode == 0:
+        return ""
+    tail = r.stderr.decode(errors="replace").strip().splitlines()[-1:] or [""]
+    return (f"the offscreen probe ({os.environ['VTK_DEFAULT_OPENGL_WINDOW']}) exited with "
+            f"status {r.returncode}" + (f": {tail[0][:200]}" if tail[0] else ""))
 
 
 def give_up(exc: BaseException) -> None:
@@ -182,7 +216,11 @@ def plotter(points: np.ndarray, triangles: np.ndarray, values: np.ndarray, *,
         pl.subplot(1, col)
         actor = pl.add_mesh(surf, show_scalar_bar=False, **mesh_kw)
         if grey is not None:
-            pl.add_mesh(grey, color="lightgrey", opacity=0.35)
+            ga = pl.add_mesh(grey, color="lightgrey", opacity=0.35)
+            # pushed back in depth: a part glued on another is coplanar with it, and the
+            # two would otherwise fight for the same depth (a speckled sensor)
+            ga.mapper.SetResolveCoincidentTopologyToPolygonOffset()
+            ga.mapper.SetRelativeCoincidentTopologyPolygonOffsetParameters(4.0, 40.0)
         pl.add_axes(color="black", line_width=2)
         if col == 0:  # the crack face-on: look against the normal at the crack vertex
             dist = focus.radius / np.tan(np.radians(15.0))
