@@ -39,9 +39,9 @@ sensor, not the heart). The view looks at the crack initiation point along the s
 normal there, from the side away from the drawn surface's centroid (a tube's hole seen
 face-on); without an initiation, along the parts' mean outward normal.
 
-Renderers: the 3D field pictures (``stress_*``, ``phase_*`` but the sheet
-``phase_path.png``, ``phase_assembly_final.png``) are rendered with pyvista when it is
-installed (the ``viz`` extra; :mod:`gelshell.render`): two views side by side, the crack
+Renderers: the 3D field pictures ``stress_<tag>.png``, ``phase_<tag>.png`` and
+``phase_assembly_final.png`` (not the sheet ``phase_path.png``) are rendered with pyvista
+when it is installed (the ``viz`` extra; :mod:`gelshell.render`): two views side by side, the crack
 face-on (the camera looks at the lowest-p vertex of the last state along the normal there)
 and an overview 45 degrees off it, the other parts of an assembly translucent grey, with
 the same titles and colour-bar labels as the matplotlib pictures (the constants below).
@@ -404,7 +404,6 @@ def _contours(name: str, mesh: SurfaceMesh, disp: np.ndarray, p: np.ndarray,
     """stress_<tag>.png and phase_<tag>.png on the deformed selected triangles: disp
     (n, 3), p (n,), stress (m,) per triangle; the stress may belong to another state
     (``stress_what``, drawn on its own displacement ``disp_stress``)."""
-
     tri = mesh.triangles[sel]
     used = np.unique(tri)
     new = np.full(mesh.n_vertices, -1, np.int64)
