@@ -16,7 +16,7 @@ from gelshell.pictures import P_LABEL, STRESS_LABEL
 from meshes import grid, icosphere
 from offscreen import require_offscreen
 
-pytest.importorskip("pyvista")
+pv = pytest.importorskip("pyvista")
 
 
 @pytest.fixture(autouse=True)
@@ -121,3 +121,30 @@ def test_a_crashing_probe_switches_the_renderer_off_with_one_warning(monkeypatch
     assert "exited with status" in msg and "matplotlib" in msg
     monkeypatch.setattr(render, "_PROBE", "import sys; sys.exit(0)")
     assert render._probe() == ""
+
+
+def test_the_crack_path_sheet_looks_at_the_crack_in_every_panel(tmp_path, monkeypatch):
+    """Each panel's camera: at the crack vertex of its own state, along one normal."""
+    from PIL import Image
+
+    pts, tri, p, v = _sphere_with_crack()
+    focus = render.crack_focus(pts, tri, p)
+    states = [(pts * s, np.clip(p + (1 - s), 0, 1), f"step {k}")
+              for k, s in enumerate((1.0, 1.1, 1.2))]
+    cameras = []
+    real_close = pv.Plotter.close
+
+    def close(self, *a, **k):  # read the cameras before the sheet's plotter closes
+        for r in self.renderers[1:]:
+            cameras.append((np.array(r.camera.focal_point), np.array(r.camera.position)))
+        return real_close(self, *a, **k)
+
+    monkeypatch.setattr(pv.Plotter, "close", close)
+    out = render.render_sheet(states, tri, tmp_path / "path.png", focus=focus,
+                              title="sphere", label=P_LABEL, clim=(0.0, 1.0))
+    assert np.asarray(Image.open(out).convert("RGB"), float).std() > 20.0
+    assert len(cameras) == 3
+    for (pts_k, _, _), (focal, position) in zip(states, cameras):
+        np.testing.assert_allclose(focal, pts_k[v], atol=1e-12)
+        look = (position - focal) / np.linalg.norm(position - focal)
+        np.testing.assert_allclose(look, focus.normal, atol=1e-9)

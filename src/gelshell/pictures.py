@@ -39,8 +39,8 @@ sensor, not the heart). The view looks at the crack initiation point along the s
 normal there, from the side away from the drawn surface's centroid (a tube's hole seen
 face-on); without an initiation, along the parts' mean outward normal.
 
-Renderers: the 3D field pictures ``stress_<tag>.png``, ``phase_<tag>.png`` and
-``phase_assembly_final.png`` (not the sheet ``phase_path.png``) are rendered with pyvista
+Renderers: the 3D field pictures ``stress_<tag>.png``, ``phase_<tag>.png``,
+``phase_assembly_final.png`` and the sheet ``phase_path.png`` are rendered with pyvista
 when it is installed (the ``viz`` extra; :mod:`gelshell.render`): two views side by side, the crack
 face-on (the camera looks at the lowest-p vertex of the last state along the normal there)
 and an overview 45 degrees off it, the other parts of an assembly translucent grey, with
@@ -50,7 +50,8 @@ are drawn with matplotlib as described above, after one log warning. Why both: t
 matplotlib pictures need nothing beyond the main dependencies and are readable, but they
 sort triangles by depth (a curved device's far side can show through, a glued part must
 be lifted) and draw one view; VTK's depth buffer and two cameras show the crack and where
-it sits. The sheet stays matplotlib (six small panels of one colour scale).
+it sits. The sheet's panels are each seen face-on at the crack, one camera direction and
+field of view for all.
 """
 
 from __future__ import annotations
@@ -58,7 +59,7 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -142,7 +143,8 @@ def draw_pictures(folder: Path, levels: Sequence[float] | None = None,
                              read_mesh_with_data(series[before])[1]["displacement"],
                              renderer=renderer, focus=focus)
     if k_ini is not None:
-        path = _crack_path(name, mesh, series, steps, x, xlabel, k_ini, sel_tri, view, folder)
+        path = _crack_path(name, mesh, series, steps, x, xlabel, k_ini, sel_tri, view, folder,
+                           renderer=renderer, focus=focus)
         written += [path] if path is not None else []
     if not sel_tri.all():
         written.append(_assembly(name, mesh, series[last], sel_tri, view, folder,
@@ -152,10 +154,12 @@ def draw_pictures(folder: Path, levels: Sequence[float] | None = None,
 
 def _crack_path(name: str, mesh: SurfaceMesh, series: dict[int, Path], steps: np.ndarray,
                 x: np.ndarray, xlabel: str, k_ini: int, sel: np.ndarray,
-                view: tuple[float, float], folder: Path, panels: int = 6) -> Path | None:
+                view: tuple[float, float], folder: Path, panels: int = 6,
+                renderer: str = "auto", focus: Any = None) -> Path | None:
     """phase_path.png: the phase field at up to ``panels`` steps of the series from the
     step before initiation to the last, on one sheet with one colour scale (the crack
-    path over time). None if the series has fewer than two such steps."""
+    path over time; rendered, each panel at the crack face-on, or drawn from ``view``:
+    :func:`_either`). None if the series has fewer than two such steps."""
     from .io import read_mesh_with_data
     from .plots import plot_fields
 
@@ -176,11 +180,19 @@ def _crack_path(name: str, mesh: SurfaceMesh, series: dict[int, Path], steps: np
         at = np.nonzero(steps == k)[0]
         sub = f"step {k}" + (f": {x[at[0]]:.4g}" if len(at) else "")
         out.append(((mesh.points + point["displacement"])[used], point["p"][used], sub))
-    return plot_fields(out, new[tri], folder / "phase_path.png",
-                       title=f"{name}: crack path, phase field p from the step before "
-                             f"initiation to the last\n(step: {xlabel})", label=P_LABEL,
-                       clim=(0.0, 1.0),
-                       cmap="inferno", view=view)
+    from . import render
+
+    title = (f"{name}: crack path, phase field p from the step before initiation to the "
+             f"last\n(step: {xlabel})")
+    path = folder / "phase_path.png"
+    if focus is None:
+        renderer = "matplotlib"
+    return _either(renderer,
+                   lambda: render.render_sheet(out, new[tri], path, focus=focus, title=title,
+                                               label=P_LABEL, clim=(0.0, 1.0),
+                                               cmap="inferno"),
+                   lambda: plot_fields(out, new[tri], path, title=title, label=P_LABEL,
+                                       clim=(0.0, 1.0), cmap="inferno", view=view))
 
 
 def _assembly(name: str, mesh: SurfaceMesh, file: Path, sel: np.ndarray,
@@ -428,24 +440,34 @@ def _field(renderer: str, points: np.ndarray, triangles: np.ndarray, values: np.
            clim: tuple[float, float] | None = None, context: np.ndarray | None = None,
            focus: Any = None, lift: np.ndarray | None = None) -> Path:
     """One 3D field picture: rendered by :func:`gelshell.render.render_field` (the crack
-    face-on and an overview) when ``renderer`` allows and pyvista works, else drawn by
-    :func:`gelshell.plots.plot_field` from ``view`` (``lift`` added to the points
-    there). "auto" falls back to matplotlib on an import or rendering failure, logged
-    once per process by :mod:`gelshell.render`; "pyvista" raises."""
+    face-on and an overview), or drawn by :func:`gelshell.plots.plot_field` from
+    ``view`` (``lift`` added to the points there); which one: :func:`_either`."""
     from . import plots, render
+
+    return _either(
+        renderer,
+        lambda: render.render_field(points, triangles, values, path, title=title,
+                                    label=label, clim=clim, cmap=cmap, focus=focus,
+                                    context=context),
+        lambda: plots.plot_field(points if lift is None else points + lift, triangles,
+                                 values, path, title=title, label=label, clim=clim,
+                                 cmap=cmap, view=view, context=context))
+
+
+def _either(renderer: str, rendered: Callable[[], Path], drawn: Callable[[], Path]) -> Path:
+    """``rendered()`` (pyvista) when ``renderer`` allows and pyvista works here, else
+    ``drawn()`` (matplotlib). "auto" falls back to matplotlib on an import or rendering
+    failure, logged once per process by :mod:`gelshell.render`; "pyvista" raises."""
+    from . import render
 
     if renderer == "pyvista" or (renderer == "auto" and render.available()):
         try:
-            return render.render_field(points, triangles, values, path, title=title,
-                                       label=label, clim=clim, cmap=cmap, focus=focus,
-                                       context=context)
+            return rendered()
         except Exception as exc:  # noqa: BLE001 - any VTK/EGL failure: matplotlib instead
             if renderer == "pyvista":
                 raise
             render.give_up(exc)
-    return plots.plot_field(points if lift is None else points + lift, triangles, values,
-                            path, title=title, label=label, clim=clim, cmap=cmap,
-                            view=view, context=context)
+    return drawn()
 
 
 def _focus(mesh: SurfaceMesh, sel: np.ndarray, point_data: dict[str, np.ndarray]) -> Any:

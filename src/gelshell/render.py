@@ -41,7 +41,8 @@ from .results import atomic_write_bytes
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Focus", "available", "crack_focus", "give_up", "plotter", "render_field"]
+__all__ = ["Focus", "available", "crack_focus", "give_up", "plotter", "render_field",
+           "render_sheet"]
 
 #: why the renderer is off for the rest of the process (None: not decided yet, "": on)
 _state: dict[str, str | None] = {"off": None}
@@ -224,12 +225,7 @@ def plotter(points: np.ndarray, triangles: np.ndarray, values: np.ndarray, *,
             ga.mapper.SetRelativeCoincidentTopologyPolygonOffsetParameters(4.0, 40.0)
         pl.add_axes(color="black", line_width=2)
         if col == 0:  # the crack face-on: look against the normal at the crack vertex
-            dist = focus.radius / np.tan(np.radians(15.0))
-            pl.camera.focal_point = tuple(crack)
-            pl.camera.position = tuple(crack + dist * n)
-            pl.camera.up = tuple(_up(n))
-            pl.camera.view_angle = 30.0
-            pl.camera.clipping_range = (1e-3 * dist, dist + 2 * _size(every))
+            _crack_camera(pl, crack, n, focus.radius, _size(every))
             what = (f"at the crack, seen along -n, n = ({n[0]:.2f}, {n[1]:.2f}, "
                     f"{n[2]:.2f});\nfield of view {2 * focus.radius:.3g} [length]")
         else:  # overview: the device from 45 degrees off the crack's normal
@@ -257,18 +253,86 @@ def plotter(points: np.ndarray, triangles: np.ndarray, values: np.ndarray, *,
     return pl
 
 
+def _crack_camera(pl: Any, crack: np.ndarray, n: np.ndarray, radius: float,
+                  size: float) -> None:
+    """Point the current view's camera at ``crack`` against the normal ``n``, a field of
+    view of 2 ``radius`` (30 degree view angle)."""
+    dist = radius / np.tan(np.radians(15.0))
+    pl.camera.focal_point = tuple(crack)
+    pl.camera.position = tuple(crack + dist * n)
+    pl.camera.up = tuple(_up(n))
+    pl.camera.view_angle = 30.0
+    pl.camera.clipping_range = (1e-3 * dist, dist + 2 * size)
+
+
+def render_sheet(panels: list[tuple[np.ndarray, np.ndarray, str]], triangles: np.ndarray,
+                 path: str | Path, *, focus: Focus, title: str = "", label: str = "",
+                 clim: tuple[float, float] | None = None, cmap: str = "viridis",
+                 columns: int = 3) -> Path:
+    """One sheet of the same surface in several states, each seen face-on at the crack
+    (``focus``: one camera direction and field of view for all, so that the panels
+    compare): ``panels`` of (points (n, 3), values (n,), subtitle), one colour scale
+    (``clim``, default the range of all values). RuntimeError when the image is blank."""
+    pv = _pyvista()
+    triangles = np.asarray(triangles)
+    lo = min(float(np.nanmin(v)) for _, v, _ in panels) if clim is None else clim[0]
+    hi = max(float(np.nanmax(v)) for _, v, _ in panels) if clim is None else clim[1]
+    cols = max(1, min(columns, len(panels)))
+    rows = -(-len(panels) // cols)
+    side = max(400, 1200 // cols)  # at least WINDOW's width: room for title and bar
+    window = (side * cols, int(side * (rows + BAND)))
+    pl = pv.Plotter(off_screen=True, window_size=window, shape=(rows + 1, cols),
+                    border=False, row_weights=[BAND] + [1.0] * rows,
+                    groups=[(0, np.s_[:])])
+    try:
+        pl.set_background("white")
+        pl.subplot(0, 0)
+        n = np.asarray(focus.normal, float)
+        pl.add_text(f"{title}\neach panel at the crack, seen along -n, n = ({n[0]:.2f}, "
+                    f"{n[1]:.2f}, {n[2]:.2f});\nfield of view {2 * focus.radius:.3g} "
+                    "[length]", position="upper_left", font_size=9, color="black")
+        actor = None
+        for k, (pts, values, sub) in enumerate(panels):
+            pl.subplot(1 + k // cols, k % cols)
+            surf = _surface(pv, pts, triangles)
+            surf[label or "value"] = np.asarray(values, float)
+            actor = pl.add_mesh(surf, scalars=label or "value", cmap=cmap,
+                                clim=(lo, hi if hi > lo else lo + 1e-12),
+                                show_scalar_bar=False)
+            _crack_camera(pl, np.asarray(pts, float)[focus.vertex], n, focus.radius,
+                          _size(np.asarray(pts, float)))
+            pl.add_text(sub, position="upper_left", font_size=9, color="black")
+        pl.add_axes(color="black", line_width=2)
+        pl.subplot(0, 0)
+        pl.add_scalar_bar(title=label, mapper=actor.mapper, vertical=False,
+                          position_x=0.52, position_y=0.42, width=0.45, height=0.4,
+                          title_font_size=13, label_font_size=12, n_labels=5, fmt="%.3g",
+                          color="black")
+        pl.scalar_bars[label].SetTextPositionToPrecedeScalarBar()
+        img = pl.screenshot(return_img=True)
+    finally:
+        pl.close()
+    return _save_png(img, path)
+
+
 def render_field(points: np.ndarray, triangles: np.ndarray, values: np.ndarray,
                  path: str | Path, **kw: Any) -> Path:
     """Render the two views of :func:`plotter` (same arguments) into the PNG ``path``
     (written atomically). RuntimeError when the image comes out blank (one colour: no
     working offscreen window)."""
-    from PIL import Image
-
     pl = plotter(points, triangles, values, **kw)
     try:
         img = pl.screenshot(return_img=True)
     finally:
         pl.close()
+    return _save_png(img, path)
+
+
+def _save_png(img: Any, path: str | Path) -> Path:
+    """Write the screenshot ``img`` as a PNG atomically; RuntimeError when it is blank
+    (one colour: no working offscreen window)."""
+    from PIL import Image
+
     if img is None or not np.asarray(img).std() > 0:
         raise RuntimeError("the offscreen rendering is blank")
     buf = io.BytesIO()
