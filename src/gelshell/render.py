@@ -246,11 +246,17 @@ def plotter(points: np.ndarray, triangles: np.ndarray, values: np.ndarray, *,
                      if grey is not None else ""))
         pl.add_text(what, position="upper_left", font_size=8, color="black")
     pl.subplot(0, 0)  # the colour bar in the band, right of the title, for both views
-    pl.add_scalar_bar(title=label, mapper=actor.mapper, vertical=False, position_x=0.52,
+    _colour_bar(pl, actor.mapper, label or "value")
+    return pl
+
+
+def _colour_bar(pl: Any, mapper: Any, title: str) -> None:
+    """The horizontal colour bar of ``mapper`` in the current view (the title band),
+    right of the title, its labels under the bar and the title under them."""
+    pl.add_scalar_bar(title=title, mapper=mapper, vertical=False, position_x=0.52,
                       position_y=0.42, width=0.45, height=0.4, title_font_size=13,
                       label_font_size=12, n_labels=5, fmt="%.3g", color="black")
-    pl.scalar_bars[label].SetTextPositionToPrecedeScalarBar()  # labels under the bar
-    return pl
+    pl.scalar_bars[title].SetTextPositionToPrecedeScalarBar()
 
 
 def _crack_camera(pl: Any, crack: np.ndarray, n: np.ndarray, radius: float,
@@ -304,11 +310,7 @@ def render_sheet(panels: list[tuple[np.ndarray, np.ndarray, str]], triangles: np
             pl.add_text(sub, position="upper_left", font_size=9, color="black")
         pl.add_axes(color="black", line_width=2)
         pl.subplot(0, 0)
-        pl.add_scalar_bar(title=label, mapper=actor.mapper, vertical=False,
-                          position_x=0.52, position_y=0.42, width=0.45, height=0.4,
-                          title_font_size=13, label_font_size=12, n_labels=5, fmt="%.3g",
-                          color="black")
-        pl.scalar_bars[label].SetTextPositionToPrecedeScalarBar()
+        _colour_bar(pl, actor.mapper, label or "value")
         img = pl.screenshot(return_img=True)
     finally:
         pl.close()
