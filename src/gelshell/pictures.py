@@ -37,8 +37,21 @@ skipped with a log message). Only the fracturing parts (the manifest's
 ``fracturing_parts``) are drawn when the mesh also has parts without a phase field (the
 sensor, not the heart). The view looks at the crack initiation point along the surface
 normal there, from the side away from the drawn surface's centroid (a tube's hole seen
-face-on); without an initiation, along the parts' mean outward normal. Drawn with
-matplotlib (no display needed); pyvista would render better but is not a dependency.
+face-on); without an initiation, along the parts' mean outward normal.
+
+Renderers: the 3D field pictures ``stress_<tag>.png``, ``phase_<tag>.png``,
+``phase_assembly_final.png`` and the sheet ``phase_path.png`` are rendered with pyvista
+when it is installed (the ``viz`` extra; :mod:`gelshell.render`): two views side by side, the crack
+face-on (the camera looks at the lowest-p vertex of the last state along the normal there)
+and an overview 45 degrees off it, the other parts of an assembly translucent grey, with
+the same titles and colour-bar labels as the matplotlib pictures (the constants below).
+Without pyvista, or when rendering fails (no EGL / OSMesa on a headless machine), they
+are drawn with matplotlib as described above, after one log warning. Why both: the
+matplotlib pictures need nothing beyond the main dependencies and are readable, but they
+sort triangles by depth (a curved device's far side can show through, a glued part must
+be lifted) and draw one view; VTK's depth buffer and two cameras show the crack and where
+it sits. The sheet's panels are each seen face-on at the crack, one camera direction and
+field of view for all.
 """
 
 from __future__ import annotations
@@ -46,7 +59,7 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -61,11 +74,17 @@ class NotAResultsFolder(FileNotFoundError):
     """A folder without the manifest and history a run writes."""
 
 
-def draw_pictures(folder: Path, levels: Sequence[float] | None = None) -> list[Path]:
+def draw_pictures(folder: Path, levels: Sequence[float] | None = None,
+                  renderer: str = "auto") -> list[Path]:
     """Draw the pictures of the results folder ``folder`` (module docstring) into it and
-    return the files written; ``levels`` replaces the run's ``output.contour_levels``.
+    return the files written; ``levels`` replaces the run's ``output.contour_levels``;
+    ``renderer`` of the 3D field pictures: "auto" (pyvista if it works here, else
+    matplotlib), "pyvista" (errors raised) or "matplotlib".
     :class:`NotAResultsFolder` when ``folder`` holds no run."""
     from .plots import plot_curves
+
+    if renderer not in RENDERERS:
+        raise ValueError(f"renderer must be one of {', '.join(RENDERERS)}, got {renderer!r}")
 
     folder = Path(folder)
     manifest, rows = _read_results(folder)
@@ -101,9 +120,10 @@ def draw_pictures(folder: Path, levels: Sequence[float] | None = None) -> list[P
                    if len(at_last) else "last state"))
     from .io import read_mesh_with_data
 
-    mesh = read_mesh_with_data(series[last])[0]
+    mesh, last_point, _ = read_mesh_with_data(series[last])
     sel_tri = _picture_triangles(mesh, manifest.get("fracturing_parts"))
     view = _crack_view(mesh, sel_tri, (initiation or {}).get("point"))
+    focus = _focus(mesh, sel_tri, last_point)
     for tag, step, what in wanted:
         f = series.get(step)
         if f is None:
@@ -120,22 +140,26 @@ def draw_pictures(folder: Path, levels: Sequence[float] | None = None) -> list[P
         written += _contours(name, mesh, point["displacement"], point["p"], stress,
                              sel_tri, view, folder, tag, what, stress_what,
                              disp_stress=None if before is None else
-                             read_mesh_with_data(series[before])[1]["displacement"])
+                             read_mesh_with_data(series[before])[1]["displacement"],
+                             renderer=renderer, focus=focus)
     if k_ini is not None:
-        path = _crack_path(name, mesh, series, steps, x, xlabel, k_ini, sel_tri, view, folder)
+        path = _crack_path(name, mesh, series, steps, x, xlabel, k_ini, sel_tri, view, folder,
+                           renderer=renderer, focus=focus)
         written += [path] if path is not None else []
     if not sel_tri.all():
         written.append(_assembly(name, mesh, series[last], sel_tri, view, folder,
-                                 wanted[-1][2]))
+                                 wanted[-1][2], renderer, focus))
     return written
 
 
 def _crack_path(name: str, mesh: SurfaceMesh, series: dict[int, Path], steps: np.ndarray,
                 x: np.ndarray, xlabel: str, k_ini: int, sel: np.ndarray,
-                view: tuple[float, float], folder: Path, panels: int = 6) -> Path | None:
+                view: tuple[float, float], folder: Path, panels: int = 6,
+                renderer: str = "auto", focus: Any = None) -> Path | None:
     """phase_path.png: the phase field at up to ``panels`` steps of the series from the
     step before initiation to the last, on one sheet with one colour scale (the crack
-    path over time). None if the series has fewer than two such steps."""
+    path over time; rendered, each panel at the crack face-on, or drawn from ``view``:
+    :func:`_either`). None if the series has fewer than two such steps."""
     from .io import read_mesh_with_data
     from .plots import plot_fields
 
@@ -156,20 +180,28 @@ def _crack_path(name: str, mesh: SurfaceMesh, series: dict[int, Path], steps: np
         at = np.nonzero(steps == k)[0]
         sub = f"step {k}" + (f": {x[at[0]]:.4g}" if len(at) else "")
         out.append(((mesh.points + point["displacement"])[used], point["p"][used], sub))
-    return plot_fields(out, new[tri], folder / "phase_path.png",
-                       title=f"{name}: crack path, phase field p from the step before "
-                             f"initiation to the last\n(step: {xlabel})", label=P_LABEL,
-                       clim=(0.0, 1.0),
-                       cmap="inferno", view=view)
+    from . import render
+
+    title = (f"{name}: crack path, phase field p from the step before initiation to the "
+             f"last\n(step: {xlabel})")
+    path = folder / "phase_path.png"
+    if focus is None:
+        renderer = "matplotlib"
+    return _either(renderer,
+                   lambda: render.render_sheet(out, new[tri], path, focus=focus, title=title,
+                                               label=P_LABEL, clim=(0.0, 1.0),
+                                               cmap="inferno"),
+                   lambda: plot_fields(out, new[tri], path, title=title, label=P_LABEL,
+                                       clim=(0.0, 1.0), cmap="inferno", view=view))
 
 
 def _assembly(name: str, mesh: SurfaceMesh, file: Path, sel: np.ndarray,
-              view: tuple[float, float], folder: Path, what: str) -> Path:
+              view: tuple[float, float], folder: Path, what: str, renderer: str = "auto",
+              focus: Any = None) -> Path:
     """phase_assembly_final.png: the whole assembly at the last step, the fracturing
     parts coloured by p and the others (the heart under a sensor) in grey, so that the
     part of interest is seen where it sits."""
     from .io import read_mesh_with_data
-    from .plots import plot_field
 
     _, point, _ = read_mesh_with_data(file)
     x = mesh.points + point["displacement"]
@@ -177,16 +209,17 @@ def _assembly(name: str, mesh: SurfaceMesh, file: Path, sel: np.ndarray,
     used = np.unique(tri)
     new = np.full(mesh.n_vertices, -1, np.int64)
     new[used] = np.arange(len(used))
-    # lifted towards the viewer by 1 % of the size: a part glued on another is coplanar
-    # with it, and matplotlib's depth sort would interleave the two
+    # for matplotlib lifted towards the viewer by 1 % of the size: a part glued on another
+    # is coplanar with it, and matplotlib's depth sort would interleave the two (VTK's
+    # depth buffer does not need it: the other parts are drawn translucent)
     e, a = np.radians(view)
     towards = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
     lift = 0.01 * float(np.ptp(x, axis=0).max()) * towards
-    return plot_field(x[used] + lift, new[tri], point["p"][used],
-                      folder / "phase_assembly_final.png",
-                      title=f"{name}: phase field p on the whole assembly (other parts grey)"
-                            f"\n{what}", label=P_LABEL, clim=(0.0, 1.0), cmap="inferno",
-                      view=view, context=x[mesh.triangles[~sel]])
+    return _field(renderer, x[used], new[tri], point["p"][used],
+                  folder / "phase_assembly_final.png",
+                  title=f"{name}: phase field p on the whole assembly (other parts grey)"
+                        f"\n{what}", label=P_LABEL, clim=(0.0, 1.0), cmap="inferno",
+                  view=view, context=x[mesh.triangles[~sel]], focus=focus, lift=lift)
 
 
 def _step_before(series: dict[int, Path], step: int) -> int | None:
@@ -378,22 +411,77 @@ def _series_files(pvd: Path, rows: Sequence[dict[str, Any]] = ()) -> dict[int, P
 def _contours(name: str, mesh: SurfaceMesh, disp: np.ndarray, p: np.ndarray,
               stress: np.ndarray, sel: np.ndarray, view: tuple[float, float], folder: Path,
               tag: str, what: str, stress_what: str | None = None,
-              disp_stress: np.ndarray | None = None) -> list[Path]:
+              disp_stress: np.ndarray | None = None, renderer: str = "auto",
+              focus: Any = None) -> list[Path]:
     """stress_<tag>.png and phase_<tag>.png on the deformed selected triangles: disp
     (n, 3), p (n,), stress (m,) per triangle; the stress may belong to another state
     (``stress_what``, drawn on its own displacement ``disp_stress``)."""
-    from .plots import plot_field
-
     tri = mesh.triangles[sel]
     used = np.unique(tri)
     new = np.full(mesh.n_vertices, -1, np.int64)
     new[used] = np.arange(len(used))
     x = (mesh.points + np.asarray(disp))[used]
     xs = x if disp_stress is None else (mesh.points + np.asarray(disp_stress))[used]
-    return [plot_field(xs, new[tri], np.asarray(stress)[sel], folder / f"stress_{tag}.png",
-                       title=f"{name}: effective stress / mu\n{stress_what or what}",
-                       label=STRESS_LABEL,
-                       cmap="viridis", view=view),
-            plot_field(x, new[tri], np.asarray(p)[used], folder / f"phase_{tag}.png",
-                       title=f"{name}: phase field p\n{what}", label=P_LABEL,
-                       clim=(0.0, 1.0), cmap="inferno", view=view)]
+    return [_field(renderer, xs, new[tri], np.asarray(stress)[sel],
+                   folder / f"stress_{tag}.png",
+                   title=f"{name}: effective stress / mu\n{stress_what or what}",
+                   label=STRESS_LABEL, cmap="viridis", view=view, focus=focus),
+            _field(renderer, x, new[tri], np.asarray(p)[used], folder / f"phase_{tag}.png",
+                   title=f"{name}: phase field p\n{what}", label=P_LABEL,
+                   clim=(0.0, 1.0), cmap="inferno", view=view, focus=focus)]
+
+
+#: the renderers of the 3D field pictures (:func:`draw_pictures`)
+RENDERERS = ("auto", "pyvista", "matplotlib")
+
+
+def _field(renderer: str, points: np.ndarray, triangles: np.ndarray, values: np.ndarray,
+           path: Path, *, title: str, label: str, cmap: str, view: tuple[float, float],
+           clim: tuple[float, float] | None = None, context: np.ndarray | None = None,
+           focus: Any = None, lift: np.ndarray | None = None) -> Path:
+    """One 3D field picture: rendered by :func:`gelshell.render.render_field` (the crack
+    face-on and an overview), or drawn by :func:`gelshell.plots.plot_field` from
+    ``view`` (``lift`` added to the points there); which one: :func:`_either`."""
+    from . import plots, render
+
+    return _either(
+        renderer,
+        lambda: render.render_field(points, triangles, values, path, title=title,
+                                    label=label, clim=clim, cmap=cmap, focus=focus,
+                                    context=context),
+        lambda: plots.plot_field(points if lift is None else points + lift, triangles,
+                                 values, path, title=title, label=label, clim=clim,
+                                 cmap=cmap, view=view, context=context))
+
+
+def _either(renderer: str, rendered: Callable[[], Path], drawn: Callable[[], Path]) -> Path:
+    """``rendered()`` (pyvista) when ``renderer`` allows and pyvista works here, else
+    ``drawn()`` (matplotlib). "auto" falls back to matplotlib on an import or rendering
+    failure, logged once per process by :mod:`gelshell.render`; "pyvista" raises."""
+    from . import render
+
+    if renderer == "pyvista" or (renderer == "auto" and render.available()):
+        try:
+            return rendered()
+        except Exception as exc:  # noqa: BLE001 - any VTK/EGL failure: matplotlib instead
+            if renderer == "pyvista":
+                raise
+            render.give_up(exc)
+    return drawn()
+
+
+def _focus(mesh: SurfaceMesh, sel: np.ndarray, point_data: dict[str, np.ndarray]) -> Any:
+    """The crack focus of the 3D renderings (:func:`gelshell.render.crack_focus`: the
+    lowest-p vertex of the drawn triangles) in the last state of the series, in the
+    numbering of the drawn vertices; shared by the run's pictures so that they are seen
+    from one camera direction. None without a phase field in the file."""
+    if "p" not in point_data:
+        return None
+    from .render import crack_focus
+
+    tri = mesh.triangles[sel]
+    used = np.unique(tri)
+    new = np.full(mesh.n_vertices, -1, np.int64)
+    new[used] = np.arange(len(used))
+    x = (mesh.points + point_data["displacement"])[used]
+    return crack_focus(x, new[tri], np.asarray(point_data["p"])[used])
