@@ -72,6 +72,9 @@ def test_force_criterion_counts_the_residual_stiffness_not_a_fraction_of_the_pea
     assert not model.is_broken(p0, F0, st, 1.0, opts)  # the fraction alone: not broken
     assert model.residual_share(u0, p0, 1.0) == pytest.approx(1.0, rel=1e-6)
     assert model.is_broken(p0, F0, st, 1.0, opts, u=u0)
+    assert model.broken_by(p0, F0, st, 1.0, opts, u=u0) == \
+        "the residual stiffness K carries 100% of the force"
+    assert model.broken_by(p0, 0.04 * peak, st, 1.0, opts) == "force below 0.05 of its peak"
     pc = np.ones(n)
     pc[model.mesh.vertex_sets["top"][4]] = 0.0  # one cracked vertex on the free edge
     uc = _equilibrium(model, pc)
@@ -79,8 +82,6 @@ def test_force_criterion_counts_the_residual_stiffness_not_a_fraction_of_the_pea
     Fc = model.monitored_force(rc)
     assert Fc < peak and model.residual_share(uc, pc, 1.0) < 0.1
     assert not model.is_broken(pc, Fc, st, 1.0, opts, u=uc)
-
-
 
 
 def test_default_separation_is_the_monitor_against_the_holding_sets():
@@ -93,6 +94,8 @@ def test_default_separation_is_the_monitor_against_the_holding_sets():
     assert model.holders == ["left", "corner"]
     res = run_fracture(model, 1.0, n_steps=10, options=opts)
     assert res.broken and "broken" in res.reason
+    # the summary names the rule: the separation of the monitor from the holding sets
+    assert "separated: no uncracked path joins right and left + corner" in res.reason
     assert model.separated(res.state.p, opts.crack_threshold)
     assert not any(model.separated(s.p, opts.crack_threshold) for s in res.states[:-1])
     ref = run_fracture(weak_band_strip(("left", "right")), 1.0, n_steps=10, options=opts)
