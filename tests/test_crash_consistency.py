@@ -120,8 +120,7 @@ def strip(tmp_path_factory):
     return write_strip(folder, CONFIG)
 
 
-@pytest.fixture(scope="module")
-def reference(strip):
+def _reference_run(strip: Path) -> tuple[dict[str, object], list[str], Path]:
     """(contents, write-event log lines, folder) of the run that is never killed."""
     out = strip.parent / "reference"
     log = strip.parent / "reference.log"
@@ -132,6 +131,27 @@ def reference(strip):
     rows = ref["rows"]
     assert rows[-1]["running"] == "1", "the test needs a running crack"  # type: ignore[index]
     return ref, log.read_text().splitlines(), out
+
+
+@pytest.fixture(scope="module")
+def runs(strip):
+    """The reference run and the default suite's kill chains, run side by side (3
+    processes at a time: the machine's two cores stay busy while one process imports)."""
+    with ThreadPoolExecutor(3) as pool:
+        ref = pool.submit(_reference_run, strip)
+        chains = {name: pool.submit(_chain, strip, strip.parent / f"chain-{name}", kills)
+                  for name, kills in CHAINS.items()}
+        return ref.result(), {name: job.result() for name, job in chains.items()}
+
+
+@pytest.fixture(scope="module")
+def reference(strip):
+    """(contents, write-event log lines, folder) of the run that is never killed."""
+    out = strip.parent / "reference"
+    if (out / "manifest.json").exists():  # made by ``runs``
+        ref = _contents(out)
+        return ref, (strip.parent / "reference.log").read_text().splitlines(), out
+    return _reference_run(strip)
 
 
 def _chain(toml: Path, out: Path, kills: list[str]) -> dict[str, object]:
@@ -154,14 +174,10 @@ CHAINS = {"A": ["checkpoint.npz:written:1", "fields_00002.vtu:renamed:1"],
           "B": ["history.csv:written:4", "checkpoint.npz:renamed:2", "manifest.json:start:2"]}
 
 
-def test_killed_runs_resume_to_the_uninterrupted_run(strip, reference):
-    ref, log, _ = reference
+def test_killed_runs_resume_to_the_uninterrupted_run(runs):
+    (ref, log, _), got = runs
     kinds = {line.split(" ", 1)[1] for line in log}
     assert {"written checkpoint.npz", "renamed fields_00002.vtu", "start manifest.json"} <= kinds
-    with ThreadPoolExecutor(2) as pool:
-        jobs = {name: pool.submit(_chain, strip, strip.parent / f"chain-{name}", kills)
-                for name, kills in CHAINS.items()}
-        got = {name: job.result() for name, job in jobs.items()}
     for name, contents in got.items():
         _assert_same(contents, ref, f"chain {name} ({', '.join(CHAINS[name])})")
 
