@@ -178,9 +178,8 @@ class ResultsFolder:
             if self.committed is None:
                 # never committed: nothing of it is kept (a new run writes a new manifest)
                 self.manifest, self.rows = {}, []
-                for name in (HISTORY,):
-                    with contextlib.suppress(FileNotFoundError):
-                        (self.path / name).unlink()
+                with contextlib.suppress(FileNotFoundError):
+                    (self.path / HISTORY).unlink()
                 if (self.path / MANIFEST).is_file():
                     log.warning("%s: the run here never reached its first step; starting "
                                 "it again", self.path)
