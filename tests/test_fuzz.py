@@ -114,7 +114,6 @@ def _inputs(folder: Path, n: int, seed: int) -> list[str]:
 
 def _worker(paths: list[str]) -> dict[str, object]:
     """Read each input as the CLI would; the failures and the peak memory."""
-    import resource
     import signal
 
     from gelshell.config import load_config
@@ -151,8 +150,21 @@ def _worker(paths: list[str]) -> dict[str, object]:
             failures.append([p, type(exc).__name__, str(exc)[:300]])
         finally:
             signal.alarm(0)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # KiB on Linux
-    return {"failures": failures, "counts": counts, "peak": peak}
+    return {"failures": failures, "counts": counts, "peak": _peak_bytes()}
+
+
+def _peak_bytes() -> int:
+    """This process's peak resident memory. VmHWM (Linux) belongs to the process's own
+    address space, which exec starts anew; ru_maxrss does not: after fork + exec it keeps
+    the parent's size (a pytest process that has loaded JAX reads as 2 GB here)."""
+    import resource
+
+    status = Path("/proc/self/status")
+    if status.exists():
+        for line in status.read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024  # kB
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # KiB on Linux
 
 
 def _fuzz(tmp_path: Path, n: int, seed: int) -> dict[str, object]:

@@ -460,7 +460,9 @@ def _ended(rf: Any, cfg: SimulationConfig) -> tuple[str, str] | None:
     ck = rf.committed
     opts = cfg.solver.options
     if bool(ck.get("broken", False)) and opts.stop_when_broken:
-        return "broken", f"broken at step {int(ck['step'])} (lam = {float(ck['lam']):.6g})"
+        rule = str(ck.get("restart.broken_by", ""))
+        return "broken", (f"broken at step {int(ck['step'])} (lam = {float(ck['lam']):.6g})"
+                          + (f": {rule}" if rule else ""))
     if "restart.stalls" in ck and int(ck["restart.stalls"]) >= opts.max_unconverged:
         return "stopped", f"{int(ck['restart.stalls'])} unconverged steps in a row"
     return None

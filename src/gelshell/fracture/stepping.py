@@ -149,8 +149,9 @@ class _Stepper:
         """What the stepping carries from the accepted step ``rec`` to the next increment,
         as plain arrays (kept in ``FractureState.restart``, so in a checkpoint):
 
-        lam0 / lam_end (the run's load path; a state continued on another path does not
-        use the rest), prev_lam / prev_y (the step before: the secant predictor),
+        broken_by (the break rule, "" while it holds: a resumed run that had ended
+        reports the same reason), lam0 / lam_end (the run's load path; a state continued
+        on another path does not use the rest), prev_lam / prev_y (the step before: the secant predictor),
         prev_smooth, fnorm (the force level), stalls (unconverged steps in a row),
         before_force (``rec.force``: the break test compares the next step with it),
         tan_y / tan_lam / tan_pe (where the cached mechanics tangent was assembled, if one
@@ -160,6 +161,7 @@ class _Stepper:
         another tangent, so its Newton iterations and its last digits differ from the
         uninterrupted run's (docs/results.md#exact-resume)."""
         out: dict[str, object] = {"lam0": self.lam0, "lam_end": self.lam_end,
+                                  "broken_by": self.broken_by,
                                   "prev_smooth": self.prev_smooth,
                                   "fnorm": self.fnorm, "stalls": self.stalls,
                                   "before_force": rec.force}
