@@ -165,7 +165,7 @@ def test_radial_displacement_monitor_is_the_lame_radial_reaction():
     of the monitored force, integral F d(delta), equals the strain energy."""
     from gelshell.bcs import RadialDisplacement, Symmetry
 
-    flat = rectangle(16, 24, 1.0, 0.5 * np.pi)
+    flat = rectangle(10, 15, 1.0, 0.5 * np.pi)
     r, th = 1.0 + flat.points[:, 0], flat.points[:, 1]
     mesh = flat.replace(points=np.column_stack([r * np.cos(th), r * np.sin(th),
                                                 np.zeros_like(r)]))

@@ -122,10 +122,14 @@ def _ligament(model: FractureModel, p: np.ndarray, a: float) -> np.ndarray:
     return (p < 0.05) & (x[:, 0] > a)
 
 
+@pytest.mark.slow
 def test_notched_plate_same_answers_with_both_schemes() -> None:
     """A coarse notched plate to the break with both schemes: the peak force within 1 %,
     the displacement at initiation within 2 %, the dissipated energy within 3 %, and the
-    same crack (the cracked vertices on the ligament, within one element of each other)."""
+    same crack (the cracked vertices on the ligament, within one element of each other).
+    Slow (14 s); the default suite compares the schemes on one increment
+    (test_one_increment_matches_the_staggered_solution), through the AT1 homogeneous
+    softening (test_at1) and with contact (test_contact)."""
     out = {}
     for scheme in ("staggered", "monolithic"):
         model, prm = notched_plate_model(h_ratio=1.0)
