@@ -275,3 +275,21 @@ def test_phase_field_enters_the_problem_as_a_new_problem() -> None:
     assert damaged.model is base.model and damaged.external is base.external
     u = model.amap.expand(np.zeros(model.amap.n_free), 1.0)
     assert damaged.energy(u, 1.0) < base.energy(u, 1.0)
+
+
+def test_max_steps_ends_the_run_where_the_uninterrupted_one_is() -> None:
+    """``max_steps`` stops the run, not completed, at that step number; continued with a
+    larger limit the run takes exactly the uninterrupted run's next steps (the step count
+    is the run's own, from the unloaded state, not the continuation's)."""
+    model = strip_model(4, 1, 1.2)
+    opts = FractureOptions(newton=NewtonOptions(rtol=1e-10), tol_p=1e-8, tol_r=1e-8,
+                           dlam_max=0.2)
+    full = run_fracture(model, 1.0, n_steps=5, options=opts)
+    assert full.completed and len(full.history) - 1 >= 4
+    cut = run_fracture(model, 1.0, n_steps=5, options=opts, max_steps=2)
+    assert not cut.completed and "2 steps (solver.max_steps)" in cut.reason
+    assert [r.step for r in cut.history] == [0, 1, 2]
+    more = run_fracture(model, 1.0, n_steps=5, options=opts, state=cut.state, max_steps=3)
+    assert [r.step for r in more.history] == [2, 3] and not more.completed
+    assert more.history[-1].lam == full.history[3].lam
+    assert more.history[-1].force == full.history[3].force  # the same step, bit for bit

@@ -184,7 +184,7 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
     "solver": {
         "lam_end": ("-", "the load factor to reach (BCs and loads are scaled by lam)"),
         "steps": ("-", "sets the first increment, lam_end / steps"),
-        "max_steps": ("-", "stop after this many accepted steps"),
+        "max_steps": ("-", "stop (not completed) after this many accepted steps"),
         "tol_p": ("-", "largest change of p of a converged staggered iteration"),
         "tol_r": ("-", "mechanics residual at the updated p, relative to the force level"),
         "max_stagger": ("-", "staggered iterations of an increment before it is cut back"),

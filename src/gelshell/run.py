@@ -291,8 +291,10 @@ class RunSummary:
 
 #: configuration keys a resumed run may change (what is written, not what is computed);
 #: a change is accepted and recorded in the manifest's "resumed" list
+#: (solver.max_steps says where the run stops, not what it computes up to there: raised, it
+#: lets a run stopped by it go on)
 RESUME_HARMLESS = ("description", "output.every", "output.vtu", "output.pictures",
-                   "output.contour_levels", "output.folder")
+                   "output.contour_levels", "output.folder", "solver.max_steps")
 
 
 def run_config(cfg: SimulationConfig, folder: str | Path | None = None, resume: bool = False,
@@ -363,7 +365,8 @@ def _run(cfg: SimulationConfig, rf: Any, quiet: bool, pictures: bool | None,
             status, reason = ended
         else:
             result = run_fracture(model, lam_end=cfg.solver.lam_end, n_steps=cfg.solver.steps,
-                                  options=_options(cfg), state=state, callback=writer)
+                                  options=_options(cfg), state=state, callback=writer,
+                                  max_steps=cfg.solver.max_steps)
             status = "broken" if result.broken else ("completed" if result.completed
                                                      else "stopped")
             reason = result.reason
@@ -454,15 +457,19 @@ def _value_at(d: Any, key: str) -> Any:
 
 
 def _ended(rf: Any, cfg: SimulationConfig) -> tuple[str, str] | None:
-    """(status, reason) when the checkpointed run had already ended (it broke, or gave up
-    after too many unconverged steps) but its end was not recorded (a kill just after the
-    last checkpoint): resuming must not step on. None otherwise."""
+    """(status, reason) when the checkpointed run had already ended (it broke, reached
+    ``solver.max_steps``, or gave up after too many unconverged steps) and its end may not
+    have been recorded (a kill just after the last checkpoint): resuming must not step
+    on. None otherwise."""
     ck = rf.committed
     opts = cfg.solver.options
     if bool(ck.get("broken", False)) and opts.stop_when_broken:
         rule = str(ck.get("restart.broken_by", ""))
         return "broken", (f"broken at step {int(ck['step'])} (lam = {float(ck['lam']):.6g})"
                           + (f": {rule}" if rule else ""))
+    if int(ck["step"]) >= cfg.solver.max_steps:
+        return "stopped", (f"stopped at lam = {float(ck['lam']):.6g}: "
+                           f"{cfg.solver.max_steps} steps (solver.max_steps)")
     if "restart.stalls" in ck and int(ck["restart.stalls"]) >= opts.max_unconverged:
         return "stopped", f"{int(ck['restart.stalls'])} unconverged steps in a row"
     return None

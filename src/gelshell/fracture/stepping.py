@@ -29,8 +29,14 @@ Callback = Callable[[StepRecord, FractureState], "bool | None"]
 def run_fracture(model: FractureModel, lam_end: float = 1.0, n_steps: int = 20,
                  options: FractureOptions = FractureOptions(),
                  state: FractureState | None = None,
-                 callback: Callback | None = None) -> FractureResult:
+                 callback: Callback | None = None,
+                 max_steps: int | None = None) -> FractureResult:
     """Follow the load factor from the state's lam (0 for a new run) to ``lam_end``.
+
+    ``max_steps`` (None: no limit) ends the run, not completed, once the step number
+    (counted from the unloaded state, so a resumed run stops where the uninterrupted one
+    would) reaches it: the guard against a load path that creeps on at the smallest
+    increment.
 
     ``n_steps`` sets the first increment ((lam_end - lam0) / n_steps) unless the state
     carries one. Returns a :class:`FractureResult` whose first record is the starting
@@ -61,6 +67,11 @@ def run_fracture(model: FractureModel, lam_end: float = 1.0, n_steps: int = 20,
             run.completed = False
             break
         if run.stop_after(rec, att):
+            break
+        if max_steps is not None and rec.step >= max_steps and run.unfinished():
+            run.reason = (f"stopped at lam = {run.st.lam:.6g}: {max_steps} steps "
+                          f"(solver.max_steps)")
+            run.completed = False
             break
     h = run.history
     log.info("fracture run: %s; %d steps, %d staggered and %d Newton iterations in %.1f s",
