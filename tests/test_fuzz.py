@@ -178,17 +178,24 @@ def _fuzz(tmp_path: Path, n: int, seed: int) -> dict[str, object]:
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-def _check(res: dict[str, object], n: int) -> None:
-    assert not res["failures"], res["failures"][:10]
+def _problems(res: dict[str, object], n: int) -> list[str]:
+    """What is wrong with a fuzz result of n inputs (empty: all good): a traceback, hang or
+    unnamed error; an input neither read nor refused; too few refusals (the mutations do
+    break files); peak memory over the bound."""
+    out = [f"failures: {res['failures'][:10]}"] if res["failures"] else []  # type: ignore[index]
     counts = res["counts"]
-    assert counts["ok"] + counts["refused"] == n  # type: ignore[index]
-    assert counts["refused"] > n // 4  # type: ignore[index] - the mutations do break files
-    assert res["peak"] < PEAK_BYTES, f"peak memory {res['peak'] / 2**20:.0f} MiB"
+    if counts["ok"] + counts["refused"] != n:  # type: ignore[index]
+        out.append(f"{counts} do not add up to {n} inputs")
+    if not counts["refused"] > n // 4:  # type: ignore[index]
+        out.append(f"only {counts['refused']} of {n} refused")  # type: ignore[index]
+    if not res["peak"] < PEAK_BYTES:  # type: ignore[operator]
+        out.append(f"peak memory {res['peak'] / 2**20:.0f} MiB")  # type: ignore[operator]
+    return out
 
 
 def test_fuzzed_meshes_and_configs_are_refused_cleanly(tmp_path):
     n = 700
-    _check(_fuzz(tmp_path, n, seed=18), n)
+    assert _problems(_fuzz(tmp_path, n, seed=18), n) == []
 
 
 HOSTILE = {
@@ -259,7 +266,7 @@ def test_non_regular_files_and_huge_coordinates_are_refused(tmp_path):
 @pytest.mark.slow
 def test_ten_thousand_fuzzed_inputs(tmp_path):
     n = 10_000
-    _check(_fuzz(tmp_path, n, seed=1018), n)
+    assert _problems(_fuzz(tmp_path, n, seed=1018), n) == []
 
 
 if __name__ == "__main__":
