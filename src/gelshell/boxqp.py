@@ -39,7 +39,7 @@ from scipy.sparse.linalg import splu
 
 log = logging.getLogger(__name__)
 
-__all__ = ["BoxQPResult", "box_qp"]
+__all__ = ["BoxQPResult", "box_qp", "solve_spd"]
 
 
 @dataclass
@@ -55,8 +55,9 @@ class BoxQPResult:
     kkt: float
 
 
-def _solve_spd(A: sp.csc_matrix, rhs: np.ndarray) -> np.ndarray:
-    """A x = rhs for a sparse SPD A (SuperLU in symmetric mode, as PhaseField.solve)."""
+def solve_spd(A: sp.csc_matrix, rhs: np.ndarray) -> np.ndarray:
+    """A x = rhs for a sparse SPD A: SuperLU in symmetric mode without pivoting (its
+    diagonal pivots are the Cholesky ones; also the AT2 solve of PhaseField.solve)."""
     lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
               options={"SymmetricMode": True})
     return lu.solve(rhs)
@@ -115,8 +116,9 @@ def box_qp(A: sp.spmatrix, b: np.ndarray, lo: np.ndarray, up: np.ndarray,
         inactive = np.nonzero(~(U | L))[0]
         if len(inactive):
             act = np.nonzero(U | L)[0]
-            rhs = b[inactive] - A[inactive][:, act] @ x[act]
-            x[inactive] = _solve_spd(A[inactive][:, inactive].tocsc(), rhs)
+            Ai = A[inactive]  # the free rows, sliced once
+            rhs = b[inactive] - Ai[:, act] @ x[act]
+            x[inactive] = solve_spd(Ai[:, inactive].tocsc(), rhs)
         mu = b - A @ x
         mu[inactive] = 0.0
         if not np.all(np.isfinite(x)):

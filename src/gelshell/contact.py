@@ -355,6 +355,7 @@ class Contact:
         self.rho = self.penalty * stiff
         self.rough = np.array([self.obstacles[i].rough for i in self.ob], bool)
         d = self.dofs.vertex(self.v)  # (k, 3)
+        self._vdofs = d.ravel()  # (3 k,) the pairs' displacement unknowns
         self._rows = np.repeat(d, 3, axis=1).ravel()
         self._cols = np.tile(d, (1, 3)).ravel()
 
@@ -450,11 +451,9 @@ class Contact:
         if order == 0:
             return E, None, None
         # force on the shell f = q n + (mu_t - rho s); gradient of the energy = -f
-        ft = (cs.mu_t - rho[:, None] * s) * cs.stuck[:, None]
-        ft = np.einsum("kij,kj->ki", P, ft)
-        f = q[:, None] * n + ft
+        f = q[:, None] * n + self._tangential(P, s, cs)
         grad = np.zeros(self.dofs.n_dof)
-        np.add.at(grad, self.dofs.vertex(self.v).ravel(), -f.ravel())
+        np.add.at(grad, self._vdofs, -f.ravel())
         if order == 1:
             return E, grad, None
         act = (q > 0).astype(float)  # the generalised Hessian of max(0, .)
@@ -479,7 +478,7 @@ class Contact:
         s, P = self._slip(x, T, n, cs)
         new = cs.copy()
         new.lam_n = q
-        mu = np.einsum("kij,kj->ki", P, cs.mu_t - rho[:, None] * s) * cs.stuck[:, None]
+        mu = self._tangential(P, s, cs)
         new.mu_t = mu
         touch = q > 0
         start = self.rough & touch & ~cs.stuck
@@ -509,9 +508,13 @@ class Contact:
         x, g, n, H, T = self._geometry(u, lam)
         q = np.maximum(cs.lam_n - self.rho * g, 0.0)
         s, P = self._slip(x, T, n, cs)
-        ft = np.einsum("kij,kj->ki", P, (cs.mu_t - self.rho[:, None] * s)
-                       * cs.stuck[:, None])
-        return q[:, None] * n + ft
+        return q[:, None] * n + self._tangential(P, s, cs)
+
+    def _tangential(self, P: np.ndarray, s: np.ndarray, cs: ContactState) -> np.ndarray:
+        """(k, 3) the tangential force on the shell, P (mu_t - rho s) on the stuck pairs
+        (0 elsewhere): P (k, 3, 3) the tangent-plane projectors, s (k, 3) the slips."""
+        return np.einsum("kij,kj->ki", P,
+                         (cs.mu_t - self.rho[:, None] * s) * cs.stuck[:, None])
 
     def obstacle_forces(self, u: np.ndarray, lam: float, cs: ContactState,
                         weights: np.ndarray | None = None) -> list[dict[str, Any]]:

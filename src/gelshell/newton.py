@@ -719,9 +719,12 @@ class TangentCache:
     count: int = 0
     origin: "tuple[Any, np.ndarray, float] | None" = None
 
-    def factorize(self, amap: AffineMap, K: sp.spmatrix) -> Factorization:
-        """Factorise the reduced tangent of the full Hessian K (n, n), keep and return it."""
+    def factorize(self, amap: AffineMap, K: sp.spmatrix,
+                  origin: "tuple[Any, np.ndarray, float] | None" = None) -> Factorization:
+        """Factorise the reduced tangent of the full Hessian K (n, n), keep and return it;
+        ``origin`` = (problem, y, lam) where K was assembled (kept with it)."""
         self.fac = self.solver.factorize(amap.reduce_matrix(K))
+        self.origin = origin
         self.count += 1
         return self.fac
 
@@ -778,8 +781,7 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
                 tol = max(tol_base, options.roundoff * round_off_floor(problem, amap, K, u))
                 if rn <= tol:
                     break
-            cache.factorize(amap, K)
-            cache.origin = (problem, y.copy(), lam)
+            cache.factorize(amap, K, origin=(problem, y.copy(), lam))
             fresh = True
         dy = -cache.fac.solve(r)  # type: ignore[union-attr]
         slope = float(r @ dy)

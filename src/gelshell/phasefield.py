@@ -404,6 +404,8 @@ class PhaseField:
         self._P = sp.csr_matrix((np.ones(len(self.free)), (np.arange(len(self.free)), target)),
                                 shape=(len(self.free), int(keep.sum())))
         self._Lff = (self._P.T @ self.Lc[self.free][:, self.free] @ self._P).tocsc()
+        self._Pcoo = self._P.tocoo()
+        self._count = np.asarray(self._P.sum(axis=0)).ravel()  # (n_q,) vertices per unknown
 
     # ------------------------------------------------------------------ fields
     @property
@@ -441,7 +443,7 @@ class PhaseField:
         vertices (p_prev (n,) the last accepted phase field: irreversibility), unbounded on
         AT2 ones (their maximum principle keeps them in [0, 1] with the intrinsic Laplacian;
         bounding them would change the seed's AT2). A tied pair takes its tighter bound."""
-        f, P = self.free, self._P.tocoo()
+        f, P = self.free, self._Pcoo
         up_v = np.where(self.at1[f], 1.0, np.inf)
         if p_prev is not None:
             pp = np.asarray(p_prev, float)
@@ -454,6 +456,10 @@ class PhaseField:
         np.minimum.at(up, P.col, up_v[P.row])
         np.maximum.at(lo, P.col, lo_v[P.row])
         return lo, np.maximum(up, lo)
+
+    def q_of(self, p: np.ndarray) -> np.ndarray:
+        """(n_q,) the reduced unknowns of a nodal field p (n,): the mean over a tied pair."""
+        return (self._P.T @ np.asarray(p, float)[self.free]) / self._count
 
     def reduced_system(self, H: np.ndarray) -> tuple[sp.csc_matrix, np.ndarray]:
         """(S_red (n_q, n_q), rhs_red (n_q,)): the system on the reduced unknowns (free
@@ -478,22 +484,17 @@ class PhaseField:
         p_prev) on them (:meth:`bounds`), by the primal-dual active set method
         (:func:`gelshell.boxqp.box_qp`) warm-started at p_prev (why:
         docs/phasefield.md#6-at1-an-elastic-threshold)."""
-        from scipy.sparse.linalg import splu
+        from .boxqp import box_qp, solve_spd
 
         S, b = self.reduced_system(H)
         f, P = self.free, self._P
         p = np.ones(self.n)
         p[self.precrack] = 0.0
         if not self.has_bounds:
-            lu = splu(S, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                      options={"SymmetricMode": True})
-            p[f] = P @ lu.solve(b)
+            p[f] = P @ solve_spd(S, b)
             return p
-        from .boxqp import box_qp
-
         lo, up = self.bounds(p_prev)
-        count = np.asarray(P.sum(axis=0)).ravel()
-        x0 = None if p_prev is None else (P.T @ np.asarray(p_prev, float)[f]) / count
+        x0 = None if p_prev is None else self.q_of(p_prev)
         res = box_qp(S, b, lo, up, x0=x0)
         self.last_box = res
         p[f] = P @ res.x
@@ -576,7 +577,7 @@ def length_from_strength(Gc: float, sigma_c: float, E_eff: float, model: str = "
     AT1 l = 3 Gc E_eff / (16 sigma_c^2), AT2 l = 27 Gc E_eff / (512 sigma_c^2)."""
     if not (sigma_c > 0 and Gc > 0 and E_eff > 0):
         raise ValueError("length_from_strength: Gc, sigma_c and E_eff must be > 0")
-    return {"AT1": 3.0 / 16.0, "AT2": 27.0 / 512.0}[model] * Gc * E_eff / sigma_c ** 2
+    return critical_stress(Gc, 1.0, E_eff, model) ** 2 / sigma_c ** 2  # sigma_c^2 ~ 1 / l
 
 
 def hydrogel_split_modulus(mu: float, chi: float) -> float:

@@ -121,14 +121,14 @@ def _add_in_pattern(K: sp.csr_matrix, Kc: sp.csr_matrix) -> sp.csr_matrix:
     out = K.copy()
     if not len(v):
         return out
-    starts, ends = K.indptr[r], K.indptr[r + 1]
-    pos = np.empty(len(r), np.int64)
-    for i in range(len(r)):  # short loop: the contact blocks only
-        row = K.indices[starts[i]:ends[i]]
-        j = int(np.searchsorted(row, c[i]))
-        if j >= len(row) or row[j] != c[i]:
-            return (K + Kc.tocsr()).tocsr()  # outside the pattern: plain sum
-        pos[i] = starts[i] + j
+    # K's entries as sorted keys row * n + col (CSR with sorted indices): one search
+    n = K.shape[1]
+    keys = np.repeat(np.arange(K.shape[0], dtype=np.int64), np.diff(K.indptr)) * n \
+        + K.indices
+    kc = r.astype(np.int64) * n + c
+    pos = np.minimum(np.searchsorted(keys, kc), len(keys) - 1)
+    if not np.array_equal(keys[pos], kc):
+        return (K + Kc.tocsr()).tocsr()  # outside the pattern: plain sum
     np.add.at(out.data, pos, v)
     return out
 

@@ -113,7 +113,6 @@ class CoupledSystem:
         f = self.free
         self.c = 2.0 * (1.0 - pf.K[f]) * pf.a[f] * pf.t[f]  # (n_free_vertices,)
         self.Lff = pf.Lc[f][:, f].tocsr()
-        self.count = np.asarray(self.P.sum(axis=0)).ravel()  # vertices per unknown
         self._keys: np.ndarray | None = None  # the kept pattern of the Jacobian (sorted)
         self._pattern: tuple[np.ndarray, np.ndarray] | None = None
         # (indptr, indices) of the last assembled J and its entries' positions in the pattern
@@ -143,7 +142,7 @@ class CoupledSystem:
 
     def q_of(self, p: np.ndarray) -> np.ndarray:
         """(n_q,) the unknowns of a nodal field (the mean over a tied pair)."""
-        return (self.P.T @ np.asarray(p, float)[self.free]) / self.count
+        return self.pf.q_of(p)
 
     def point(self, Hn: np.ndarray, lam: float, y: np.ndarray, q: np.ndarray
               ) -> CoupledPoint:

@@ -95,9 +95,8 @@ def _linear_predictor(model: FractureModel, st: FractureState, tan: TangentCache
     amap = model.amap
     problem = model.problem.with_phase(model.phasefield.element_field(st.p))
     _, _, K0 = problem.energy_gradient_hessian(st.u, st.lam)
-    fac = tan.factorize(amap, K0)
     y = amap.reduce(st.u)
-    tan.origin = (problem, y, st.lam)
+    fac = tan.factorize(amap, K0, origin=(problem, y, st.lam))
     g1 = amap.expand(y, st.lam + 1.0) - amap.expand(y, st.lam)
     return -fac.solve(amap.reduce_vector(K0 @ g1)) if np.any(g1) else None
 
@@ -208,8 +207,7 @@ class _Stepper:
             problem = model.problem.with_phase(pe)
             y, lam = np.array(r["tan_y"], float), float(r["tan_lam"])
             _, _, K = problem.energy_gradient_hessian(model.amap.expand(y, lam), lam)
-            self.tan.factorize(model.amap, K)
-            self.tan.origin = (problem, y, lam)
+            self.tan.factorize(model.amap, K, origin=(problem, y, lam))
         if isinstance(self.solve, Monolithic):
             self.solve.restore(model, self.opts, r)
 

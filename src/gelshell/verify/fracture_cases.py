@@ -156,15 +156,8 @@ def homogeneous_tension(fine: bool = False) -> list[Check]:
     stretch 1.4, past the stress peak, on a jittered mesh: every staggered step equals the
     semi-analytic homogeneous solution of the split model (max error / peak stress), and
     the sampled peak stress is within 1 % of the semi-analytic peak."""
-    L, W, t, smax = 2.0, 0.5, 0.05, 1.4
-    mat, fp = Hydrogel(1.0, 2.17, 1e-3), PhaseFieldParams(0.15, 0.1)
-    mesh = rectangle(16 if fine else 8, 4 if fine else 2, L, W, jitter=0.3, seed=1)
-    bcs = [Displacement.fixed("left", "x"), Displacement.fixed("corner", "y"),
-           Displacement.fixed("all", "z"), Displacement.prescribed("right", x=(smax - 1) * L)]
-    model = FractureModel(mesh, Section(t, mat), fp, bcs)
-    opts = FractureOptions(newton=NewtonOptions(rtol=1e-11), tol_p=1e-9, tol_r=1e-9,
-                           dlam_max=0.1)
-    res = run_fracture(model, 1.0, n_steps=8, options=opts)
+    smax = 1.4
+    _, (res,), mat, fp, W, t = _homogeneous_strip(fine, "AT2", smax)
     dense = homogeneous_uniaxial_tension(np.linspace(1.0, smax, 2001), mat.params(),
                                          fp.Gc, fp.l)
     peak = float(dense["P11"].max())
