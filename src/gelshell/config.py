@@ -474,6 +474,8 @@ def check_sets(cfg: SimulationConfig, mesh: Any) -> None:
                                 for kind, names in mesh.set_names().items())
             raise ConfigError(f"{where}{path} = {name!r}: the mesh has no set {name!r} "
                               f"({listing})")
+
+
 def _obstacles(raw: list[Any]) -> tuple[Obstacle, ...]:
     """The [[obstacle]] tables (gelshell.contact); ConfigError for a repeated name."""
     out = tuple(obstacle_from_config(i, o) for i, o in enumerate(raw))
@@ -489,8 +491,9 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     import tomllib
 
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"{p}: no such configuration file")
+    if not p.is_file():  # a FIFO or a device: reading may never end
+        raise ConfigError(f"{p}: not a regular file; give a configuration file (.toml)"
+                          if p.exists() else f"{p}: no such configuration file")
     try:
         with open(p, "rb") as fh:
             return tomllib.load(fh)

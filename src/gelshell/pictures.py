@@ -132,16 +132,17 @@ def draw_pictures(folder: Path, levels: Sequence[float] | None = None,
         _, point, cell = read_mesh_with_data(f)
         stress, stress_what = cell["von_mises_over_mu"], what
         before = _step_before(series, step) if tag == "initiation" else None
+        disp_stress = None
         if before is not None:
             # the stress that started the crack: the last state before it (at the
             # initiation step the crack has already run and relieved it)
-            stress = read_mesh_with_data(series[before])[2]["von_mises_over_mu"]
+            _, point_before, cell_before = read_mesh_with_data(series[before])
+            stress = cell_before["von_mises_over_mu"]
+            disp_stress = point_before["displacement"]
             stress_what = f"step {before}, just before crack initiation (step {step})"
         written += _contours(name, mesh, point["displacement"], point["p"], stress,
                              sel_tri, view, folder, tag, what, stress_what,
-                             disp_stress=None if before is None else
-                             read_mesh_with_data(series[before])[1]["displacement"],
-                             renderer=renderer, focus=focus)
+                             disp_stress=disp_stress, renderer=renderer, focus=focus)
     if k_ini is not None:
         path = _crack_path(name, mesh, series, steps, x, xlabel, k_ini, sel_tri, view, folder,
                            renderer=renderer, focus=focus)
@@ -171,9 +172,7 @@ def _crack_path(name: str, mesh: SurfaceMesh, series: dict[int, Path], steps: np
         idx = np.unique(np.round(np.linspace(0, len(chosen) - 1, panels)).astype(int))
         chosen = [chosen[i] for i in idx]
     tri = mesh.triangles[sel]
-    used = np.unique(tri)
-    new = np.full(mesh.n_vertices, -1, np.int64)
-    new[used] = np.arange(len(used))
+    used, new = _renumbering(mesh.n_vertices, tri)
     out = []
     for k in chosen:
         _, point, _ = read_mesh_with_data(series[k])
@@ -206,9 +205,7 @@ def _assembly(name: str, mesh: SurfaceMesh, file: Path, sel: np.ndarray,
     _, point, _ = read_mesh_with_data(file)
     x = mesh.points + point["displacement"]
     tri = mesh.triangles[sel]
-    used = np.unique(tri)
-    new = np.full(mesh.n_vertices, -1, np.int64)
-    new[used] = np.arange(len(used))
+    used, new = _renumbering(mesh.n_vertices, tri)
     # for matplotlib lifted towards the viewer by 1 % of the size: a part glued on another
     # is coplanar with it, and matplotlib's depth sort would interleave the two (VTK's
     # depth buffer does not need it: the other parts are drawn translucent)
@@ -342,6 +339,16 @@ def _contact_forces(name: str, rows: list[dict[str, Any]], folder: Path) -> list
                         ylabel=f"contact force {FORCE}", title=f"{name}: contact forces")]
 
 
+def _renumbering(n: int, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(used, new): the vertices the triangles tri (k, 3) use, sorted, and the map (n,)
+    of the n vertices to their index in ``used`` (-1 for the others), so that
+    ``new[tri]`` are the drawn triangles in the drawn vertices."""
+    used = np.unique(tri)
+    new = np.full(n, -1, np.int64)
+    new[used] = np.arange(len(used))
+    return used, new
+
+
 def _number(v: Any) -> float:
     try:
         return float(v)
@@ -417,9 +424,7 @@ def _contours(name: str, mesh: SurfaceMesh, disp: np.ndarray, p: np.ndarray,
     (n, 3), p (n,), stress (m,) per triangle; the stress may belong to another state
     (``stress_what``, drawn on its own displacement ``disp_stress``)."""
     tri = mesh.triangles[sel]
-    used = np.unique(tri)
-    new = np.full(mesh.n_vertices, -1, np.int64)
-    new[used] = np.arange(len(used))
+    used, new = _renumbering(mesh.n_vertices, tri)
     x = (mesh.points + np.asarray(disp))[used]
     xs = x if disp_stress is None else (mesh.points + np.asarray(disp_stress))[used]
     return [_field(renderer, xs, new[tri], np.asarray(stress)[sel],
@@ -480,8 +485,6 @@ def _focus(mesh: SurfaceMesh, sel: np.ndarray, point_data: dict[str, np.ndarray]
     from .render import crack_focus
 
     tri = mesh.triangles[sel]
-    used = np.unique(tri)
-    new = np.full(mesh.n_vertices, -1, np.int64)
-    new[used] = np.arange(len(used))
+    used, new = _renumbering(mesh.n_vertices, tri)
     x = (mesh.points + point_data["displacement"])[used]
     return crack_focus(x, new[tri], np.asarray(point_data["p"])[used])

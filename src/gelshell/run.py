@@ -17,6 +17,7 @@ is created only once the model is built, and locked while the run writes. Pictur
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import sys
 import time
@@ -404,16 +405,12 @@ def _error_text(exc: BaseException) -> str:
 
 def _canonical(cfg: SimulationConfig) -> dict[str, Any]:
     """The configuration's TOML tables as plain JSON values (what is stored and compared)."""
-    import json
-
     return json.loads(to_json(cfg.to_dict(), indent=None, sort_keys=True))
 
 
 def _check_resume(rf: Any, config: dict[str, Any]) -> None:
     """Refuse a resume whose configuration differs from the checkpoint's, except in
     :data:`RESUME_HARMLESS` keys (accepted and recorded in the manifest)."""
-    import json
-
     from .results import changed_keys
 
     ck = rf.committed
@@ -502,8 +499,6 @@ class _StepWriter:
 
     def __init__(self, cfg: SimulationConfig, rf: Any, model: Any, state: Any, quiet: bool,
                  on_step: Callable[[Any], None] | None, stamp: dict[str, str]) -> None:
-        import json
-
         from .io import TimeSeriesWriter
 
         self.cfg, self.rf, self.model, self.on_step = cfg, rf, model, on_step
@@ -551,8 +546,6 @@ class _StepWriter:
         return None
 
     def _commit(self) -> None:
-        import json
-
         entries = self.series.entries if self.series is not None else []
         self.rf.save_checkpoint(**self.checkpoint, series=json.dumps(entries), **self.stamp)
 

@@ -467,8 +467,12 @@ def run_sweep(config: str | Path, sweep: Sequence[tuple[str, Sequence[str]]],
     folder.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     log.info("sweep of %d runs into %s", len(tasks), folder)
+    # a task's position by its name (unique: numbered; outcomes from Dask workers carry
+    # copies of the tasks, not the objects themselves)
+    index = {t.name: n for n, t in enumerate(tasks)}
+
     def _row(oc: TaskOutcome) -> dict[str, Any]:
-        row: dict[str, Any] = {"index": tasks.index(oc.task), "name": oc.task.name}
+        row: dict[str, Any] = {"index": index[oc.task.name], "name": oc.task.name}
         row.update(oc.task.values)
         row.update(oc.row)
         return row

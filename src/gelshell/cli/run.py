@@ -42,10 +42,7 @@ def run(args: argparse.Namespace) -> int:
     from ..config import ConfigError, blame, load_config
     from ..run import run_config
 
-    path = resolve_config(args.config)
-    if path.exists() and not path.is_file():  # a FIFO or a device: reading may never end
-        raise ConfigError(f"{path}: not a regular file; give a configuration file (.toml)")
-    cfg = load_config(path, overrides=args.set)
+    cfg = load_config(resolve_config(args.config), overrides=args.set)
     try:
         summary = run_config(cfg, args.out, resume=args.resume, quiet=args.quiet,
                              pictures=False if args.no_pictures else None)
@@ -102,7 +99,6 @@ def unconverged_line(steps: Sequence[int]) -> str:
 
 
 def _duration(t: float) -> str:
-    if t < 120:
-        return f"{t:.1f} s"
-    t = int(round(t))
-    return f"{t // 3600}:{t % 3600 // 60:02d}:{t % 60:02d}"
+    from ..run import _hms
+
+    return f"{t:.1f} s" if t < 120 else _hms(t)
