@@ -61,6 +61,24 @@ def _as_edge_set(name: str, values: object, upper: int) -> np.ndarray:
     return _readonly(np.unique(pairs, axis=0) if len(pairs) else pairs)
 
 
+def outward_normal(points: np.ndarray, triangles: np.ndarray, v: int,
+                   centre: np.ndarray | None = None) -> np.ndarray | None:
+    """Unit normal (3,) at vertex ``v``: the sum of the area vectors of the ``triangles``
+    (m, 3) around it, turned to point away from ``centre`` (default: the centroid of the
+    vertices of ``triangles``). None where it cannot be decided (no adjacent triangle, or
+    area vectors that cancel). Why away from a centre: a picture or a view looks at a
+    point from outside the body, whatever the triangles' orientation."""
+    pts = points[triangles[(triangles == v).any(axis=1)]]
+    n = np.cross(pts[:, 1] - pts[:, 0], pts[:, 2] - pts[:, 0]).sum(axis=0)
+    norm = float(np.linalg.norm(n))
+    if not norm > 0:
+        return None
+    n = n / norm
+    if centre is None:
+        centre = points[np.unique(triangles)].mean(axis=0)
+    return -n if np.dot(n, points[v] - centre) < 0 else n
+
+
 @dataclass(frozen=True, eq=False)
 class SurfaceMesh:
     """Triangle surface mesh with named vertex/edge/triangle sets and a part id per triangle.

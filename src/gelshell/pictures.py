@@ -63,7 +63,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .mesh import SurfaceMesh
+from .mesh import SurfaceMesh, outward_normal
 
 log = logging.getLogger(__name__)
 
@@ -236,14 +236,9 @@ def _crack_view(mesh: SurfaceMesh, sel: np.ndarray, point: Any) -> tuple[float, 
     verts = np.unique(mesh.triangles[sel])
     x = np.asarray(point, float)
     v = int(verts[np.argmin(np.linalg.norm(mesh.points[verts] - x, axis=1))])
-    tri = np.nonzero(sel & (mesh.triangles == v).any(axis=1))[0]
-    pts = mesh.points[mesh.triangles[tri]]
-    n = np.cross(pts[:, 1] - pts[:, 0], pts[:, 2] - pts[:, 0]).sum(axis=0)
-    if not np.linalg.norm(n) > 0:
+    n = outward_normal(mesh.points, mesh.triangles[sel], v, mesh.points[verts].mean(axis=0))
+    if n is None:
         return _picture_view(mesh, sel)
-    n /= np.linalg.norm(n)
-    if np.dot(n, mesh.points[v] - mesh.points[verts].mean(axis=0)) < 0:
-        n = -n
     elev = float(np.degrees(np.arcsin(np.clip(n[2], -1.0, 1.0))))
     azim = float(np.degrees(np.arctan2(n[1], n[0]))) if np.hypot(n[0], n[1]) > 1e-3 \
         else -90.0

@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from .mesh import outward_normal
 from .results import atomic_write_bytes
 
 log = logging.getLogger(__name__)
@@ -143,15 +144,10 @@ def crack_focus(points: np.ndarray, triangles: np.ndarray, p: np.ndarray) -> Foc
 
 
 def _normal(points: np.ndarray, triangles: np.ndarray, v: int) -> np.ndarray:
-    """Unit normal at vertex ``v`` from the adjacent triangles, pointing away from the
-    centroid (+z if it cannot be decided, e.g. an isolated vertex)."""
-    tri = triangles[(triangles == v).any(axis=1)]
-    pts = points[tri]
-    n = np.cross(pts[:, 1] - pts[:, 0], pts[:, 2] - pts[:, 0]).sum(axis=0)
-    if not np.linalg.norm(n) > 0:
-        return np.array([0.0, 0.0, 1.0])
-    n = n / np.linalg.norm(n)
-    return -n if np.dot(n, points[v] - points.mean(axis=0)) < 0 else n
+    """Unit normal at vertex ``v`` pointing away from the centroid of all points (+z if it
+    cannot be decided, e.g. an isolated vertex)."""
+    n = outward_normal(points, triangles, v, points.mean(axis=0))
+    return np.array([0.0, 0.0, 1.0]) if n is None else n
 
 
 def _size(points: np.ndarray) -> float:
