@@ -432,7 +432,8 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
         description=_str("description", raw["description"]) if "description" in raw else "",
         geometry=_geometry(raw["geometry"]),
         parts=parts,
-        bcs=tuple(bc_from_config(i, b) for i, b in enumerate(raw.get("bc", []))),
+        bcs=tuple(_relative(bc_from_config(i, b), source)
+                  for i, b in enumerate(raw.get("bc", []))),
         loads=tuple(load_from_config(i, b) for i, b in enumerate(raw.get("load", []))),
         obstacles=_obstacles(raw.get("obstacle", [])),
         solver=_solver(raw.get("solver", {}), raw.get("phasefield", {})),
@@ -442,6 +443,14 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
         output=_section("output", raw.get("output", {}), OutputConfig, _OUTPUT),
         source=source,
     )
+
+
+def _relative(bc: BoundaryCondition, source: str | None) -> BoundaryCondition:
+    """``bc`` with the data files it names relative to the configuration file's folder (a
+    condition that reads files has ``relative_to``), as [geometry] file is."""
+    if source is None or not hasattr(bc, "relative_to"):
+        return bc
+    return bc.relative_to(Path(source).parent)  # type: ignore[attr-defined]
 
 
 def check_sets(cfg: SimulationConfig, mesh: Any) -> None:

@@ -174,6 +174,17 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
     "bc:roller": {"set": ("", "vertex or edge set resting on the plane (n . u = 0)"),
                   "normal": ("-", "the plane's normal"),
                   "point": ("length", "a point of the plane")},
+    "bc:field": {"set": ("", "vertex or edge set whose vertices are moved"),
+                 "file": ("", "displacements U per vertex: .npy (n, 3), .csv (ux, uy, uz "
+                              "rows) or a .vtu/.vtk point array; u = lam * scale * U"),
+                 "on": ("", "mesh file whose vertices the .npy/.csv rows follow (default: "
+                            "the run's mesh); a different mesh is interpolated at each "
+                            "vertex's closest point"),
+                 "array": ("", "the .vtu/.vtk point array (default: its only (n, 3) one)"),
+                 "components": ("", "the prescribed components, letters of \"xyz\""),
+                 "scale": ("-", "factor on the file's values (e.g. a unit conversion)"),
+                 "tol": ("-", "largest distance of a vertex from the data's mesh, relative "
+                              "to its size")},
     "load:point": {"set": ("", "vertex or edge set"),
                    "force": ("force", "force vector at each vertex (times lam)"),
                    "total": ("", "true: `force` is shared equally by the set's vertices")},

@@ -16,6 +16,8 @@ constraints (the protocol and :func:`build_constraints`: :mod:`gelshell.bcs.base
 * :class:`HalfTurn` (``halfturn``) — a cut of 180-degree rotational symmetry; applied after
   all others; its vertex pairs share the phase field (:func:`tied_vertices`).
 * :class:`Roller` — a frictionless planar support, n . u = 0 on a set.
+* :class:`DisplacementField` (``field``) — per-vertex displacements read from a data file
+  (on the mesh or interpolated from another mesh of the surface), scaled by the load factor.
 
 A new condition: a module here with a :class:`BoundaryCondition` subclass (its
 ``config_keys`` register it for ``[[bc]] type = ...``), imported below, plus its test.
@@ -29,8 +31,9 @@ from .tie import Tie
 from .radial import RadialDisplacement
 from .halfturn import HalfTurn
 from .roller import Roller
+from .field import DisplacementField
 
 __all__ = ["Displacement", "Symmetry", "Clamp", "Antisymmetry", "Tie", "RadialDisplacement",
-           "HalfTurn", "Roller", "BC", "BoundaryCondition", "BC_TYPES", "ConstraintContext",
+           "HalfTurn", "Roller", "DisplacementField", "BC", "BoundaryCondition", "BC_TYPES", "ConstraintContext",
            "bc_from_config", "build_constraints", "radial_directions",
            "tied_vertices"]

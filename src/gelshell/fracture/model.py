@@ -9,8 +9,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..bcs import (BC, Clamp, Displacement, RadialDisplacement, build_constraints,
-                   tied_vertices, radial_directions)
+from ..bcs import (BC, Clamp, Displacement, DisplacementField, RadialDisplacement,
+                   build_constraints, tied_vertices, radial_directions)
 from ..contact import Contact, ContactState, Obstacle
 from ..graph import cracked_apart
 from ..loads import Load
@@ -26,14 +26,14 @@ _DK = 1e-3  # relative change of K for dr/dK in FractureModel.residual_share
 
 
 def _holding_sets(mesh: SurfaceMesh, bcs: Sequence[BC], monitor: str) -> list[str]:
-    """The sets that hold the structure against the monitor set: those of the displacement
-    and clamp conditions other than the monitor's that share no vertex with it (a set
-    such as "all vertices held in z" overlaps the monitor and cannot be separated from
-    it). Symmetry planes, ties and radial conditions hold nothing apart."""
+    """The sets that hold the structure against the monitor set: those of the displacement,
+    displacement-field and clamp conditions other than the monitor's that share no vertex
+    with it (a set such as "all vertices held in z" overlaps the monitor and cannot be
+    separated from it). Symmetry planes, ties and radial conditions hold nothing apart."""
     mon = set(mesh.vertex_set(monitor).tolist())
     out: list[str] = []
     for bc in bcs:
-        if isinstance(bc, (Displacement, Clamp)) and bc.set != monitor \
+        if isinstance(bc, (Displacement, Clamp, DisplacementField)) and bc.set != monitor \
                 and bc.set not in out:
             if not mon & set(mesh.vertex_set(bc.set).tolist()):
                 out.append(bc.set)
@@ -54,9 +54,13 @@ class FractureModel:
     report : sets whose mean displacement and total reaction each step records (default:
         the sets of the displacement conditions).
     monitor : the set whose reaction along its prescribed direction is "the force" (default:
-        the first displacement-controlled set, else the first radial-displacement set).
-        For a radial displacement the direction is each vertex's own e_r: the force is the
-        total radial reaction sum_v r_v . e_r(v), the displacement the mean radial one.
+        the first displacement-controlled set, else the first radial-displacement set,
+        else the set of the first displacement field not shared with a displacement
+        condition). For a radial displacement the direction is each vertex's own e_r: the
+        force is the total radial reaction sum_v r_v . e_r(v), the displacement the mean
+        radial one; for a field each vertex's own U_v / |U_v| (:mod:`gelshell.bcs.field`),
+        the displacement the mean over the vertices that move (those with U_v != 0), so
+        that a field equal to set conditions reports the same curve.
     separate : optional pair of sets; the structure is broken when the crack separates them.
         Without it the monitor set is tested against the sets that hold the structure (the
         other displacement and clamp conditions whose vertices it does not share), see
@@ -95,10 +99,13 @@ class FractureModel:
         controlled = [bc for bc in disp if any(v not in (None, 0.0) for v in bc.scaled)]
         radial = [bc for bc in bcs if isinstance(bc, RadialDisplacement)
                   and bc.amplitude != 0.0]
+        fields = [bc for bc in bcs if isinstance(bc, DisplacementField)]
         if monitor is None and controlled:
             monitor = controlled[0].set
         elif monitor is None and radial:
             monitor = radial[0].set
+        elif monitor is None and fields:  # the first field that moves its set
+            monitor = next((bc.set for bc in fields if bc.moves(mesh)), None)
         self._obstacle: int | None = None  # the monitored obstacle
         if monitor is None and self.contact is not None:
             moving = [i for i, o in enumerate(self.contact.obstacles) if o.path]
@@ -106,7 +113,7 @@ class FractureModel:
                 self._obstacle = moving[0]
         self.monitor = monitor
         self.direction = np.zeros(3)
-        self._monitor_kind: str | None = None  # "direction" | "radial"
+        self._monitor_kind: str | None = None  # "direction" | "radial" | "field"
         self._monitor_dirs: np.ndarray | None = None  # (k, 3) unit direction per vertex
         if monitor is not None:
             for bc in controlled:
@@ -119,6 +126,16 @@ class FractureModel:
                 self.direction /= n
                 self._monitor_dirs = np.broadcast_to(self.direction, pts.shape)
                 self._monitor_kind = "direction"
+            elif fld := [bc for bc in fields if bc.set == monitor]:
+                # each vertex along its own prescribed direction (bcs.field), the
+                # displacement the mean over the vertices that move
+                self._monitor_kind = "field"
+                _, U = fld[0].values(mesh)
+                U = np.where([[c in fld[0].components for c in "xyz"]], U, 0.0)
+                size = np.linalg.norm(U, axis=1)
+                self._monitor_dirs = np.sign(fld[0].scale) * U / np.where(
+                    size > 0, size, 1.0)[:, None]
+                self._monitor_moving = max(int((size > 0).sum()), 1)
             elif rad:
                 self._monitor_kind = "radial"
                 self._monitor_dirs = np.sign(rad[0].amplitude) * radial_directions(
@@ -343,7 +360,9 @@ class FractureModel:
                                         d["travel"], d["in_contact"])
         if self.monitor is not None:
             force = float(self._along_monitor(rr).sum())
-            dmon = float(self._along_monitor(disp).mean())
+            along = self._along_monitor(disp)
+            dmon = float(along.sum() / self._monitor_moving if self._monitor_kind == "field"
+                         else along.mean())
         elif self._obstacle is not None and obstacles:
             _, _, force, dmon, _ = obstacles[self.contact.obstacles[self._obstacle].name]  # type: ignore[union-attr]
         else:
@@ -359,7 +378,8 @@ class FractureModel:
     def describe_monitor(self) -> dict[str, Any] | None:
         """The force monitor as plain data (None without one): ``{"set": name, "kind":
         "direction", "direction": [x, y, z]}`` (the unit prescribed direction) or
-        ``{"set": name, "kind": "radial"}`` (each vertex's own e_r, see the class)."""
+        ``{"set": name, "kind": "radial"}`` (each vertex's own e_r, see the class) or
+        ``{"set": name, "kind": "field"}`` (each vertex's own prescribed direction)."""
         if self.monitor is None and self._obstacle is not None:
             o = self.contact.obstacles[self._obstacle]  # type: ignore[union-attr]
             return {"set": None, "kind": "obstacle", "obstacle": o.name,
@@ -369,7 +389,7 @@ class FractureModel:
         if self._monitor_kind == "direction":
             return {"set": self.monitor, "kind": "direction",
                     "direction": [float(c) for c in self.direction]}
-        return {"set": self.monitor, "kind": "radial"}
+        return {"set": self.monitor, "kind": self._monitor_kind}
 
     def fracturing_parts(self) -> list[int]:
         """The ids of the parts that have a phase field, ascending."""

@@ -1,0 +1,238 @@
+"""``type = "field"``: per-vertex displacements read from a data file, scaled by the load
+factor (measured motion, e.g. a heart's end-diastole to end-systole displacements).
+
+The values are one displacement vector per vertex of the mesh they are given on:
+
+* ``.npy``: an array (n, 3);
+* ``.csv``: n rows of three numbers ``ux, uy, uz`` (a first row that is not numbers, a
+  header, is skipped);
+* ``.vtu`` / ``.vtk``: the point array ``array`` (default: the file's only (n, 3) point
+  array) on the file's own mesh.
+
+Which mesh: a .vtu/.vtk carries its own; for .npy/.csv it is the run's mesh unless ``on``
+names a mesh file (any format :func:`gelshell.io.read_mesh` reads) whose vertices the rows
+follow (not an .stl: it stores triangle corners, so its vertex order is not the
+rows'). When the values' mesh is not the run's mesh (a different vertex count or different
+coordinates), each vertex of ``set`` takes the displacement at its closest point on the
+values' mesh, interpolated barycentrically on the closest triangle
+(:func:`gelshell.projection.project_points`); why closest point and not nearest vertex: a
+coarser or differently triangulated mesh of the same surface then gives a field that is
+continuous and linear-exact, and a vertex that is also a vertex of the data mesh takes its
+value exactly. A vertex farther than ``tol`` (relative to the data mesh's size) from it is an
+error naming the vertex: the data are then of another surface.
+
+The prescribed displacement is ``u_v = lam * scale * U_v`` in the components ``components``
+(the others free): an affine function of the load factor like every other condition
+(:mod:`gelshell.constraints`). Relative file names are relative to the configuration file
+(:meth:`DisplacementField.relative_to`, called by :func:`gelshell.config.parse_config`).
+The force monitor of a run driven only by fields (:class:`gelshell.fracture.FractureModel`)
+is the field's set, along each vertex's own prescribed direction ``U_v / |U_v|``, its
+displacement the mean over the vertices that move.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, ClassVar, Mapping
+
+import numpy as np
+
+from ..mesh import MeshError, SurfaceMesh
+from ..schema import ConfigError, _num, _str
+from .base import BoundaryCondition, ConstraintContext
+
+__all__ = ["DisplacementField", "read_field", "field_on_vertices"]
+
+log = logging.getLogger(__name__)
+
+#: file extensions that hold a mesh with point data
+_MESH_DATA = (".vtu", ".vtk")
+
+
+def read_field(path: str | Path, array: str | None = None
+               ) -> tuple[np.ndarray, SurfaceMesh | None]:
+    """(values (n, 3), the mesh they are on or None) of a displacement file (module
+    docstring); MeshError (one line, naming the file) for a bad file."""
+    p = Path(path)
+    ext = p.suffix.lower()
+    if not p.is_file():
+        raise MeshError(f"{p}: no such displacement file")
+    mesh = None
+    if ext == ".npy":
+        values = np.load(p, allow_pickle=False)
+    elif ext == ".csv":
+        values = _read_csv(p)
+    elif ext in _MESH_DATA:
+        from ..io import read_mesh_with_data
+
+        mesh, point_data, _ = read_mesh_with_data(p)
+        vectors = {k: v for k, v in point_data.items() if np.ndim(v) == 2 and v.shape[1] == 3}
+        if array is None:
+            if len(vectors) != 1:
+                raise MeshError(f"{p}: give `array`, the point array of displacements "
+                                f"(the file has (n, 3) arrays: "
+                                f"{', '.join(sorted(vectors)) or 'none'})")
+            array = next(iter(vectors))
+        if array not in vectors:
+            raise MeshError(f"{p}: no (n, 3) point array {array!r} (it has: "
+                            f"{', '.join(sorted(vectors)) or 'none'})")
+        values = vectors[array]
+    else:
+        raise MeshError(f"{p}: a displacement field must be .npy, .csv, .vtu or .vtk")
+    values = np.asarray(values, float)
+    if values.ndim != 2 or values.shape[1] != 3:
+        raise MeshError(f"{p}: displacements must be an (n, 3) array, got shape "
+                        f"{values.shape}")
+    if not np.isfinite(values).all():
+        row = int(np.nonzero(~np.isfinite(values).all(axis=1))[0][0])
+        raise MeshError(f"{p}: row {row} of the displacements is not finite")
+    return values, mesh
+
+
+def _read_csv(p: Path) -> np.ndarray:
+    lines = [ln for ln in p.read_text().splitlines() if ln.strip()]
+    rows = []
+    for i, ln in enumerate(lines):
+        cells = [c for c in re.split(r"[,;\s]+", ln.strip()) if c]
+        try:
+            rows.append([float(c) for c in cells])
+        except ValueError:
+            if i == 0:  # a header
+                continue
+            raise MeshError(f"{p}: line {i + 1} is not three numbers: {ln.strip()!r}") from None
+        if len(rows[-1]) != 3:
+            raise MeshError(f"{p}: line {i + 1} has {len(rows[-1])} numbers, not 3 "
+                            f"(ux, uy, uz)")
+    return np.array(rows, float).reshape(-1, 3)
+
+
+def field_on_vertices(points: np.ndarray, values: np.ndarray, source: SurfaceMesh,
+                      tol: float, what: str) -> np.ndarray:
+    """(k, 3) values at ``points`` (k, 3) of a field ``values`` (n, 3) on the vertices of
+    ``source``: at each point's closest point on ``source``, barycentric on its triangle
+    (module docstring); MeshError naming the point when it is farther than ``tol`` times
+    the source's size from the source."""
+    from ..projection import project_points
+
+    tri, w, _, dist = project_points(points, source.points, source.triangles)
+    size = float(np.ptp(source.points, axis=0).max()) or 1.0
+    if len(dist) and dist.max() > tol * size:
+        i = int(np.argmax(dist))
+        raise MeshError(f"{what}: the point ({', '.join(f'{x:.6g}' for x in points[i])}) is "
+                        f"{dist[i]:.3g} from the displacement data's mesh (tolerance "
+                        f"{tol * size:.3g} = tol {tol:g} x its size {size:.4g}): is it a "
+                        f"mesh of the same surface?")
+    return np.einsum("kj,kjc->kc", w, values[source.triangles[tri]])
+
+
+def _same_vertices(a: np.ndarray, b: np.ndarray) -> bool:
+    scale = float(np.abs(a).max(initial=0.0)) or 1.0
+    return a.shape == b.shape and bool(np.abs(a - b).max(initial=0.0) <= 1e-12 * scale)
+
+
+@dataclass(frozen=True)
+class DisplacementField(BoundaryCondition):
+    """u_v = lam * scale * U_v on the vertices of ``set`` (components ``components``), U
+    read from ``file`` (module docstring). ``on``: the mesh file the rows of a .npy/.csv
+    follow (None: the run's mesh); ``array``: the point array of a .vtu/.vtk; ``tol``:
+    how far (relative to the data mesh's size) a vertex may lie from the data's surface."""
+
+    config_keys: ClassVar[dict[str, tuple[set[str], set[str]]]] = {
+        "field": ({"type", "set", "file", "on", "array", "components", "scale", "tol"},
+                  {"set", "file"})}
+
+    set: str
+    file: str
+    on: str | None = None
+    array: str | None = None
+    components: str = "xyz"
+    scale: float = 1.0
+    tol: float = 1e-3
+
+    @classmethod
+    def from_config(cls, table: Mapping[str, Any], path: str) -> "DisplacementField":
+        kw: dict[str, Any] = {k: _str(f"{path}.{k}", table[k])
+                              for k in ("set", "file", "on", "array") if k in table}
+        if "components" in table:
+            comp = _str(f"{path}.components", table["components"])
+            if not re.fullmatch(r"[xyz]{1,3}", comp) or len(set(comp)) != len(comp):
+                raise ConfigError(f"{path}.components = {comp!r}: must be letters of 'xyz'")
+            kw["components"] = comp
+        if "scale" in table:
+            kw["scale"] = _num(f"{path}.scale", table["scale"])
+        if "tol" in table:
+            kw["tol"] = _num(f"{path}.tol", table["tol"], gt=0)
+        ext = Path(kw["file"]).suffix.lower()
+        if ext not in (".npy", ".csv", *_MESH_DATA):
+            raise ConfigError(f"{path}.file = {kw['file']!r}: must be a .npy, .csv, .vtu or "
+                              f".vtk file")
+        if ext in _MESH_DATA and "on" in kw:
+            raise ConfigError(f"{path}.on: a {ext} file carries its own mesh; `on` is for "
+                              f".npy and .csv values")
+        if Path(kw.get("on", "")).suffix.lower() == ".stl":
+            raise ConfigError(f"{path}.on = {kw['on']!r}: an .stl file does not keep its "
+                              f"vertex order (the rows could not be matched); give the mesh "
+                              f"as .obj, .ply, .vtu, .msh or .inp")
+        if ext not in _MESH_DATA and "array" in kw:
+            raise ConfigError(f"{path}.array: only for a .vtu or .vtk file")
+        return cls(**kw)
+
+    def to_config(self) -> dict[str, Any]:
+        out = {"type": self.type, "set": self.set, "file": self.file, "on": self.on,
+               "array": self.array, "components": self.components, "scale": self.scale,
+               "tol": self.tol}
+        return {k: v for k, v in out.items() if v is not None}
+
+    def relative_to(self, folder: str | Path) -> "DisplacementField":
+        """The condition with its relative file names made absolute, relative to
+        ``folder`` (the configuration file's). Why absolute: the run's manifest records
+        the configuration, and a copy of it read from another folder must still name the
+        same file."""
+        def rebase(name: str | None) -> str | None:
+            if name is None or Path(name).is_absolute():
+                return name
+            return str(Path(folder).resolve() / name)
+
+        return replace(self, file=rebase(self.file), on=rebase(self.on))
+
+    def values(self, mesh: SurfaceMesh) -> tuple[np.ndarray, np.ndarray]:
+        """(vertices (k,) of ``set``, U (k, 3) there, before ``scale``)."""
+        verts = mesh.vertex_set(self.set)
+        values, source = read_field(self.file, self.array)
+        what = f"displacement field {self.file!r} on {self.set!r}"
+        if source is None and self.on is not None:
+            from ..io import read_mesh
+
+            source = read_mesh(self.on)
+        if source is None:
+            if len(values) != mesh.n_vertices:
+                raise MeshError(f"{what}: {len(values)} rows for a mesh of "
+                                f"{mesh.n_vertices} vertices (give `on`, the mesh the rows "
+                                f"belong to)")
+            return verts, values[verts]
+        if len(values) != source.n_vertices:
+            raise MeshError(f"{what}: {len(values)} rows for a data mesh of "
+                            f"{source.n_vertices} vertices")
+        if _same_vertices(source.points, mesh.points):
+            return verts, values[verts]
+        out = field_on_vertices(mesh.points[verts], values, source, self.tol, what)
+        log.info("%s: interpolated from a mesh of %d vertices onto %d vertices", what,
+                 source.n_vertices, len(verts))
+        return verts, out
+
+    def moves(self, mesh: SurfaceMesh) -> bool:
+        """True when it prescribes a non-zero displacement somewhere (a field of zeros
+        holds its set, as a fixed condition does)."""
+        _, U = self.values(mesh)
+        return bool(self.scale != 0 and np.any(U[:, ["xyz".index(c) for c in self.components]]))
+
+    def apply(self, ctx: ConstraintContext) -> None:
+        verts, U = self.values(ctx.mesh)
+        for c, name in enumerate("xyz"):
+            if name in self.components:
+                ctx.builder.fix(ctx.dofs.vertex(verts, c), value=0.0,
+                                scaled=self.scale * U[:, c],
+                                what=f"displacement field on {self.set!r}")

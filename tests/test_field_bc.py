@@ -1,0 +1,110 @@
+"""Prescribed displacement fields from data files (``type = "field"``,
+:mod:`gelshell.bcs.field`): a field written from set conditions' displacements reproduces
+their run to round-off; a field on another mesh of the surface is interpolated at the
+closest point (exact for a linear field); the file formats and their errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gelshell.bcs import Displacement, DisplacementField, build_constraints
+from gelshell.bcs.field import read_field
+from gelshell.config import parse_config
+from gelshell.fracture import FractureModel, FractureOptions, run_fracture
+from gelshell.geometry.simple import rectangle
+from gelshell.io import write_mesh
+from gelshell.materials import Hydrogel
+from gelshell.mesh import MeshError
+from gelshell.phasefield import PhaseFieldParams
+from gelshell.schema import ConfigError
+from gelshell.shell.model import Section
+
+L, W, T = 2.0, 0.5, 0.05
+MAT = Hydrogel(1.0, 2.17, 1e-3)
+FR = {0: PhaseFieldParams(0.15, 0.1), 1: PhaseFieldParams(0.12, 0.1)}
+
+
+def _strip():
+    """A 20 x 1 strip with a weaker band at x = 1 (part 1), where the damage starts."""
+    mesh = rectangle(20, 1, L, W)
+    xc = mesh.points[mesh.triangles].mean(axis=1)[:, 0]
+    return mesh.replace(part=(np.abs(xc - 1.0) < 0.03).astype(np.int64))
+
+
+def test_field_from_set_conditions_reproduces_their_run(tmp_path):
+    """The left end fixed and the right end pulled along x (z held) as set conditions, and
+    the same as two fields read from files (.npy and .csv) of the set run's prescribed
+    displacements: the same steps, load factors, forces, displacements and phase fields to
+    round-off, into the damaged range (the force monitor follows the field)."""
+    mesh = _strip()
+    sets = [Displacement.fixed("left"), Displacement.prescribed("right", x=1.0, z=0.0)]
+    _, amap = build_constraints(mesh, sets)
+    U = amap.expand(np.zeros(amap.n_free), 1.0)[:3 * mesh.n_vertices].reshape(-1, 3)
+    np.save(tmp_path / "right.npy", U)
+    np.savetxt(tmp_path / "left.csv", np.zeros_like(U), delimiter=",",
+               header="ux,uy,uz", comments="")
+    fields = [DisplacementField("left", str(tmp_path / "left.csv")),
+              DisplacementField("right", str(tmp_path / "right.npy"), components="xz")]
+    opts = FractureOptions(dlam_max=0.1)
+    models = [FractureModel(mesh, Section(T, MAT), FR, bcs) for bcs in (sets, fields)]
+    assert models[1].monitor == "right" and models[1].holders == ["left"]
+    a, b = (run_fracture(m, 0.4, 4, opts) for m in models)
+    assert len(a.history) == len(b.history) == 5
+    assert a.column("min_p")[-1] < 0.9  # damaged
+    for col in ("lam", "force", "displacement_monitor", "min_p", "strain_energy"):
+        np.testing.assert_allclose(b.column(col), a.column(col), rtol=1e-10, atol=1e-14)
+    assert a.column("force").max() > 0
+    np.testing.assert_allclose(b.states[-1].p, a.states[-1].p, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(b.states[-1].u, a.states[-1].u, rtol=0, atol=1e-10)
+    assert a.reason == b.reason
+    assert models[1].describe_monitor() == {"set": "right", "kind": "field"}
+
+
+def test_field_on_another_mesh_is_interpolated_exactly_for_a_linear_field(tmp_path):
+    """Values on a coarse mesh of the strip (a .vtu with its mesh, and a .npy with `on`)
+    reach the fine mesh's vertices through their closest points: a linear field is
+    reproduced to round-off at every vertex, not only at shared ones."""
+    fine, coarse = rectangle(40, 4, L, W, jitter=0.3, seed=2), rectangle(7, 3, L, W)
+    A = np.array([[0.1, -0.2, 0.0], [0.05, 0.3, 0.0], [0.0, 0.0, 0.0]])
+    b = np.array([0.01, -0.02, 0.03])
+    write_mesh(tmp_path / "coarse.vtu", coarse, point_data={"u": coarse.points @ A.T + b})
+    np.save(tmp_path / "coarse.npy", coarse.points @ A.T + b)
+    write_mesh(tmp_path / "coarse.obj", coarse)
+    exact = fine.points @ A.T + b
+    for bc in (DisplacementField("all", str(tmp_path / "coarse.vtu"), scale=2.0),
+               DisplacementField("all", str(tmp_path / "coarse.npy"), scale=2.0,
+                                 on=str(tmp_path / "coarse.obj"))):
+        _, amap = build_constraints(fine, [bc])
+        u = amap.expand(np.zeros(amap.n_free), 0.5)[:3 * fine.n_vertices].reshape(-1, 3)
+        np.testing.assert_allclose(u, exact, rtol=0, atol=1e-13)  # lam * scale = 1
+    far = fine.replace(points=fine.points + [0, 0, 0.1])
+    with pytest.raises(MeshError, match="same surface"):
+        DisplacementField("all", str(tmp_path / "coarse.vtu")).values(far)
+
+
+def test_field_config_and_file_errors(tmp_path):
+    """The [[bc]] table: relative files are the configuration file's, the keys are
+    checked; a file of the wrong shape or length is a one-line error naming it."""
+    base = {"geometry": {"file": "m.vtu"}, "parts": [{"thickness": 0.1}]}
+    cfg = parse_config({**base, "bc": [{"type": "field", "set": "all", "file": "d.npy",
+                                        "scale": 0.5}]}, source=str(tmp_path / "c.toml"))
+    assert cfg.bcs[0].file == str(tmp_path.resolve() / "d.npy")
+    assert cfg.bcs[0].to_config()["scale"] == 0.5
+    for bad, msg in (({"file": "d.txt"}, "must be a .npy"),
+                     ({"file": "d.vtu", "on": "m.stl"}, "carries its own mesh"),
+                     ({"file": "d.npy", "components": "xw"}, "letters of 'xyz'"),
+                     ({"file": "d.npy", "tol": 0}, "must be > 0"),
+                     ({"file": "d.npy", "on": "m.stl"}, "does not keep its vertex order")):
+        with pytest.raises(ConfigError, match=msg):
+            parse_config({**base, "bc": [{"type": "field", "set": "all", **bad}]})
+    mesh = rectangle(2, 1, 1.0, 1.0)
+    np.save(tmp_path / "short.npy", np.zeros((3, 3)))
+    with pytest.raises(MeshError, match="3 rows for a mesh of 6 vertices"):
+        DisplacementField("all", str(tmp_path / "short.npy")).values(mesh)
+    np.save(tmp_path / "flat.npy", np.zeros(6))
+    with pytest.raises(MeshError, match=r"flat.npy: displacements must be an \(n, 3\)"):
+        read_field(tmp_path / "flat.npy")
+    (tmp_path / "bad.csv").write_text("ux,uy,uz\n1,2,3\n1,2\n")
+    with pytest.raises(MeshError, match="line 3 has 2 numbers"):
+        read_field(tmp_path / "bad.csv")
