@@ -60,6 +60,7 @@ from .bcs import BoundaryCondition, bc_from_config
 from .contact import Obstacle, obstacle_from_config
 from .loads import ConfigLoad, load_from_config
 from .materials import MATERIALS, Hydrogel, Material
+from .patch import PatchConfig, patches_from_config
 from .schema import ConfigError, _fmt, _keys, _num, _str, _table
 
 __all__ = ["ConfigError", "SimulationConfig", "GeometryConfig", "PartConfig", "SolverConfig",
@@ -139,6 +140,7 @@ class SimulationConfig:
     bcs: tuple[BoundaryCondition, ...] = ()  # gelshell.bcs objects
     loads: tuple[ConfigLoad, ...] = ()       # gelshell.loads objects
     obstacles: tuple[Obstacle, ...] = ()     # gelshell.contact obstacles ([[obstacle]])
+    patches: tuple[PatchConfig, ...] = ()    # gelshell.patch patches ([[patch]])
     solver: SolverConfig = SolverConfig()
     phasefield: PhaseFieldConfig = PhaseFieldConfig()
     output: OutputConfig = OutputConfig()
@@ -164,6 +166,7 @@ class SimulationConfig:
             "geometry": asdict(self.geometry), "parts": [p.to_config() for p in self.parts],
             "bc": [b.to_config() for b in self.bcs], "load": [ld.to_config() for ld in self.loads],
             "obstacle": [o.to_config() for o in self.obstacles],
+            "patch": [p.to_config() for p in self.patches],
             "solver": solver, "phasefield": phase, "output": asdict(self.output)}
         return _plain(out)
 
@@ -408,7 +411,7 @@ def _solver(raw: Any, phase: Any) -> SolverConfig:
 def parse_config(raw: Mapping[str, Any], source: str | None = None) -> SimulationConfig:
     """Validate a configuration given as nested dicts (e.g. parsed TOML)."""
     _keys("", raw, {"name", "description", "geometry", "parts", "bc", "load", "obstacle",
-                    "solver", "phasefield", "output"}, {"geometry", "parts"})
+                    "patch", "solver", "phasefield", "output"}, {"geometry", "parts"})
     name = _str("name", raw.get("name", Path(source).stem if source else "run"))
     # a plain folder name: no separator, and no leading dot ("." and ".." would put the
     # results into the working folder or its parent, ".x" would hide them)
@@ -436,6 +439,7 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
                   for i, b in enumerate(raw.get("bc", []))),
         loads=tuple(load_from_config(i, b) for i, b in enumerate(raw.get("load", []))),
         obstacles=_obstacles(raw.get("obstacle", [])),
+        patches=patches_from_config(raw.get("patch", []), source),
         solver=_solver(raw.get("solver", {}), raw.get("phasefield", {})),
         phasefield=_section("phasefield", _without(raw.get("phasefield", {}),
                                                    ("crack_threshold", "initiation_threshold")),
@@ -667,6 +671,12 @@ def schema_keys() -> list[SchemaKey]:
     kinds = {"shape": "str", "friction": "str", "along": "Sequence[float]"}
     out += [SchemaKey("obstacle", k, REQUIRED if k in ("name", "shape", "point") else
                       ob.get(k), kinds.get(k, "")) for k in OBSTACLE_KEYS]
+    pd = _field_defaults(PatchConfig)
+    pkinds = {"centre": "Sequence[float]", "reference": "Sequence[float]", "shape": "str",
+              "file": "str", "centre_set": "str", "length": "float", "width": "float",
+              "size": "float", "part": "int", "refine": "float"}
+    out += [SchemaKey("patch", f.name, REQUIRED if f.name == "name" else pd.get(f.name),
+                      pkinds.get(f.name, "")) for f in fields(PatchConfig)]
     out += [SchemaKey("solver", k, v) for k, v in _field_defaults(SolverConfig).items()
             if k != "options"]
     out += [SchemaKey("solver", k, v) for k, v in _field_defaults(FractureOptions).items()

@@ -185,6 +185,30 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
                  "scale": ("-", "factor on the file's values (e.g. a unit conversion)"),
                  "tol": ("-", "largest distance of a vertex from the data's mesh, relative "
                               "to its size")},
+    "patch": {
+        "name": ("", "the patch's name: its sets are NAME, NAME/edge, NAME/corners and "
+                     "NAME/site (the host triangles under it: the tie's master)"),
+        "shape": ("", "\"rectangle\", \"ellipse\" or \"file\" (a patch mesh)"),
+        "length": ("length", "extent along the first tangent axis (ellipse: its axis)"),
+        "width": ("length", "extent along the second tangent axis"),
+        "corner_radius": ("length", "a rectangle's corner fillet radius (0: sharp)"),
+        "file": ("", "shape = \"file\": the patch mesh (its two largest principal axes "
+                     "are its plane, its centroid its centre)"),
+        "centre": ("length", "the point the patch is centred at (projected onto the "
+                             "surface)"),
+        "centre_set": ("", "or a set whose vertices' centroid is the centre"),
+        "angle": ("rad", "turn of the length axis about the surface normal, from "
+                         "`reference`"),
+        "reference": ("-", "direction the angle counts from, projected onto the tangent "
+                           "plane (default x, or y where x is nearly normal)"),
+        "size": ("length", "element size of a generated patch"),
+        "part": ("-", "the patch's part id (default: the mesh's largest + 1)"),
+        "refine": ("length", "refine the surface under the patch to this edge length "
+                             "(default: not refined)"),
+        "refine_margin": ("length", "how far beyond the patch the surface is refined"),
+        "snap_tol": ("-", "largest patch-surface gap closed by the snap, relative to the "
+                          "surface's size"),
+    },
     "load:point": {"set": ("", "vertex or edge set"),
                    "force": ("force", "force vector at each vertex (times lam)"),
                    "total": ("", "true: `force` is shared equally by the set's vertices")},
@@ -287,6 +311,7 @@ TABLES: dict[str, str] = {
     "bc": "[[bc]]",
     "load": "[[load]]",
     "obstacle": "[[obstacle]]: rigid obstacles in contact (docs/contact.md)",
+    "patch": "[[patch]]: patches (a sensor) placed on the surface (docs/own_device.md)",
     "solver": "[solver]",
     "solver.newton": "[solver.newton]",
     "phasefield": "[phasefield]",

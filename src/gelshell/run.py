@@ -66,6 +66,14 @@ def build_mesh(cfg: SimulationConfig) -> SurfaceMesh:
         for f in report.repairs:
             log.warning("mesh %s: %s", path, f.message)
     assert checked is not None
+    if cfg.patches:  # patches on the surface (gelshell.patch), after its own sets
+        from .patch import place_patches
+
+        try:
+            checked = place_patches(checked, cfg.patches)
+        except (MeshError, ValueError) as exc:
+            raise MeshError(f"{cfg.source + ': ' if cfg.source else ''}[[patch]]: "
+                            f"{exc}") from None
     return checked
 
 
