@@ -668,30 +668,12 @@ def biosensor(length: float = 6.0, width: float = 3.75, corner_radius: float = 0
         raise ValueError(f"size must be positive, got {size}")
     if not 0 <= corner_radius < 0.5 * min(length, width):
         raise ValueError(f"corner_radius {corner_radius} must be in [0, {0.5 * min(length, width)})")
+    from ..patch import flat_patch
+
     t0 = time.perf_counter()
-    with gmsh_session("biosensor") as gmsh:
-        occ = gmsh.model.occ
-        rect = occ.addRectangle(-length / 2, -width / 2, 0, length, width,
-                                roundedRadius=float(corner_radius))
-        occ.synchronize()
-        model = gmsh.model
-        curves = [t for _, t in model.getBoundary([(2, rect)], oriented=False)]
-        model.addPhysicalGroup(1, curves, 1, name="edge")
-        if corner_radius > 0:
-            arcs = [t for t in curves if model.getType(1, t) in ("Circle", "Ellipse")]
-            if len(arcs) != 4:
-                raise RuntimeError(f"rounded rectangle has {len(arcs)} arcs, not 4")
-            model.addPhysicalGroup(1, arcs, 2, name="corners")
-        else:
-            corners = [t for _, t in model.getBoundary([(2, rect)], recursive=True)]
-            model.addPhysicalGroup(0, corners, 3, name="corners")
-        gmsh.option.setNumber("Mesh.MeshSizeMin", size)
-        gmsh.option.setNumber("Mesh.MeshSizeMax", size)
-        gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
-        gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
-        gmsh.option.setNumber("Mesh.Algorithm", 6)
-        model.mesh.generate(2)
-        flat = extract_surface_mesh(gmsh, part_groups=False)
+    # the flat patch of gelshell.patch (the mechanism of [[patch]]); here mapped by the
+    # ellipsoid's own footprint chart (arc lengths along the parallel and the meridian)
+    flat = flat_patch("rectangle", length, width, size, corner_radius)
     pts = geo.footprint_to_surface(flat.points[:, 0], flat.points[:, 1], pol, azimuth,
                                    rotation)
     cen = pts[flat.triangles].mean(axis=1)
