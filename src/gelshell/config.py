@@ -61,6 +61,7 @@ from .contact import Obstacle, obstacle_from_config
 from .loads import ConfigLoad, load_from_config
 from .materials import MATERIALS, Hydrogel, Material
 from .schema import ConfigError, _fmt, _keys, _num, _str, _table
+from .selectors import SetDefinition, set_from_config
 
 __all__ = ["ConfigError", "SimulationConfig", "GeometryConfig", "PartConfig", "SolverConfig",
            "PhaseFieldConfig", "OutputConfig", "load_config", "parse_config",
@@ -139,6 +140,7 @@ class SimulationConfig:
     bcs: tuple[BoundaryCondition, ...] = ()  # gelshell.bcs objects
     loads: tuple[ConfigLoad, ...] = ()       # gelshell.loads objects
     obstacles: tuple[Obstacle, ...] = ()     # gelshell.contact obstacles ([[obstacle]])
+    sets: tuple[SetDefinition, ...] = ()     # gelshell.selectors named sets ([[set]])
     solver: SolverConfig = SolverConfig()
     phasefield: PhaseFieldConfig = PhaseFieldConfig()
     output: OutputConfig = OutputConfig()
@@ -165,6 +167,8 @@ class SimulationConfig:
             "bc": [b.to_config() for b in self.bcs], "load": [ld.to_config() for ld in self.loads],
             "obstacle": [o.to_config() for o in self.obstacles],
             "solver": solver, "phasefield": phase, "output": asdict(self.output)}
+        if self.sets:  # only when given: a config without sets keeps its old fingerprint
+            out["set"] = [d.to_config() for d in self.sets]
         return _plain(out)
 
 
@@ -408,7 +412,7 @@ def _solver(raw: Any, phase: Any) -> SolverConfig:
 def parse_config(raw: Mapping[str, Any], source: str | None = None) -> SimulationConfig:
     """Validate a configuration given as nested dicts (e.g. parsed TOML)."""
     _keys("", raw, {"name", "description", "geometry", "parts", "bc", "load", "obstacle",
-                    "solver", "phasefield", "output"}, {"geometry", "parts"})
+                    "set", "solver", "phasefield", "output"}, {"geometry", "parts"})
     name = _str("name", raw.get("name", Path(source).stem if source else "run"))
     # a plain folder name: no separator, and no leading dot ("." and ".." would put the
     # results into the working folder or its parent, ".x" would hide them)
@@ -424,7 +428,7 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
     if dup:
         raise ConfigError(f"parts: part id {dup[0]} is given twice")
     for key, what in (("bc", "boundary conditions"), ("load", "loads"),
-                      ("obstacle", "rigid obstacles")):
+                      ("obstacle", "rigid obstacles"), ("set", "named sets")):
         if key in raw and not isinstance(raw[key], list):
             raise ConfigError(f"{key}: must be a list of tables ([[{key}]]) of {what}")
     return SimulationConfig(
@@ -435,6 +439,7 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
         bcs=tuple(bc_from_config(i, b) for i, b in enumerate(raw.get("bc", []))),
         loads=tuple(load_from_config(i, b) for i, b in enumerate(raw.get("load", []))),
         obstacles=_obstacles(raw.get("obstacle", [])),
+        sets=_sets(raw.get("set", [])),
         solver=_solver(raw.get("solver", {}), raw.get("phasefield", {})),
         phasefield=_section("phasefield", _without(raw.get("phasefield", {}),
                                                    ("crack_threshold", "initiation_threshold")),
@@ -474,6 +479,16 @@ def check_sets(cfg: SimulationConfig, mesh: Any) -> None:
                                 for kind, names in mesh.set_names().items())
             raise ConfigError(f"{where}{path} = {name!r}: the mesh has no set {name!r} "
                               f"({listing})")
+
+
+def _sets(raw: list[Any]) -> tuple[SetDefinition, ...]:
+    """The [[set]] tables (gelshell.selectors); ConfigError for a name given twice."""
+    out = tuple(set_from_config(i, t) for i, t in enumerate(raw))
+    names = [d.name for d in out]
+    for i, n in enumerate(names):
+        if n in names[:i]:
+            raise ConfigError(f"set[{i}].name = {n!r}: given twice")
+    return out
 
 
 def _obstacles(raw: list[Any]) -> tuple[Obstacle, ...]:
@@ -651,6 +666,15 @@ def schema_keys() -> list[SchemaKey]:
         d = _field_defaults(cls)
         out += [SchemaKey(f"load:{kind}", k, REQUIRED if k in required else d.get(k))
                 for k in sorted(allowed - {"type"}, key=_key_order)]
+    from .selectors import SET_TYPES
+
+    for kind, (allowed, required) in SET_TYPES.items():
+        out += [SchemaKey(f"set:{kind}", "name", REQUIRED),
+                SchemaKey(f"set:{kind}", "on", "vertices")]
+        if kind not in ("boundary_loop", "union", "intersection", "difference"):
+            out.append(SchemaKey(f"set:{kind}", "boundary", False))
+        out += [SchemaKey(f"set:{kind}", k, REQUIRED if k in required else False,
+                          _SET_KINDS.get(k, "")) for k in sorted(allowed, key=_SET_ORDER.index)]
     from .contact import OBSTACLE_KEYS, Obstacle
 
     ob = _field_defaults(Obstacle)
@@ -669,6 +693,15 @@ def schema_keys() -> list[SchemaKey]:
     out.append(SchemaKey("phasefield", "crack_threshold", FractureOptions.crack_threshold))
     out += [SchemaKey("output", k, v) for k, v in _field_defaults(OutputConfig).items()]
     return out
+
+
+#: the order of [[set]] keys in the reference (how a table is read)
+_SET_ORDER = ("min", "max", "point", "normal", "width", "points", "radius", "closed", "near",
+              "direction", "angle", "ids", "of")
+#: the types of [[set]] keys that their default does not say (for the reference)
+_SET_KINDS = {"of": "list[str]", "points": "list[vec]", "ids": "list[int]",
+              **{k: "Sequence[float]" for k in ("min", "max", "point", "normal", "near",
+                                                 "direction")}}
 
 
 def _key_order(k: str) -> tuple[int, str]:

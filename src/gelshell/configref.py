@@ -53,6 +53,17 @@ _HEART = {
     "margin": ("length", "how far beyond the sensor footprint the refinement reaches"),
 }
 
+_SET_COMMON = {
+    "name": ("", "the set's name (not one the mesh already has); conditions, loads and "
+                 "later [[set]] tables use it"),
+    "on": ("", "the kind of set made: \"vertices\", \"edges\" or \"triangles\""),
+}
+_SET_GEOM = {**_SET_COMMON,
+             "boundary": ("", "keep only what lies on the mesh boundary (boundary vertices / "
+                              "boundary edges)")}
+_SET_OPS = {"of": ("", "the sets combined, by name: the mesh's own or those defined "
+                       "above (another kind is converted)")}
+
 #: table -> key -> (unit, meaning); tables as in :class:`gelshell.config.SchemaKey`
 MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
     "": {"name": ("", "run name: names the results folder (letters, digits, _ . + -); "
@@ -240,6 +251,35 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
                          "the force monitor against the sets that hold the structure)"),
         "crack_threshold": ("-", "a vertex is cracked when p is below this"),
     },
+    "set:box": {**_SET_GEOM,
+                "min": ("length", "lowest corner [x, y, z] (bounds included)"),
+                "max": ("length", "highest corner [x, y, z]")},
+    "set:half_space": {**_SET_GEOM,
+                       "point": ("length", "a point of the plane"),
+                       "normal": ("-", "points to the side that is selected (the plane "
+                                       "included)")},
+    "set:slab": {**_SET_GEOM,
+                 "point": ("length", "a point of the mid-plane"),
+                 "normal": ("-", "the mid-plane's normal"),
+                 "width": ("length", "the slab's width (0: on the plane)")},
+    "set:near_point": {**_SET_GEOM,
+                       "point": ("length", "the centre"),
+                       "radius": ("length", "what lies within this distance of it")},
+    "set:near_polyline": {**_SET_GEOM,
+                          "points": ("length", "the polyline's points (at least two)"),
+                          "radius": ("length", "what lies within this distance of it"),
+                          "closed": ("", "join the last point to the first")},
+    "set:boundary_loop": {**_SET_COMMON,
+                          "near": ("length", "the loop (hole, rim) with the boundary vertex "
+                                             "nearest this point")},
+    "set:normal": {**_SET_GEOM,
+                   "direction": ("-", "the cone's axis"),
+                   "angle": ("deg", "the cone's half-angle: normals within it are "
+                                    "selected (vertex normals area-weighted)")},
+    "set:part": {**_SET_GEOM, "ids": ("", "part ids (one or a list)")},
+    "set:union": {**_SET_COMMON, **_SET_OPS},
+    "set:intersection": {**_SET_COMMON, **_SET_OPS},
+    "set:difference": {**_SET_COMMON, **_SET_OPS},
     "obstacle": {
         "name": ("", "the obstacle's name (history columns obstacle_NAME_*)"),
         "shape": ("", "\"plane\", \"sphere\" or \"cylinder\""),
@@ -276,6 +316,7 @@ TABLES: dict[str, str] = {
     "bc": "[[bc]]",
     "load": "[[load]]",
     "obstacle": "[[obstacle]]: rigid obstacles in contact (docs/contact.md)",
+    "set": "[[set]]: named sets made from geometry (see Named sets above)",
     "solver": "[solver]",
     "solver.newton": "[solver.newton]",
     "phasefield": "[phasefield]",
@@ -299,7 +340,8 @@ def _type_name(k: SchemaKey) -> str:
     if k.kind:
         kinds = [x.strip() for x in k.kind.split("|") if x.strip() != "None"]
         names = {"float": "number", "int": "integer", "bool": "bool", "str": "string",
-                 "Sequence[float]": "list of numbers"}
+                 "Sequence[float]": "list of numbers", "list[str]": "list of set names",
+                 "list[vec]": "list of [x, y, z]", "list[int]": "list of integers"}
         return " or ".join(dict.fromkeys(names[x] for x in kinds if x in names))
     if k.key in ("set", "slave", "master", "precrack", "device", "file", "name", "folder",
                  "description", "material"):
@@ -346,7 +388,8 @@ def reference_markdown() -> str:
             if ":" in t:
                 what = t.split(":")[1]
                 label = {"geometry.params": f'device = "{what}"', "parts": f'material = '
-                         f'"{what}"', "bc": f'type = "{what}"', "load": f'type = "{what}"'}
+                         f'"{what}"', "bc": f'type = "{what}"', "load": f'type = "{what}"',
+                         "set": f'type = "{what}"'}
                 out.append(f"#### {label[group]}\n")
             out.append("| key | type | default | unit | meaning |")
             out.append("|---|---|---|---|---|")
@@ -381,7 +424,7 @@ def annotate_toml(text: str) -> str:
 
     raw = tomllib.loads(text)
     device = raw.get("geometry", {}).get("device")
-    section, counts, kind = "", {"bc": -1, "load": -1, "parts": -1}, ""
+    section, counts, kind = "", {"bc": -1, "load": -1, "parts": -1, "set": -1}, ""
     out: list[str] = []
     for line in text.splitlines():
         h = _HEADER.match(line)
@@ -400,6 +443,11 @@ def annotate_toml(text: str) -> str:
             out.append(line)
             continue
         key = m.group(2)
+        if key == "type" and section == "set":
+            from .selectors import SET_TYPES
+
+            out.append(f"{line}  # selector: one of {', '.join(SET_TYPES)}")
+            continue
         if key == "type" and section in ("bc", "load"):
             from .bcs import BC_TYPES
             from .loads import LOAD_TYPES
@@ -408,7 +456,7 @@ def annotate_toml(text: str) -> str:
             out.append(f"{line}  # {'boundary condition' if section == 'bc' else 'load'}: "
                        f"one of {', '.join(names)}")
             continue
-        tables = {"bc": [f"bc:{kind}"], "load": [f"load:{kind}"],
+        tables = {"bc": [f"bc:{kind}"], "load": [f"load:{kind}"], "set": [f"set:{kind}"],
                   "parts": ["parts", f"parts:{kind}"]}.get(section, [section])
         meaning = next((MEANINGS[t][key] for t in tables if key in MEANINGS.get(t, {})),
                        None)

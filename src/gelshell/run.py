@@ -66,6 +66,10 @@ def build_mesh(cfg: SimulationConfig) -> SurfaceMesh:
         for f in report.repairs:
             log.warning("mesh %s: %s", path, f.message)
     assert checked is not None
+    if cfg.sets:
+        from .selectors import define_sets
+
+        checked = define_sets(checked, cfg.sets, cfg.source)
     return checked
 
 
