@@ -267,3 +267,35 @@ x = 0.01
     with pytest.raises(ConfigError, match=r"bad\.toml: set\[1\] \('pulled'\): the "
                                           r"half_space selector selects no vertices"):
         build_mesh(load_config(tmp_path / "bad.toml"))
+
+
+def test_info_with_a_config_prints_and_draws_each_set(tmp_path, capsys):
+    from gelshell.cli import main
+    from gelshell.io import write_mesh
+
+    pts, tri = annulus(24, 2, 0.5, 1.0)
+    write_mesh(tmp_path / "ring.stl", SurfaceMesh(pts, tri))
+    (tmp_path / "c.toml").write_text('''
+[geometry]
+file = "ring.stl"
+[[parts]]
+thickness = 0.1
+[[set]]
+name = "hole"
+type = "boundary_loop"
+near = [0, 0, 0]
+on = "edges"
+[[set]]
+name = "east"
+type = "half_space"
+point = [0, 0, 0]
+normal = [1, 0, 0]
+on = "triangles"
+''')
+    assert main(["info", str(tmp_path / "ring.stl"), "--config", str(tmp_path / "c.toml"),
+                 "--pictures", str(tmp_path / "pics")]) == 0
+    out = capsys.readouterr().out
+    assert "hole: 24 edges  [[set]]" in out
+    assert "east: 48 triangles  [[set]]" in out  # half of 2 rings x 24 x 2 triangles
+    assert sorted(p.name for p in (tmp_path / "pics").iterdir()) == \
+        ["set_east.png", "set_hole.png"]

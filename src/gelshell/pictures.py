@@ -52,6 +52,12 @@ sort triangles by depth (a curved device's far side can show through, a glued pa
 be lifted) and draw one view; VTK's depth buffer and two cameras show the crack and where
 it sits. The sheet's panels are each seen face-on at the crack, one camera direction and
 field of view for all.
+
+:func:`draw_sets` draws the named sets of a mesh (``gelshell info FILE --config C.toml``):
+one ``set_<name>.png`` each, the set's vertices, edges (their vertices) or triangles in
+colour on the grey mesh, seen along the mean normal of the triangles it touches, drawn
+with matplotlib only (a quick check of a selector should not wait for an offscreen
+renderer).
 """
 
 from __future__ import annotations
@@ -67,7 +73,7 @@ from .mesh import SurfaceMesh
 
 log = logging.getLogger(__name__)
 
-__all__ = ["draw_pictures", "NotAResultsFolder"]
+__all__ = ["draw_pictures", "draw_sets", "NotAResultsFolder"]
 
 
 class NotAResultsFolder(FileNotFoundError):
@@ -488,3 +494,45 @@ def _focus(mesh: SurfaceMesh, sel: np.ndarray, point_data: dict[str, np.ndarray]
     used, new = _renumbering(mesh.n_vertices, tri)
     x = (mesh.points + point_data["displacement"])[used]
     return crack_focus(x, new[tri], np.asarray(point_data["p"])[used])
+
+
+def draw_sets(mesh: SurfaceMesh, names: Sequence[str], folder: str | Path,
+              unit: str = "") -> list[Path]:
+    """``folder/set_<name>.png`` for each named set of ``mesh`` (vertex, edge or triangle
+    set; a "/" in a joined mesh's set name becomes "_"), coloured per triangle: a
+    triangle set's triangles 1, the rest 0; for a vertex or edge set, 1 where all three
+    vertices are in the set, 0.5 where some are (a line of edges shows as the band of
+    triangles along it), 0 elsewhere. ``unit`` (the
+    length unit) goes into the title. Returns the paths written."""
+    from .plots import plot_field
+
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name in names:
+        if name in mesh.triangle_sets and name not in mesh.vertex_sets \
+                and name not in mesh.edge_sets:
+            tri = np.asarray(mesh.triangle_sets[name])
+            values = np.zeros(mesh.n_triangles)
+            values[tri] = 1.0
+            kind, size = "triangles", len(tri)
+        else:
+            verts = mesh.vertex_set(name)
+            inside = np.zeros(mesh.n_vertices, bool)
+            inside[verts] = True
+            count = inside[mesh.triangles].sum(1)
+            values = np.where(count == 3, 1.0, np.where(count > 0, 0.5, 0.0))
+            tri = np.nonzero(count > 0)[0]
+            kind = "edges" if name in mesh.edge_sets and name not in mesh.vertex_sets \
+                else "vertices"
+            size = len(mesh.edge_sets[name]) if kind == "edges" else len(verts)
+        sel = np.zeros(mesh.n_triangles, bool)
+        sel[tri] = True
+        units = f" [{unit}]" if unit else ""
+        paths.append(plot_field(mesh.points, mesh.triangles, values,
+                                out / f"set_{name.replace('/', '_')}.png",
+                                title=f"set {name!r}: {size} {kind}{units}",
+                                label="1 in the set, 0.5 touching it", clim=(0.0, 1.0),
+                                cmap="viridis",
+                                view=_picture_view(mesh, sel)))
+    return paths

@@ -33,12 +33,14 @@ from .results import to_json
 
 log = logging.getLogger(__name__)
 
-__all__ = ["build_mesh", "build_model", "run_config", "RunSummary", "Progress"]
+__all__ = ["build_mesh", "configure_mesh", "build_model", "run_config", "RunSummary",
+           "Progress"]
 
 
 # ----------------------------------------------------------------------------- building
 def build_mesh(cfg: SimulationConfig) -> SurfaceMesh:
-    """The configuration's mesh: a generated device, or a file read and validated."""
+    """The configuration's mesh: a generated device, or a file read and validated, then
+    made what the configuration says (:func:`configure_mesh`)."""
     from .validate import validate
 
     g = cfg.geometry
@@ -53,24 +55,46 @@ def build_mesh(cfg: SimulationConfig) -> SurfaceMesh:
                               f"({given}) of device {g.device!r}: {exc}") from None
         checked, report = validate(mesh, merge=False)  # generated meshes are exact
     else:
-        from .io import read_mesh
-
-        path = Path(g.file)  # type: ignore[arg-type]
-        if not path.is_absolute() and cfg.source:
-            path = Path(cfg.source).parent / path
-        raw = read_mesh(path)  # its errors name the file
-        try:
-            checked, report = validate(raw)
-        except MeshError as exc:  # one line naming the entity: name the file too
-            raise MeshError(f"{path}: {exc}") from None
-        for f in report.repairs:
-            log.warning("mesh %s: %s", path, f.message)
+        path = mesh_path(cfg)
+        checked = read_checked(path)
     assert checked is not None
+    return configure_mesh(cfg, checked)
+
+
+def mesh_path(cfg: SimulationConfig) -> Path:
+    """The mesh file of a configuration (a relative path is relative to the TOML file)."""
+    path = Path(cfg.geometry.file)  # type: ignore[arg-type]
+    if not path.is_absolute() and cfg.source:
+        path = Path(cfg.source).parent / path
+    return path
+
+
+def read_checked(path: Path) -> SurfaceMesh:
+    """A mesh file read and validated (repairs logged as warnings naming the file); a
+    MeshError names the file."""
+    from .io import read_mesh
+    from .validate import validate
+
+    raw = read_mesh(path)  # its errors name the file
+    try:
+        checked, report = validate(raw)
+    except MeshError as exc:  # one line naming the entity: name the file too
+        raise MeshError(f"{path}: {exc}") from None
+    for f in report.repairs:
+        log.warning("mesh %s: %s", path, f.message)
+    assert checked is not None
+    return checked
+
+
+def configure_mesh(cfg: SimulationConfig, mesh: SurfaceMesh) -> SurfaceMesh:
+    """A validated mesh made what the configuration says: its named sets added
+    (``[[set]]``, :func:`gelshell.selectors.define_sets`). ``gelshell info FILE --config``
+    shows the same mesh a run would use."""
     if cfg.sets:
         from .selectors import define_sets
 
-        checked = define_sets(checked, cfg.sets, cfg.source)
-    return checked
+        mesh = define_sets(mesh, cfg.sets, cfg.source)
+    return mesh
 
 
 def build_model(cfg: SimulationConfig, mesh: SurfaceMesh) -> Any:

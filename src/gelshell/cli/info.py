@@ -1,4 +1,6 @@
-"""``gelshell info FILE``: read a mesh file and print its validation report."""
+"""``gelshell info FILE``: read a mesh file and print its validation report; with
+``--config C.toml`` also the mesh that configuration makes of it (its [[set]] sets), the
+size of every set and a picture of each."""
 
 from __future__ import annotations
 
@@ -9,11 +11,19 @@ from pathlib import Path
 def add_parser(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
     p = sub.add_parser("info", help="read a mesh file and print its validation report",
                        description="Read any supported mesh file, validate it and print "
-                                   "counts, topology, named sets and every finding. Exit "
+                                   "counts, topology, named sets and every finding. With "
+                                   "--config, add that configuration's [[set]] sets, print "
+                                   "each set's size and draw each set (set_NAME.png). Exit "
                                    "status 1 when the mesh has errors that cannot be repaired.")
     p.add_argument("file", type=Path)
     p.add_argument("--no-merge", action="store_true",
                    help="keep coincident vertices apart (meshes with real slits)")
+    p.add_argument("--config", type=Path, default=None,
+                   help="a configuration whose [[set]] tables are applied to the mesh")
+    p.add_argument("--pictures", type=Path, default=None, metavar="DIR",
+                   help="folder of the set pictures (default: FILE's name + '_sets', in "
+                        "the working folder)")
+    p.add_argument("--no-pictures", action="store_true", help="print the sets only")
     p.set_defaults(func=run)
 
 
@@ -21,6 +31,11 @@ def run(args: argparse.Namespace) -> int:
     from ..io import read_mesh
     from ..validate import validate
 
+    cfg = None
+    if args.config is not None:
+        from ..config import load_config
+
+        cfg = load_config(args.config)  # a bad file fails before the mesh is read
     raw = read_mesh(args.file)
     mesh, report = validate(raw, raise_on_error=False, merge=not args.no_merge)
     print(f"{args.file}:")
@@ -41,4 +56,30 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {kind.replace('_', ' ')}: "
                   + ", ".join(f"{k} ({v})" for k, v in sets.items()))  # type: ignore[union-attr]
     print(report.format())
+    if cfg is not None and report.ok:
+        _config_sets(cfg, mesh, args)
     return 0 if report.ok else 1
+
+
+def _config_sets(cfg: object, mesh: object, args: argparse.Namespace) -> None:
+    """The sets of ``mesh`` as the configuration makes them: each with its kind and size
+    (the configuration's own marked), and a picture of each unless ``--no-pictures``."""
+    from ..run import configure_mesh
+
+    out = configure_mesh(cfg, mesh)  # type: ignore[arg-type]
+    mine = {d.name for d in cfg.sets}  # type: ignore[attr-defined]
+    print(f"sets with {args.config}:")
+    names: list[str] = []
+    for kind, sets in (("vertices", out.vertex_sets), ("edges", out.edge_sets),
+                       ("triangles", out.triangle_sets)):
+        for name, idx in sets.items():
+            tag = "  [[set]]" if name in mine else ""
+            print(f"  {name}: {len(idx)} {kind}{tag}")
+            names.append(name)
+    if args.no_pictures:
+        return
+    from ..pictures import draw_sets
+
+    folder = args.pictures or Path(f"{Path(args.file).stem}_sets")
+    paths = draw_sets(out, list(dict.fromkeys(names)), folder)
+    print(f"  pictures: {len(paths)} in {folder}/ (set_NAME.png)")
