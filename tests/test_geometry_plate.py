@@ -157,3 +157,34 @@ def test_triangle_quality(slit):
     p = slit.points[slit.triangles]
     sq = (np.linalg.norm(p[:, [1, 2, 0]] - p[:, [2, 0, 1]], axis=2) ** 2).sum(axis=1)
     assert (4 * np.sqrt(3) * slit.triangle_areas / sq).min() > 0.6  # measured 0.710
+
+
+def test_u_notch():
+    """notch_width w > 0: the slot and its semicircular root are cut out (area W H - (a -
+    w/2) w - pi w^2/8 plus the circular segments the root's chords leave), the notch
+    surface lies on the flanks and the root circle, the tip is the root's apex, the
+    ligament starts there."""
+    w = 0.4
+    R = w / 2
+    m = notched_plate(size=0.05, refine_size=0.0125, refine_width=0.15, notch_width=w)
+    assert m.euler_characteristic == 1 and len(m.boundary_loops) == 1
+    e = m.edges[m.edge_set_indices("notch")]
+    chord = m.edge_lengths[m.edge_set_indices("notch")]
+    on_root = m.points[e, 0].min(axis=1) > A - R - 1e-12
+    theta = 2 * np.arcsin(chord[on_root] / (2 * R))
+    segments = float((R ** 2 / 2 * (theta - np.sin(theta))).sum())
+    assert theta.sum() == pytest.approx(np.pi, rel=1e-12)  # the whole semicircle
+    exact = W * H - (A - R) * w - np.pi * R ** 2 / 2 + segments
+    assert m.area == pytest.approx(exact, rel=1e-12)
+    q = m.points[m.vertex_sets["notch"]]
+    root = q[:, 0] > A - R
+    np.testing.assert_allclose(np.hypot(q[root, 0] - (A - R), q[root, 1] - 0.5 * H), R,
+                               rtol=1e-9)
+    np.testing.assert_allclose(np.abs(q[~root, 1] - 0.5 * H), R, rtol=1e-9)
+    assert (m.edge_valence[m.edge_set_indices("notch")] == 1).all()  # free surface
+    np.testing.assert_array_equal(m.points[m.vertex_sets["tip"]], [[A, 0.5 * H, 0.0]])
+    assert _on_line(m, "ligament", 1, 0.5 * H)
+    assert _length(m, "ligament") == pytest.approx(W - A, rel=1e-13)
+    assert _length(m, "left") == pytest.approx(H - w, rel=1e-13)
+    with pytest.raises(ValueError, match="notch_width"):
+        notched_plate(notch_width=H)

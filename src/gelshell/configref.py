@@ -109,6 +109,8 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
         "refine_size": ("length", "element size around the ligament (default size / 4)"),
         "refine_width": ("length", "half-width of the refined band (default H / 20)"),
         "slit": ("", "true: a real slit (duplicated vertices); false: a notch line"),
+        "notch_width": ("length", "0: the slit / notch line; w > 0: a U-notch of width w, "
+                                  "semicircular root with its apex at the tip"),
     },
     "geometry.params:heart-sensor": {
         "heart_size": ("length", "the heart's global element size (default: the seed's)"),

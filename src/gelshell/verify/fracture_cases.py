@@ -299,7 +299,9 @@ def notched_plate_model(h_ratio: float = 2.0, l: float | None = None,
                         **overrides: float) -> tuple[FractureModel, dict[str, float]]:
     """The notched plate (:data:`NOTCH`) with element size l / h_ratio in a band of
     half-width 3 l around the ligament (gmsh, slit=True) and size 2 l elsewhere, phase-field
-    ``model`` "AT2" or "AT1". Returns the model and the parameters used."""
+    ``model`` "AT2" or "AT1"; ``notch_width`` (an override, in units of l; default 0, the
+    slit) > 0 for a U-notch of that width with a semicircular root whose apex is the tip.
+    Returns the model and the parameters used."""
     from ..geometry.plate import notched_plate as plate_mesh
 
     prm = dict(NOTCH)
@@ -307,8 +309,10 @@ def notched_plate_model(h_ratio: float = 2.0, l: float | None = None,
     if l is not None:
         prm["l"] = l
     prm["h"] = prm["l"] / h_ratio
+    prm.setdefault("notch_width", 0.0)
     mesh = plate_mesh(prm["width"], prm["height"], prm["a"], size=2 * prm["l"],
-                      refine_size=prm["h"], refine_width=3 * prm["l"], slit=True)
+                      refine_size=prm["h"], refine_width=3 * prm["l"], slit=True,
+                      notch_width=prm["notch_width"] * prm["l"])
     vs = dict(mesh.vertex_sets)
     vs["all"] = np.arange(mesh.n_vertices)
     mesh = mesh.replace(vertex_sets=vs)
