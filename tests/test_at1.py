@@ -256,6 +256,31 @@ def test_config_model_keys() -> None:
 
 
 # ----------------------------------------------------------------------------- notched plate
+@pytest.mark.parametrize("width_in_l", [0.0, 8.0])
+def test_tip_cap_of_a_crack_through_the_ligament(width_in_l: float) -> None:
+    """The crack energy of a given crack (p = 0 on the ligament from the notch's tip to the
+    far edge, H = 0) of the notched plate at b/l = 10, h = l/4: at least Gc t b (every
+    cross-section of the ligament carries the 1D minimum, Gc per length) and at most Gc t
+    (b + cap), cap the radial profile's closed form behind the start (an admissible field):
+    pi l / 2 behind a slit's tip, 0.2025 l behind the root of a U-notch of width 2 D = 8 l.
+    The U-notch is what lets the notched plate's total meet Gc t b within 10 %."""
+    from gelshell.geometry.plate import notched_plate
+    from gelshell.verify.fracture_cases import NOTCH, at1_tip_cap
+
+    Gc, l, t, a, W = NOTCH["Gc"], NOTCH["l"], NOTCH["t"], NOTCH["a"], NOTCH["width"]
+    R = 0.5 * width_in_l * l
+    mesh = notched_plate(W, NOTCH["height"], a, size=2 * l, refine_size=l / 4,
+                         refine_width=5 * l, notch_width=2 * R)
+    pf = PhaseField(mesh, Gc, l, 1e-3, t, precrack=mesh.vertex_sets["ligament"], model="AT1")
+    gamma = pf.crack_energy(pf.solve(np.zeros(mesh.n_vertices))) / (Gc * t)
+    b, cap = W - a, at1_tip_cap(l, R)
+    assert b < gamma < (b + cap) * (1 + 1e-3), (gamma - b, cap)  # 1e-3: the mesh (6.6)
+    if R > 0:
+        assert cap / b < 0.03  # the U-notch's cap: 2 % of Gc t b, the slit's 16 %
+    else:
+        assert cap == pytest.approx(np.pi * l / 2, rel=1e-12)
+
+
 def test_notched_plate_coarse() -> None:
     """The notched plate with AT1 at b/l = 10, h = l/2 (the verify case): the crack starts
     at the notch and runs straight through the ligament, no diffuse bulk damage, the

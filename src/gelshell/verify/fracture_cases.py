@@ -27,7 +27,7 @@ __all__ = ["phasefield_sphere", "phasefield_profile", "phasefield_bounds",
            "homogeneous_tension", "notched_plate_model", "notched_plate_checks",
            "notched_plate", "icosphere", "NOTCH", "at1_profile", "phasefield_profile_at1",
            "homogeneous_tension_at1", "notched_plate_at1", "notched_plate_energy",
-           "bound_violation"]
+           "bound_violation", "at1_tip_cap"]
 
 
 # ----------------------------------------------------------------------------- meshes
@@ -178,6 +178,32 @@ def at1_profile(x: np.ndarray, l: float) -> np.ndarray:
     D = 4.0 * l
     r = np.abs(np.asarray(x, float))
     return np.where(r < D, 1.0 - (1.0 - r / D) ** 2, 1.0)
+
+
+def at1_tip_cap(l: float, root_radius: float = 0.0) -> float:
+    """AT1's radial profile (:func:`at1_profile` in the distance r from the crack's start)
+    integrated over the material behind the start, per Gc and thickness: the "tip cap" a
+    crack starting at a notch adds to Gc x length. Behind a slit's tip (``root_radius`` 0)
+    that material is the half disc r < D = 4 l: pi l / 2. Behind the apex of a U-notch's
+    semicircular root of radius R >= D only the sliver between the root circle and the
+    tangent at the apex is material: at distance r the angle outside the root is
+    pi - 2 arccos(r / (2 R)), so the cap is the integral of that. The profile is an
+    admissible field, so this bounds the cap of the minimiser from above (the 2D minimiser
+    spends less: docs/phasefield.md#6-at1-an-elastic-threshold)."""
+    from scipy.integrate import quad
+
+    D, ell = 4.0 * l, 2.0 * l
+    R = float(root_radius)
+    if not (R == 0.0 or R >= D):
+        raise ValueError(f"root_radius must be 0 (a slit) or >= D = 4 l = {D}, got {R}")
+
+    def density(r: float) -> float:  # AT1 density of the profile, per Gc: 3/(4 ell) (1-r/D)^2
+        return 0.75 / ell * (1.0 - r / D) ** 2
+
+    if R == 0.0:
+        return float(quad(lambda r: np.pi * r * density(r), 0.0, D)[0])
+    return float(quad(lambda r: (np.pi - 2.0 * np.arccos(r / (2.0 * R))) * r * density(r),
+                      0.0, D)[0])
 
 
 def bound_violation(res: FractureResult, mask: np.ndarray | None = None) -> float:
