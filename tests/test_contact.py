@@ -76,9 +76,12 @@ def test_frictionless_plate_sliding_changes_nothing():
     assert f[1]["tangential"] <= 1e-9 * f[1]["normal"]
 
 
-def _indented_sheet(rough: bool, slide: float):
+def _indented_sheet(rough: bool, slide: float, bonded: bool = False,
+                    lift: float | None = None):
     """A clamped flat 1 x 1 sheet (t = 0.05) pressed at its centre by a rigid sphere of
-    radius 0.5 by 0.02, then slid by ``slide`` along x."""
+    radius 0.5 by 0.02, then slid by ``slide`` along x (and, with ``lift``, moved to the
+    height ``lift`` above its start: a third stage; levels 0.25 ... 1 of the path, or
+    1/6 ... 1 with the lift)."""
     mesh = rectangle(12, 12, 1.0, 1.0)
     t = 0.05
     bcs = [Clamp(s) for s in ("left", "right", "bottom", "top")]
@@ -86,11 +89,16 @@ def _indented_sheet(rough: bool, slide: float):
     sec = Section(t, linear_material(1.0, 0.3))
     model = ShellModel(mesh, sec, mirror_edges=mirror)
     K0 = model.energy_gradient_hessian(np.zeros(model.n_dof))[2]
+    path: tuple = ((0.0, 0.0, -0.02), (slide, 0.0, -0.02))
+    lams = [0.25, 0.5, 0.75, 1.0]
+    if lift is not None:
+        path += ((slide, 0.0, lift),)
+        lams = [k / 6 for k in range(1, 7)]
     ball = Obstacle("ball", "sphere", point=(0.5, 0.5, 0.5 + t / 2), radius=0.5,
-                    rough=rough, path=((0.0, 0.0, -0.02), (slide, 0.0, -0.02)))
+                    rough=rough, bonded=bonded, path=path)
     contact = Contact.build(mesh, {0: sec}, [ball], K0)
     problem = ShellProblem(model, contact=contact)
-    steps = solve_contact_path(problem, amap, [0.25, 0.5, 0.75, 1.0])
+    steps = solve_contact_path(problem, amap, lams)
     return mesh, model, amap, problem, contact, steps
 
 
@@ -131,6 +139,37 @@ def test_rough_sliding_carries_a_tangential_force_in_equilibrium():
     assert abs(rep2["force"][0]) < 0.2 * F[0]
 
 
+def test_bonded_contact_drags_and_pulls_without_lift_off():
+    """A bonded sphere (adhesive contact) pressed into the clamped sheet, slid along x and
+    then lifted 0.01 above its start: while pressed and slid it drags the sheet as a
+    rough one does (tangential force along the slide, the clamps' reactions balance the
+    contact force); lifted, no bonded vertex leaves it (the same vertices stay stuck, at
+    their anchors to the tolerance, none penetrates) and it pulls the sheet up (the
+    force on the sheet points up, where a frictionless sphere's would be zero)."""
+    mesh, model, amap, problem, contact, steps = _indented_sheet(False, 0.004, True, 0.01)
+    t = 0.05
+    slid, lifted = steps[3], steps[5]  # end of the slide (lam = 2/3), end of the lift
+    for s in steps:
+        u = amap.expand(s.y, s.lam)
+        assert contact.gaps(u, s.lam).min() > -1e-6 * t
+        x = mesh.points[contact.v] + model.dofs.displacements(u)[contact.v]
+        st = s.state.stuck
+        slip = x[st] - contact.obstacles[0].translation(s.lam) - s.state.anchor[st]
+        assert np.abs(slip).max() < 1e-6 * t  # all three directions held
+    F = contact.obstacle_forces(amap.expand(slid.y, slid.lam), slid.lam, slid.state)[0]
+    assert F["force"][0] > 0.1 * abs(F["force"][2]) and F["force"][2] < 0
+    u = amap.expand(lifted.y, lifted.lam)
+    G = contact.obstacle_forces(u, lifted.lam, lifted.state)[0]
+    assert G["force"][2] > 0 and G["normal"] < 0  # it pulls
+    assert np.array_equal(lifted.state.stuck, slid.state.stuck) and slid.state.stuck.any()
+    assert G["in_contact"] == int(slid.state.stuck.sum())
+    r = model.energy_gradient(u)[1]
+    reac = model.dofs.displacements(amap.reactions(r))
+    held = np.unique(np.concatenate([mesh.vertex_set(b) for b in
+                                     ("left", "right", "bottom", "top")]))
+    assert reac[held].sum(axis=0)[2] == pytest.approx(-G["force"][2], rel=1e-6)
+
+
 def test_obstacle_table():
     ob = obstacle_from_config(0, {"name": "top", "shape": "plane", "point": [0, 0, 1],
                                   "normal": [0, 0, -1], "friction": "rough",
@@ -138,6 +177,12 @@ def test_obstacle_table():
     assert ob.rough and ob.translation(0.75).tolist() == pytest.approx([0.05, 0, -0.1])
     assert ob.translation(0.25).tolist() == pytest.approx([0, 0, -0.05])
     assert obstacle_from_config(0, ob.to_config()) == ob
+    glue = obstacle_from_config(0, {"name": "g", "shape": "plane", "point": [0, 0, 1],
+                                    "normal": [0, 0, 1], "friction": "bonded"})
+    assert glue.bonded and not glue.rough and obstacle_from_config(0, glue.to_config()) == glue
+    with pytest.raises(ConfigError, match="friction"):
+        obstacle_from_config(0, {"name": "g", "shape": "plane", "point": [0, 0, 1],
+                                 "normal": [0, 0, 1], "friction": "sticky"})
     with pytest.raises(ConfigError, match="radius"):
         obstacle_from_config(1, {"name": "b", "shape": "sphere", "point": [0, 0, 0]})
     with pytest.raises(ConfigError, match="obstacle\\[2\\]"):
@@ -259,24 +304,28 @@ def test_capsule_between_rough_plates_rolls_when_sheared():
     assert res.state.contact.stuck.sum() > 10
 
 
-@pytest.mark.parametrize("shape,inside,rough", [("plane", False, False),
-                                                ("sphere", False, True),
-                                                ("cylinder", False, False),
-                                                ("cylinder", True, True)])
-def test_contact_energy_gradient_and_hessian_are_consistent(shape, inside, rough):
+@pytest.mark.parametrize("shape,inside,friction", [("plane", False, "frictionless"),
+                                                   ("sphere", False, "rough"),
+                                                   ("cylinder", False, "frictionless"),
+                                                   ("cylinder", True, "rough"),
+                                                   ("plane", False, "bonded"),
+                                                   ("sphere", False, "bonded")])
+def test_contact_energy_gradient_and_hessian_are_consistent(shape, inside, friction):
     """The contact term's gradient and (generalised) Hessian against central differences
-    of the energy / gradient at a state with pairs in contact, open and (rough) stuck:
-    Newton's tangent is consistent. For curved obstacles the stuck pairs' projector is
-    held fixed in the derivatives (module docstring), so rough curved cases compare the
-    normal part only (stuck slip zero)."""
+    of the energy / gradient at a state with pairs in contact, open and (rough, bonded)
+    stuck: Newton's tangent is consistent. For curved obstacles the rough stuck pairs'
+    projector is held fixed in the derivatives (module docstring), so rough curved cases
+    compare the normal part only (stuck slip zero); a bonded pair's anchor holds all
+    three directions (P = I, exact), so bonded pairs are stuck on every shape."""
+    rough, bonded = friction == "rough", friction == "bonded"
     mesh = rectangle(3, 3, 1.0, 1.0)
     rng = np.random.default_rng(1)
     if shape == "plane":
         ob = Obstacle("o", "plane", point=(0.5, 0.5, 0.01), normal=(0.2, 0.1, -1.0),
-                      rough=rough, path=((0.0, 0.0, -0.01),))
+                      rough=rough, bonded=bonded, path=((0.0, 0.0, -0.01),))
     elif shape == "sphere":
         ob = Obstacle("o", "sphere", point=(1 / 3, 1 / 3, 0.52), radius=0.5, rough=rough,
-                      path=((0.0, 0.0, -0.03),))
+                      bonded=bonded, path=((0.0, 0.0, -0.03),))
     else:
         ob = Obstacle("o", "cylinder", point=(0.5, 0.5, -0.45 if inside else 0.5),
                       axis=(1.0, 0.2, 0.0), radius=0.5, inside=inside, rough=rough,
@@ -289,13 +338,13 @@ def test_contact_energy_gradient_and_hessian_are_consistent(shape, inside, rough
     cs = c.initial_state()
     cs.stuck[:] = False  # (rough pairs touching in the reference start stuck)
     cs.lam_n[:] = np.abs(rng.standard_normal(c.n_pairs)) * 0.02 * (rng.random(c.n_pairs) > 0.3)
-    if rough and shape == "plane":
+    if (rough and shape == "plane") or bonded:
         cs.stuck[::2] = True
         cs.anchor[:] = mesh.points[c.v] + 0.003 * rng.standard_normal((c.n_pairs, 3))
         cs.mu_t[:] = 0.01 * rng.standard_normal((c.n_pairs, 3))
     lam = 0.7
     E, g, K = c.energy_gradient_hessian(u, lam, cs)
-    q = cs.lam_n - c.rho * c.gaps(u, lam)
+    q = (cs.lam_n - c.rho * c.gaps(u, lam))[~(bonded & cs.stuck)]
     assert (q > 1e-4).any() and (q < -1e-4).any()  # in contact and open pairs
     eps = 1e-7
     dofs = np.arange(3 * mesh.n_vertices)

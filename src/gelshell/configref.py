@@ -250,7 +250,8 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
         "radius": ("length", "sphere, cylinder: the radius (> 0)"),
         "inside": ("", "sphere, cylinder: the shell is inside it (a vessel wall)"),
         "set": ("", "the vertex set that may touch it (default: every vertex)"),
-        "friction": ("", "\"frictionless\" or \"rough\" (no slip while in contact)"),
+        "friction": ("", "\"frictionless\", \"rough\" (no slip while in contact) or "
+                         "\"bonded\" (adhesive: stuck in all directions once touched)"),
         "path": ("length", "the translation at the end of each stage, [[x, y, z], ...]"),
         "at": ("-", "the load factors that end the stages (default 1/k, ..., 1)"),
         "along": ("-", "the direction its force and travel are reported along (default: "

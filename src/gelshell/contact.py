@@ -7,9 +7,11 @@ What is modelled (docs/contact.md)
     is the mid-surface offset by half the thickness towards the obstacle, so the gap of a
     vertex is ``g = d(x) - t/2`` with ``d`` the signed distance of its current position
     from the obstacle surface (positive on the side where the shell is). Contact is
-    *frictionless* (only a normal pressure) or *rough* (no slip while in contact: the
+    *frictionless* (only a normal pressure), *rough* (no slip while in contact: the
     vertex is stuck to the point of the obstacle where it touched, it is released when
-    the normal force vanishes).
+    the normal force vanishes) or *bonded* (adhesive: a vertex that touches is tied to
+    the point of the contact face where it touched in all three directions and is never
+    released, so it may pull on the obstacle; a hydrogel that adheres to a plate).
 
 How it is enforced: augmented Lagrangian (Uzawa), why
     Each (obstacle, vertex) pair carries a normal multiplier ``lam_n >= 0`` (the contact
@@ -64,10 +66,13 @@ from .mesh import SurfaceMesh
 from .schema import ConfigError, _keys, _str, _table, _vec3
 
 __all__ = ["Obstacle", "Contact", "ContactState", "UzawaReport", "ContactStep", "SHAPES",
+           "FRICTIONS",
            "obstacle_from_config", "solve_contact_step", "solve_contact_path"]
 
 #: obstacle shapes
 SHAPES = ("plane", "sphere", "cylinder")
+#: contact conditions (the ``friction`` key)
+FRICTIONS = ("frictionless", "rough", "bonded")
 
 Vec3 = tuple[float, float, float]
 
@@ -80,7 +85,8 @@ class Obstacle:
     shell is; sphere: centre ``point``, ``radius``; cylinder: axis through ``point`` along
     ``axis``, ``radius``. ``inside`` (sphere, cylinder): the shell is inside (a vessel
     wall), else outside (an indenter). ``set``: the vertex set that may touch it (None: all
-    vertices). ``rough``: no slip while in contact. ``path``: the translation at the end of
+    vertices). ``rough``: no slip while in contact; ``bonded``: stuck in all directions
+    from the first touch on, no lift-off (at most one of the two). ``path``: the translation at the end of
     each stage, reached at the load factors ``at`` (increasing, default 1/k, 2/k, ..., 1
     for k stages); linear in between, from 0 at lam = 0; beyond the last stage it stays,
     below 0 the first stage is extended. ``along``: the direction its force and travel are
@@ -97,11 +103,14 @@ class Obstacle:
     inside: bool = False
     set: str | None = None
     rough: bool = False
+    bonded: bool = False
     path: tuple[Vec3, ...] = ()
     at: tuple[float, ...] = ()
     along: Vec3 | None = None
 
     def __post_init__(self) -> None:
+        if self.rough and self.bonded:
+            raise ValueError(f"obstacle {self.name!r}: rough and bonded exclude each other")
         if self.shape not in SHAPES:
             raise ValueError(f"obstacle {self.name!r}: shape must be one of "
                              f"{' | '.join(SHAPES)}, got {self.shape!r}")
@@ -117,6 +126,11 @@ class Obstacle:
             raise ValueError(f"obstacle {self.name!r}: 'at' must be increasing")
         if self.at and not self.at[0] > 0:
             raise ValueError(f"obstacle {self.name!r}: 'at' must start above 0")
+
+    @property
+    def friction(self) -> str:
+        """Its ``friction`` key: one of :data:`FRICTIONS`."""
+        return "rough" if self.rough else "bonded" if self.bonded else "frictionless"
 
     # ------------------------------------------------------------------ path
     def _knots(self) -> tuple[np.ndarray, np.ndarray]:
@@ -203,7 +217,7 @@ class Obstacle:
                 out["axis"] = list(self.axis)
         if self.set is not None:
             out["set"] = self.set
-        out["friction"] = "rough" if self.rough else "frictionless"
+        out["friction"] = self.friction
         if self.path:
             out["path"] = [list(p) for p in self.path]
         if self.at:
@@ -248,9 +262,8 @@ def obstacle_from_config(i: int, raw: Any) -> Obstacle:
                 raise ConfigError(f"{path}.axis = [0, 0, 0]: must be non-zero")
     if "set" in t:
         kw["set"] = _str(f"{path}.set", t["set"])
-    fr = _str(f"{path}.friction", t.get("friction", "frictionless"),
-              ("frictionless", "rough"))
-    kw["rough"] = fr == "rough"
+    fr = _str(f"{path}.friction", t.get("friction", "frictionless"), FRICTIONS)
+    kw["rough"], kw["bonded"] = fr == "rough", fr == "bonded"
     stages = t.get("path", [])
     if not isinstance(stages, list):
         raise ConfigError(f"{path}.path: must be a list of [x, y, z] translations")
@@ -274,9 +287,11 @@ def obstacle_from_config(i: int, raw: Any) -> Obstacle:
 # ----------------------------------------------------------------------------- state
 @dataclass
 class ContactState:
-    """Multipliers of the contact pairs: normal force lam_n (k,) >= 0, tangential force
-    mu_t (k, 3) and anchor (k, 3) (the stuck point, relative to the obstacle's
-    translation) of rough pairs, stuck (k,) bool."""
+    """Multipliers of the contact pairs: normal force lam_n (k,) (>= 0; on a bonded pair
+    that is stuck the normal part of its force, negative where it pulls), tangential
+    force mu_t (k, 3) (a stuck bonded pair: its whole force) and anchor (k, 3) (the stuck
+    point, relative to the obstacle's translation) of rough and bonded pairs, stuck (k,)
+    bool."""
 
     lam_n: np.ndarray
     mu_t: np.ndarray
@@ -354,6 +369,8 @@ class Contact:
                              "positive (an unsupported vertex?)")
         self.rho = self.penalty * stiff
         self.rough = np.array([self.obstacles[i].rough for i in self.ob], bool)
+        self.bonded = np.array([self.obstacles[i].bonded for i in self.ob], bool)
+        self.sticky = self.rough | self.bonded  # pairs that stick when they touch
         d = self.dofs.vertex(self.v)  # (k, 3)
         self._vdofs = d.ravel()  # (3 k,) the pairs' displacement unknowns
         self._rows = np.repeat(d, 3, axis=1).ravel()
@@ -376,18 +393,32 @@ class Contact:
         return len(self.v)
 
     def initial_state(self) -> ContactState:
-        """Zero multipliers; rough pairs that touch in the reference state (gap within the
-        tolerance at lam = 0) start stuck where they are. Why: a model held only by
-        friction (the sheared quarter capsule, whose rotation about the half-turn axis
-        only the rough plates stop) has no stiffness against that motion until a pair
+        """Zero multipliers; rough and bonded pairs that touch in the reference state (gap
+        within the tolerance at lam = 0) start stuck where they are. Why: a model held
+        only by friction (the sheared quarter capsule, whose rotation about the half-turn
+        axis only the plates stop) has no stiffness against that motion until a pair
         sticks, so the first solve would be singular."""
         cs = ContactState.zeros(self.n_pairs)
-        if self.rough.any():
-            _, g, _, _, T = self._geometry(np.zeros(self.dofs.n_dof), 0.0)
-            start = self.rough & (g <= self.tol * 2.0 * self.h)
+        if self.sticky.any():
+            x, g, n, _, T = self._geometry(np.zeros(self.dofs.n_dof), 0.0)
+            start = self.sticky & (g <= self.tol * 2.0 * self.h)
             cs.stuck[start] = True
-            cs.anchor[start] = (self.mesh.points[self.v] - T)[start]
+            cs.anchor[start] = self._anchor(x, g, n, T)[start]
         return cs
+
+    def _anchor(self, x: np.ndarray, g: np.ndarray, n: np.ndarray, T: np.ndarray
+                ) -> np.ndarray:
+        """(k, 3) where each pair would stick now, relative to its obstacle's translation:
+        a rough pair where it is (its normal gap is held by the normal term), a bonded
+        pair at the nearest point of the contact face, x - g n (its anchor holds the
+        normal direction too, so anchoring a pair that penetrates by g < 0 where it is
+        would keep that penetration)."""
+        return x - T - (g * self.bonded)[:, None] * n
+
+    def in_contact(self, cs: ContactState) -> np.ndarray:
+        """(k,) bool: the pair presses on its obstacle (positive normal force) or is
+        bonded to it (a bonded pair stays in contact, pulling or pressing)."""
+        return (cs.lam_n > 0) | (self.bonded & cs.stuck)
 
     # ------------------------------------------------------------------ geometry
     def _geometry(self, u: np.ndarray, lam: float
@@ -413,9 +444,10 @@ class Contact:
 
     def _slip(self, x: np.ndarray, T: np.ndarray, n: np.ndarray, cs: ContactState
               ) -> tuple[np.ndarray, np.ndarray]:
-        """Tangential slip s (k, 3) of the stuck pairs (zero elsewhere) and the tangential
-        projectors P (k, 3, 3) (of the current normal)."""
-        P = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
+        """Slip s (k, 3) of the stuck pairs from their anchors (zero elsewhere) and the
+        projectors P (k, 3, 3) onto the directions the anchor holds: the tangent plane
+        of the current normal (rough), all three (bonded: P = I)."""
+        P = np.eye(3)[None] - (~self.bonded)[:, None, None] * n[:, :, None] * n[:, None, :]
         w = x - T - cs.anchor
         s = np.einsum("kij,kj->ki", P, w) * cs.stuck[:, None]
         return s, P
@@ -439,13 +471,15 @@ class Contact:
         (order 0, 1, 2). The tangential term of a stuck pair uses the projector of the
         current normal, held fixed in the derivatives (exact for planes; for curved
         obstacles a Newton-consistent approximation whose error is second order in the
-        slip, which the Uzawa fixed point drives to zero)."""
+        slip, which the Uzawa fixed point drives to zero). A bonded pair that is stuck has
+        no normal term: its anchor term Phi_t with P = I holds all three directions."""
         x, g, n, H, T = self._geometry(u, lam)
         rho = self.rho
-        q = np.maximum(cs.lam_n - rho * g, 0.0)
-        E = float(np.sum((q * q - cs.lam_n ** 2) / (2.0 * rho)))
+        free = ~(self.bonded & cs.stuck)
+        q = np.maximum(cs.lam_n - rho * g, 0.0) * free
+        E = float(np.sum(((q * q - cs.lam_n ** 2) / (2.0 * rho))[free]))
         s, P = self._slip(x, T, n, cs)
-        if self.rough.any():
+        if self.sticky.any():
             E += float(np.sum(-np.einsum("ki,ki->k", cs.mu_t, s)
                               + 0.5 * rho * np.einsum("ki,ki->k", s, s)))
         if order == 0:
@@ -471,31 +505,38 @@ class Contact:
         state ``cs``, and how far ``cs`` was from the fixed point. The new multipliers are
         the forces the frozen state applied at u (so u is in equilibrium with them).
         Rough pairs stick when their normal force becomes positive (anchored where they
-        are) and are released when it returns to zero."""
+        are) and are released when it returns to zero. A bonded pair sticks the same way
+        (anchored on the contact face) and is never released: its multiplier mu_t is
+        its whole force, lam_n records the force's normal part (negative: it pulls)."""
         x, g, n, H, T = self._geometry(u, lam)
         rho = self.rho
-        q = np.maximum(cs.lam_n - rho * g, 0.0)
+        bound = self.bonded & cs.stuck
+        q = np.maximum(cs.lam_n - rho * g, 0.0) * ~bound
         s, P = self._slip(x, T, n, cs)
         new = cs.copy()
-        new.lam_n = q
         mu = self._tangential(P, s, cs)
+        new.lam_n = np.where(bound, np.einsum("ki,ki->k", mu, n), q)
         new.mu_t = mu
-        touch = q > 0
-        start = self.rough & touch & ~cs.stuck
-        new.anchor[start] = (x - T)[start]
+        touch = (q > 0) | bound
+        start = self.sticky & touch & ~cs.stuck
+        new.anchor[start] = self._anchor(x, g, n, T)[start]
+        # a pair that bonds now carries its normal force into the bond's multiplier
+        bonds = start & self.bonded
+        new.mu_t[bonds] = (q[:, None] * n)[bonds]
         released = cs.stuck & ~touch
-        new.stuck = self.rough & touch
+        new.stuck = self.sticky & touch
         new.mu_t[released] = 0.0
         tol = self.tol * 2.0 * self.h
         viol = np.maximum(-g, 0.0)
         viol = np.where(touch, np.abs(g), viol)
+        viol = np.where(bound, 0.0, viol)  # the slip below holds its normal gap too
         viol = np.maximum(viol, np.linalg.norm(s, axis=1))
         scale = max(float(np.max(q, initial=0.0)),
                     float(np.max(np.linalg.norm(mu, axis=1), initial=0.0)), 1e-300)
-        change = max(float(np.max(np.abs(q - cs.lam_n), initial=0.0)),
+        change = max(float(np.max(np.abs(new.lam_n - cs.lam_n), initial=0.0)),
                      float(np.max(np.linalg.norm(mu - cs.mu_t, axis=1), initial=0.0)))
         rel = change / scale if scale > 1e-300 else 0.0
-        touched = cs.lam_n > 0
+        touched = self.in_contact(cs)
         feasible = bool(np.all(viol <= tol) and not start.any() and not released.any()
                         and np.array_equal(touch, touched))
         worst = float(np.max(viol / tol, initial=0.0)) * self.tol
@@ -506,7 +547,7 @@ class Contact:
         """(k, 3) the force of each pair on the shell, as the frozen state applies it at u
         (at the Uzawa fixed point: the multipliers)."""
         x, g, n, H, T = self._geometry(u, lam)
-        q = np.maximum(cs.lam_n - self.rho * g, 0.0)
+        q = np.maximum(cs.lam_n - self.rho * g, 0.0) * ~(self.bonded & cs.stuck)
         s, P = self._slip(x, T, n, cs)
         return q[:, None] * n + self._tangential(P, s, cs)
 
@@ -536,7 +577,7 @@ class Contact:
             out.append({"name": o.name, "force": F, "normal": fn,
                         "tangential": float(np.linalg.norm(F - fn * nref)),
                         "along": float(F @ d), "travel": float(o.translation(lam) @ d),
-                        "in_contact": int(np.count_nonzero(cs.lam_n[m] > 0))})
+                        "in_contact": int(np.count_nonzero(self.in_contact(cs)[m]))})
         return out
 
     def force_level(self, cs: ContactState) -> float:
@@ -546,16 +587,16 @@ class Contact:
 
     def region(self, cs: ContactState) -> np.ndarray:
         """(n,) 1.0 at vertices in contact with any obstacle (positive normal force), 2.0
-        where a rough pair is stuck, 0 elsewhere: the contact region for the ParaView
-        series."""
+        where a rough or bonded pair is stuck, 0 elsewhere: the contact region for the
+        ParaView series."""
         out = np.zeros(self.mesh.n_vertices)
-        np.maximum.at(out, self.v, np.where(cs.lam_n > 0, 1.0, 0.0))
+        np.maximum.at(out, self.v, np.where(self.in_contact(cs), 1.0, 0.0))
         np.maximum.at(out, self.v, np.where(cs.stuck, 2.0, 0.0))
         return out
 
     def pressure(self, cs: ContactState) -> np.ndarray:
         """(n,) the normal contact force per vertex (summed over obstacles) divided by the
-        vertex's area: a nodal contact pressure."""
+        vertex's area: a nodal contact pressure (negative where a bonded pair pulls)."""
         out = np.zeros(self.mesh.n_vertices)
         np.add.at(out, self.v, cs.lam_n)
         a = self.mesh.vertex_areas
