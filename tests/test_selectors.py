@@ -123,18 +123,15 @@ def test_normal_cone_on_a_folded_plate():
     x, y, z = m.points.T
     flat = set(np.nonzero(x < 2 - 1e-9)[0])
     fold = (np.abs(x - 2) < 1e-12) & (z == 0)
-    # area-weighted: an inner fold vertex has 3 triangles on each side (45 degrees: out
-    # at 30, in at 50); the end (2, 0) has 1 flat and 2 wall triangles (atan 2 = 63.4
-    # degrees: out of both), the end (2, 4) 2 flat and 1 wall (atan 1/2 = 26.6: in both)
-    end4 = set(np.nonzero(fold & (y == 4))[0])
-    assert set(m.vertex_sets["flat"]) == flat | end4
-    assert set(m.vertex_sets["flat50"]) == flat | set(np.nonzero(fold & (y > 0))[0])
+    # angle-weighted: every fold vertex sees 90 or 180 degrees of each side, so its
+    # normal is the bisector (45 degrees): out of the 30-degree cone, in the 50-degree one
+    assert set(m.vertex_sets["flat"]) == flat
+    assert set(m.vertex_sets["flat50"]) == flat | set(np.nonzero(fold)[0])
     t = m.triangle_sets["wall"]
     assert len(t) == m.n_triangles // 2
     assert np.allclose(m.triangle_normals[t], [-1, 0, 0])
     n = vertex_normals(m.points, m.triangles)
-    inner = np.nonzero(fold & (y > 0) & (y < 4))[0]
-    assert np.allclose(n[inner], [-2 ** -0.5, 0, 2 ** -0.5])
+    assert np.allclose(n[fold], [-2 ** -0.5, 0, 2 ** -0.5])
 
 
 def test_part_selector():

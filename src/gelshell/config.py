@@ -64,6 +64,7 @@ from .schema import ConfigError, _fmt, _keys, _num, _str, _table
 from .selectors import SetDefinition, set_from_config
 
 __all__ = ["ConfigError", "SimulationConfig", "GeometryConfig", "PartConfig", "SolverConfig",
+           "UnitsConfig", "LENGTH_UNITS",
            "PhaseFieldConfig", "OutputConfig", "load_config", "parse_config",
            "apply_overrides", "check_sets", "blame"]
 
@@ -71,9 +72,41 @@ __all__ = ["ConfigError", "SimulationConfig", "GeometryConfig", "PartConfig", "S
 # --------------------------------------------------------------------------- schema
 @dataclass(frozen=True)
 class GeometryConfig:
+    """[geometry]: a built-in device or a mesh file; ``unit``: the mesh file's length unit
+    (scaled to ``[units] length``); ``offset``: which face of the wall the mesh is
+    (:mod:`gelshell.geometry.offset`)."""
+
     device: str | None = None
     file: str | None = None
     params: dict[str, Any] = field(default_factory=dict)
+    unit: str | None = None
+    offset: str | float = "mid"
+
+
+#: length units and their size in metres (``[units] length``, ``geometry.unit``)
+LENGTH_UNITS: dict[str, float] = {"km": 1e3, "m": 1.0, "dm": 1e-1, "cm": 1e-2, "mm": 1e-3,
+                                  "um": 1e-6, "nm": 1e-9, "in": 0.0254, "ft": 0.3048}
+
+
+@dataclass(frozen=True)
+class UnitsConfig:
+    """[units]: the units the configuration's numbers are in (docs/config.md#units).
+    ``length`` is the unit of every length of the file (thickness, l, displacements, set
+    and obstacle coordinates, device parameters) and of the results; ``stress`` the unit
+    of mu, Gc / length and the other moduli. Only the mesh file is converted (from
+    ``geometry.unit``): everything else is already in these units, which the results then
+    name (the solver itself has no units)."""
+
+    length: str | None = None
+    stress: str | None = None
+
+    def derived(self) -> dict[str, str]:
+        """The units of the results: length, stress, force (stress x length^2), energy
+        (force x length) and Gc (stress x length); unnamed ones as in docs/config.md."""
+        L = self.length or "length"
+        S = self.stress or "stress"
+        return {"length": L, "stress": S, "force": f"{S}*{L}^2", "energy": f"{S}*{L}^3",
+                "Gc": f"{S}*{L}"}
 
 
 @dataclass(frozen=True)
@@ -141,6 +174,7 @@ class SimulationConfig:
     loads: tuple[ConfigLoad, ...] = ()       # gelshell.loads objects
     obstacles: tuple[Obstacle, ...] = ()     # gelshell.contact obstacles ([[obstacle]])
     sets: tuple[SetDefinition, ...] = ()     # gelshell.selectors named sets ([[set]])
+    units: UnitsConfig = UnitsConfig()
     solver: SolverConfig = SolverConfig()
     phasefield: PhaseFieldConfig = PhaseFieldConfig()
     output: OutputConfig = OutputConfig()
@@ -169,6 +203,10 @@ class SimulationConfig:
             "solver": solver, "phasefield": phase, "output": asdict(self.output)}
         if self.sets:  # only when given: a config without sets keeps its old fingerprint
             out["set"] = [d.to_config() for d in self.sets]
+        if self.units != UnitsConfig():  # the same
+            out["units"] = asdict(self.units)
+        if self.geometry.offset == "mid":
+            out["geometry"].pop("offset")
         return _plain(out)
 
 
@@ -184,10 +222,27 @@ def _plain(x: Any) -> Any:
 
 def _geometry(raw: Any) -> GeometryConfig:
     t = _table("geometry", raw)
-    _keys("geometry", t, {"device", "file", "params"})
+    _keys("geometry", t, {"device", "file", "params", "unit", "offset"})
     if ("device" in t) == ("file" in t):
         raise ConfigError("[geometry] needs exactly one of 'device' (a built-in device) "
                           "or 'file' (a mesh file)")
+    extra: dict[str, Any] = {}
+    if "offset" in t:
+        from .geometry.offset import OFFSETS
+
+        o = t["offset"]
+        if isinstance(o, str):
+            extra["offset"] = _str("geometry.offset", o, tuple(OFFSETS))
+        elif isinstance(o, (int, float)) and not isinstance(o, bool):
+            extra["offset"] = _num("geometry.offset", o)
+        else:
+            raise ConfigError(f"geometry.offset = {_fmt(o)}: must be one of "
+                              f"{', '.join(OFFSETS)} or a number (a length)")
+    if "unit" in t:
+        if "device" in t:
+            raise ConfigError("geometry.unit: only for a mesh file (a built-in device is "
+                              "made in the [units] of its parameters)")
+        extra["unit"] = _str("geometry.unit", t["unit"], tuple(LENGTH_UNITS))
     params = dict(_table("geometry.params", t.get("params", {})))
     if "device" in t:
         from .geometry import DEVICES
@@ -201,10 +256,25 @@ def _geometry(raw: Any) -> GeometryConfig:
         checked = {k: device_param(f"geometry.params.{k}", k, v,
                                    str(signature[k].annotation), signature[k].default)
                    for k, v in params.items()}
-        return GeometryConfig(device=dev, params=checked)
+        return GeometryConfig(device=dev, params=checked, **extra)
     if params:
         raise ConfigError("geometry.params only applies to a built-in device")
-    return GeometryConfig(file=_str("geometry.file", t["file"]))
+    return GeometryConfig(file=_str("geometry.file", t["file"]), **extra)
+
+
+def _units(raw: Any, geometry: GeometryConfig) -> UnitsConfig:
+    """[units]; ConfigError for a mesh unit without a length unit to convert it to."""
+    t = _table("units", raw)
+    _keys("units", t, {"length", "stress"})
+    kw: dict[str, Any] = {}
+    if "length" in t:
+        kw["length"] = _str("units.length", t["length"], tuple(LENGTH_UNITS))
+    if "stress" in t:
+        kw["stress"] = _str("units.stress", t["stress"])
+    if geometry.unit is not None and "length" not in kw:
+        raise ConfigError(f"geometry.unit = {geometry.unit!r}: give [units] length too "
+                          f"(the unit the mesh is converted to)")
+    return UnitsConfig(**kw)
 
 
 #: ranges of device generator parameters beyond their type, by parameter name (the same
@@ -412,7 +482,7 @@ def _solver(raw: Any, phase: Any) -> SolverConfig:
 def parse_config(raw: Mapping[str, Any], source: str | None = None) -> SimulationConfig:
     """Validate a configuration given as nested dicts (e.g. parsed TOML)."""
     _keys("", raw, {"name", "description", "geometry", "parts", "bc", "load", "obstacle",
-                    "set", "solver", "phasefield", "output"}, {"geometry", "parts"})
+                    "set", "units", "solver", "phasefield", "output"}, {"geometry", "parts"})
     name = _str("name", raw.get("name", Path(source).stem if source else "run"))
     # a plain folder name: no separator, and no leading dot ("." and ".." would put the
     # results into the working folder or its parent, ".x" would hide them)
@@ -431,10 +501,12 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
                       ("obstacle", "rigid obstacles"), ("set", "named sets")):
         if key in raw and not isinstance(raw[key], list):
             raise ConfigError(f"{key}: must be a list of tables ([[{key}]]) of {what}")
+    geometry = _geometry(raw["geometry"])
     return SimulationConfig(
         name=name,
         description=_str("description", raw["description"]) if "description" in raw else "",
-        geometry=_geometry(raw["geometry"]),
+        geometry=geometry,
+        units=_units(raw.get("units", {}), geometry),
         parts=parts,
         bcs=tuple(bc_from_config(i, b) for i, b in enumerate(raw.get("bc", []))),
         loads=tuple(load_from_config(i, b) for i, b in enumerate(raw.get("load", []))),
@@ -646,6 +718,9 @@ def schema_keys() -> list[SchemaKey]:
     out = [SchemaKey("", "name", None), SchemaKey("", "description", "")]
     out += [SchemaKey("geometry", k, None) for k in ("device", "file")]
     out.append(SchemaKey("geometry", "params", {}))
+    out.append(SchemaKey("geometry", "unit", None, "str"))
+    out.append(SchemaKey("geometry", "offset", "mid", "str | float"))
+    out += [SchemaKey("units", k, None, "str") for k in ("length", "stress")]
     for name, dev in DEVICES.items():
         out += [SchemaKey(f"geometry.params:{name}", k, p.default, str(p.annotation))
                 for k, p in dev.parameters().items()]

@@ -76,6 +76,18 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
                      "to the TOML file's folder; see [Your own mesh](#your-own-mesh)"),
         "params": ("", "the device generator's parameters (device only), e.g. "
                        "`{ size = 0.05 }`"),
+        "unit": ("", "the mesh file's length unit (m, mm, um, ...): the mesh is scaled to "
+                     "[units] length; see [Units](#units)"),
+        "offset": ("length", "which face of the wall the mesh is: \"mid\", \"outer\" "
+                             "(the side the triangle normals point to), \"inner\", or the "
+                             "mesh's signed distance from the mid-surface along the normals; "
+                             "see [Offset](#offset)"),
+    },
+    "units": {
+        "length": ("", "the unit of every length in the file and of the results (m, mm, "
+                       "um, ...); only named, no conversion, unless geometry.unit differs"),
+        "stress": ("", "the unit of mu and the moduli (any name, e.g. \"kPa\"): only named "
+                       "in the results (force = stress*length^2)"),
     },
     **{f"geometry.params:{d}": _CAPSULE
        for d in ("capsule-eighth", "capsule-quarter", "capsule-full", "capsule-half")},
@@ -275,7 +287,7 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
     "set:normal": {**_SET_GEOM,
                    "direction": ("-", "the cone's axis"),
                    "angle": ("deg", "the cone's half-angle: normals within it are "
-                                    "selected (vertex normals area-weighted)")},
+                                    "selected (vertex normals angle-weighted)")},
     "set:part": {**_SET_GEOM, "ids": ("", "part ids (one or a list)")},
     "set:union": {**_SET_COMMON, **_SET_OPS},
     "set:intersection": {**_SET_COMMON, **_SET_OPS},
@@ -312,6 +324,7 @@ TABLES: dict[str, str] = {
     "": "Top level",
     "geometry": "[geometry]",
     "geometry.params": "[geometry] params: the devices' parameters",
+    "units": "[units]",
     "parts": "[[parts]]",
     "bc": "[[bc]]",
     "load": "[[load]]",

@@ -26,7 +26,8 @@ can be drawn again, e.g. at other contour levels. The PNGs (as the seed's figure
   under the sensor): the whole assembly at the last step, the other parts in grey.
 
 Axes and units: the load curve's axes name the monitored component and set with the
-configuration's units (docs/config.md: lengths of the mesh, stresses of mu); its legend
+configuration's units (the manifest's ``units``, from ``[units]``; without it,
+docs/config.md: lengths of the mesh, stresses of mu); its legend
 holds only the marks (crack initiation, steps that did not converge as red crosses), the
 run's name is the title. The 3D pictures have an x/y/z triad and state their view angles.
 
@@ -97,7 +98,7 @@ def draw_pictures(folder: Path, levels: Sequence[float] | None = None,
     name = str(manifest.get("name") or folder.name)
     if levels is None:
         levels = (manifest.get("config") or {}).get("output", {}).get("contour_levels") or ()
-    x, y, xlabel, ylabel = _curve(rows, manifest.get("monitor"))
+    x, y, xlabel, ylabel = _curve(rows, manifest.get("monitor"), manifest.get("units"))
     steps = np.array([int(float(r["step"])) for r in rows])
     initiation = manifest.get("initiation")
     marks = []
@@ -113,7 +114,7 @@ def draw_pictures(folder: Path, levels: Sequence[float] | None = None,
                       x[bad], y[bad], "warning"))
     written = [plot_curves([("", x, y)], folder / "force_displacement.png", xlabel=xlabel,
                            ylabel=ylabel, title=name, marks=marks)]
-    written += _contact_forces(name, rows, folder)
+    written += _contact_forces(name, rows, folder, manifest.get("units"))
     series = _series_files(folder / "fields.pvd", rows)
     if not series:
         log.info("pictures: %s has no ParaView series (output.vtu = false): no contours",
@@ -278,11 +279,13 @@ def _read_results(folder: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     return manifest, rows
 
 
-def _curve(rows: list[dict[str, Any]], monitor: Any = None
+def _curve(rows: list[dict[str, Any]], monitor: Any = None, units: Any = None
            ) -> tuple[np.ndarray, np.ndarray, str, str]:
     """(x (k,), y (k,), x label, y label) of the run's load curve; ``monitor`` is the
     manifest's entry ({"set", "kind": "radial" | "direction", ...}, or None / absent:
-    labelled as a displacement and a force)."""
+    labelled as a displacement and a force); ``units`` the manifest's (:func:`_units`)."""
+    LENGTH, FORCE, ENERGY = _units(units)
+
     def col(name: str) -> np.ndarray:
         return np.array([_number(r.get(name)) for r in rows], float)
 
@@ -305,6 +308,15 @@ def _curve(rows: list[dict[str, Any]], monitor: Any = None
 #: the units of the pictures' axes: the configuration's (docs/config.md: lengths are the
 #: mesh's, stresses those of mu; gelshell has no unit system of its own)
 LENGTH, FORCE, ENERGY = "[length]", "[mu x length^2]", "[mu x length^3]"
+
+
+def _units(units: Any) -> tuple[str, str, str]:
+    """The axis units [length], [force], [energy]: the manifest's ``units`` entry (a run
+    whose configuration has [units]) or the defaults above."""
+    if not isinstance(units, dict):
+        return LENGTH, FORCE, ENERGY
+    return (f"[{units.get('length', 'length')}]", f"[{units.get('force', 'force')}]",
+            f"[{units.get('energy', 'energy')}]")
 #: the colour-bar label of the phase field: its convention said on the picture (p = 1
 #: intact, the opposite of the damage variable d = 1 - p of most papers)
 P_LABEL = "phase field p  (1 = intact, 0 = broken; d = 1 - p)"
@@ -325,11 +337,14 @@ def _direction(d: Any) -> tuple[str, str]:
     return ("", "")
 
 
-def _contact_forces(name: str, rows: list[dict[str, Any]], folder: Path) -> list[Path]:
+def _contact_forces(name: str, rows: list[dict[str, Any]], folder: Path,
+                    units: Any = None) -> list[Path]:
     """``contact_forces.png``: each obstacle's normal and tangential contact force against
     its travel (the obstacle_* columns of history.csv, gelshell.contact); none without
     obstacles."""
     from .plots import plot_curves
+
+    LENGTH, FORCE, _ = _units(units)
 
     obstacles = sorted(k[len("obstacle_"):-len("_normal")] for k in rows[0]
                        if k.startswith("obstacle_") and k.endswith("_normal"))

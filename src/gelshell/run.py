@@ -87,14 +87,61 @@ def read_checked(path: Path) -> SurfaceMesh:
 
 
 def configure_mesh(cfg: SimulationConfig, mesh: SurfaceMesh) -> SurfaceMesh:
-    """A validated mesh made what the configuration says: its named sets added
-    (``[[set]]``, :func:`gelshell.selectors.define_sets`). ``gelshell info FILE --config``
-    shows the same mesh a run would use."""
+    """A validated mesh made what the configuration says, in this order: scaled from the
+    mesh file's unit to the configuration's (``geometry.unit`` -> ``[units] length``), its
+    named sets added (``[[set]]``, :func:`gelshell.selectors.define_sets`: selected on the
+    face as given, in the configuration's units), moved to the mid-surface
+    (``geometry.offset``, :mod:`gelshell.geometry.offset`). Then a warning when the mesh
+    size, the thicknesses and the phase-field lengths differ by orders of magnitude (a
+    unit mistake, :func:`scale_warnings`). ``gelshell info FILE --config`` shows the same
+    mesh a run would use."""
+    g = cfg.geometry
+    if g.unit is not None and cfg.units.length is not None and g.unit != cfg.units.length:
+        from .config import LENGTH_UNITS
+
+        factor = LENGTH_UNITS[g.unit] / LENGTH_UNITS[cfg.units.length]
+        mesh = mesh.replace(points=mesh.points * factor)
+        log.info("mesh scaled by %g (%s -> %s)", factor, g.unit, cfg.units.length)
     if cfg.sets:
         from .selectors import define_sets
 
         mesh = define_sets(mesh, cfg.sets, cfg.source)
+    if g.offset != "mid":
+        from .geometry.offset import offset_mesh
+
+        try:
+            mesh = offset_mesh(mesh, g.offset, {p.id: p.thickness for p in cfg.parts})
+        except MeshError as exc:
+            where = f"{cfg.source}: " if cfg.source else ""
+            raise MeshError(f"{where}geometry.offset: {exc}") from None
+    for message in scale_warnings(cfg, mesh):
+        log.warning("%s%s", f"{cfg.source}: " if cfg.source else "", message)
     return mesh
+
+
+def scale_warnings(cfg: SimulationConfig, mesh: SurfaceMesh) -> list[str]:
+    """Messages for lengths that differ by orders of magnitude, the mark of a unit
+    mistake (a mesh in mm with a thickness in m): a part's thickness above the mesh's
+    size (bounding-box diagonal) or below 1e-4 of it, a phase-field length l below 1/100
+    or above 1000 mean edge lengths. Each names the numbers. Why these bounds: a thin
+    shell is thinner than its body, but not ten thousand times (a real membrane on a
+    device of a few mm is some um); a phase field is resolved from about l = h and
+    meaningless far below it, and l of a thousand elements is a mesh far finer than its
+    crack (the numbers are not a quality check, only an order-of-magnitude one)."""
+    if mesh.n_triangles == 0:
+        return []
+    size = float(np.linalg.norm(mesh.points.max(0) - mesh.points.min(0)))
+    h = float(mesh.edge_lengths.mean())
+    unit = f" {cfg.units.length}" if cfg.units.length else ""
+    out = []
+    for i, p in enumerate(cfg.parts):
+        if p.thickness > size or p.thickness < 1e-4 * size:
+            out.append(f"parts[{i}].thickness = {p.thickness:g}{unit} but the mesh is "
+                       f"{size:.4g}{unit} across: a unit mistake? (geometry.unit, [units])")
+        if p.l is not None and (p.l < 1e-2 * h or p.l > 1e3 * h):
+            out.append(f"parts[{i}].l = {p.l:g}{unit} but the mean edge length is "
+                       f"{h:.4g}{unit}: a unit mistake? (geometry.unit, [units])")
+    return out
 
 
 def build_model(cfg: SimulationConfig, mesh: SurfaceMesh) -> Any:
@@ -385,6 +432,8 @@ def _run(cfg: SimulationConfig, rf: Any, quiet: bool, pictures: bool | None,
                            dofs=int(model.amap.n_free))
         rf.update_manifest(monitor=model.describe_monitor(),
                            fracturing_parts=model.fracturing_parts())
+        if cfg.units.length or cfg.units.stress:  # what the numbers of the results are in
+            rf.update_manifest(units=cfg.units.derived())
     stamp = {"config": to_json(config, indent=None, sort_keys=True), "mesh_sha256": mesh_sha}
     writer = _StepWriter(cfg, rf, model, state, quiet, on_step, stamp)
     status, reason, result, error = "failed", "", None, None

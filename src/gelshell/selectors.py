@@ -19,7 +19,7 @@ Selectors (pure functions, no mesh type; shapes stated):
   direction.
 * :func:`nearest_loop`: the boundary loop (of :attr:`SurfaceMesh.boundary_loops`) with the
   boundary vertex nearest a point: a hole or a rim picked by clicking near it.
-* :func:`vertex_normals`: area-weighted vertex normals (also the offset's normals,
+* :func:`vertex_normals`: angle-weighted vertex normals (also the offset's normals,
   :mod:`gelshell.geometry.offset`).
 * conversions between kinds: :func:`vertices_of_triangles`, :func:`triangles_within`,
   :func:`edges_within`.
@@ -137,14 +137,24 @@ def nearest_loop(points: np.ndarray, loops: Sequence[np.ndarray], near: Sequence
 
 
 def vertex_normals(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """(n, 3) unit area-weighted vertex normals: the sum of the area vectors of the
-    triangles around each vertex, normalised (zero for a vertex of no triangle). Area
-    weighting is the usual choice for an offset (a sliver does not tilt the normal)."""
-    p = points[triangles]
-    av = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])  # 2 x area x unit normal
+    """(n, 3) unit angle-weighted vertex normals: the triangle normals around each vertex
+    weighted by the triangle's angle at it, normalised (zero for a vertex of no triangle).
+    Why angle weights (Thuermer and Wuethrich 1998) and not area weights: the normal does
+    not depend on how a flat facet is cut into triangles, so a cylinder's ring of facets,
+    whatever its diagonals, gives radial normals (an offset of it is a cylinder again),
+    and a fold gives the bisector of its two sides."""
+    p = points[triangles]  # (m, 3, 3)
+    av = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    length = np.linalg.norm(av, axis=1, keepdims=True)
+    tn = np.divide(av, length, out=np.zeros_like(av), where=length > 0)
     n = np.zeros((len(points), 3))
     for j in range(3):
-        np.add.at(n, triangles[:, j], av)
+        e1 = p[:, (j + 1) % 3] - p[:, j]
+        e2 = p[:, (j + 2) % 3] - p[:, j]
+        cos = np.einsum("ij,ij->i", e1, e2) / np.maximum(
+            np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1), 1e-300)
+        angle = np.arccos(np.clip(cos, -1.0, 1.0))
+        np.add.at(n, triangles[:, j], angle[:, None] * tn)
     length = np.linalg.norm(n, axis=1, keepdims=True)
     return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
 
