@@ -196,9 +196,43 @@ def _case_needle():
     return p, t, {}, "needle", f"triangle {k} {t[k].tolist()} at (6, 3.33333e-05, 0)"
 
 
-def _case_collapsed():
-    p, t, k = _append_triangle([[5, 0, 0], [5 + 1e-13, 0, 0], [5, 1, 0]])
-    return p, t, {}, "collapsed_triangle", f"triangle {k} {t[k].tolist()} at"
+def _seam():
+    """A 3 x 3 grid (18 triangles, vertex (i, j) = 4 i + j) with a duplicate of vertex 5
+    (index 16, 1e-13 away) and two triangles that use both, so that they collapse when the
+    duplicates merge (a raw scan's seam), numbered 3 and 10 in the input; part 1 and a
+    triangle set hold one of them."""
+    p, t = grid(3, 3)
+    p = np.vstack([p, p[5] + [1e-13, 0, 0]])
+    t = np.insert(t, 3, [5, 16, 6], axis=0)
+    t = np.insert(t, 10, [9, 16, 5], axis=0)
+    part = np.zeros(len(t), np.int64)
+    part[[3, 12]] = 1
+    return p, t, part
+
+
+def test_collapsed_triangles_are_removed_and_reported():
+    p, t, part = _seam()
+    mesh, rep = validate_mesh(p, t, part=part, triangle_sets={"s": [2, 3, 12]})
+    assert rep.ok and mesh.n_triangles == 18 and mesh.n_vertices == 16
+    f = next(f for f in rep.findings if f.kind == "collapsed_triangle")
+    assert f.severity == "repaired" and f.entities == (3, 10) and f.count == 2
+    assert f.message.startswith("removed 2 triangles that collapse when duplicate vertices "
+                                "are merged, e.g. triangle 3 [5, 16, 6] at")
+    keep = np.setdiff1d(np.arange(len(t)), [3, 10])
+    assert np.array_equal(mesh.part, part[keep])  # the part ids follow their triangles
+    # the set keeps its two surviving members (input 2 and 12 are now 2 and 10)
+    assert mesh.triangle_sets["s"].tolist() == [2, 10]
+    assert "set_members_lost" in rep.kinds("repaired")
+
+
+def test_after_a_removal_errors_still_name_input_triangles():
+    p, t, part = _seam()
+    n = len(p)
+    p = np.vstack([p, [[5, 0, 0], [6, 0, 0], [7, 0, 0]]])
+    t = np.vstack([t, [n, n + 1, n + 2]])  # zero area, input triangle 20
+    rep, msg = errors_of(p, t)
+    assert msg.startswith(f"triangle 20 {t[20].tolist()} at (6, 0, 0) has zero area")
+    assert rep.errors[0].entities == (20,)
 
 
 def _case_duplicate_triangle():
@@ -281,7 +315,7 @@ CASES = {
     "index_high": lambda: _case_out_of_range("high"),
     "index_negative": lambda: _case_out_of_range("neg"),
     "non_integer": _case_non_integer, "repeated_vertex": _case_repeated,
-    "zero_area": _case_zero_area, "needle": _case_needle, "collapsed": _case_collapsed,
+    "zero_area": _case_zero_area, "needle": _case_needle,
     "duplicate_triangle": _case_duplicate_triangle, "non_manifold_edge": _case_non_manifold_edge,
     "bow_tie": _case_bow_tie, "touching_spheres": _case_touching_spheres,
     "moebius": _case_moebius, "vertex_set_range": _case_vertex_set_range,

@@ -79,7 +79,10 @@ def read_checked(path: Path) -> SurfaceMesh:
     try:
         checked, report = validate(raw)
     except MeshError as exc:  # one line naming the entity: name the file too
-        raise MeshError(f"{path}: {exc}") from None
+        from .validate import REPORT_HINT
+
+        text = str(exc).replace(REPORT_HINT, REPORT_HINT.replace("FILE", str(path)))
+        raise MeshError(f"{path}: {text}") from None
     for f in report.repairs:
         log.warning("mesh %s: %s", path, f.message)
     assert checked is not None

@@ -12,7 +12,7 @@ reported as a warning):
    malformed or out-of-range named sets and part ids, empty mesh            -> errors
 2. vertices: triangles that repeat a vertex index                           -> error
    duplicate vertices within ``merge_tol`` merged (cKDTree); triangles that
-   collapse by the merge                                                    -> repaired / error
+   collapse by the merge removed                                            -> repaired
    unreferenced vertices dropped                                            -> repaired
 3. triangles and topology: zero-area and needle/sliver triangles (quality
    ``4 sqrt(3) A / (l0^2 + l1^2 + l2^2)`` below ``min_quality``; 1 for equilateral),
@@ -27,8 +27,10 @@ reported as a warning):
 
 With ``repair=False`` every repair becomes an error and the data are left as they are.
 
-Numbering guarantees: triangles are never removed or reordered (so ``part`` and triangle sets
-pass through unchanged; only flipped triangles change, by swapping their vertices 1 and 2);
+Numbering guarantees: triangles are never reordered, and removed only when the merge
+collapses them (a raw scan's seam: two of their vertices are one; the rest keep their order,
+``part`` and triangle sets follow); otherwise ``part`` and triangle sets pass through
+unchanged, and only flipped triangles change, by swapping their vertices 1 and 2;
 surviving vertices keep their relative order, a merged cluster keeps its lowest-numbered
 vertex and that vertex's coordinates (no averaging). Every message and every ``entities``
 tuple uses the *input* numbering, so the user can find the entity in the file.
@@ -56,6 +58,10 @@ log = logging.getLogger(__name__)
 COORDINATE_MAX = 1e60
 
 Severity = Literal["error", "repaired", "warning"]
+
+#: where the one-line error points for the whole report; a caller that knows the file
+#: replaces ``FILE`` by its path (gelshell.run.read_checked)
+REPORT_HINT = "`gelshell info FILE`"
 
 #: Quality at or below which a triangle counts as having zero area (rather than as a needle):
 #: the floating-point noise of the area of collinear points is O(eps * l^2).
@@ -133,7 +139,8 @@ class ValidationReport:
             return None
         more = len(errs) - 1
         return errs[0].message + (f" (and {more} more error{'s' * (more > 1)}; "
-                                  "see the full validation report)" if more else "")
+                                  f"{REPORT_HINT} shows the full validation report)"
+                                  if more else "")
 
     def raise_if_error(self) -> None:
         """Raise MeshError with one line naming the first offending entity, if any error."""
@@ -213,7 +220,16 @@ class _Findings:
         self.repair = repair
         self.items: list[Finding] = []
         self.p0: np.ndarray | None = None  # (n, 3) input points
-        self.t0: np.ndarray | None = None  # (m, 3) input triangles
+        self.t0: np.ndarray | None = None  # (m, 3) input triangles (those still checked)
+        # input ids of the rows of t0 once collapsed triangles are removed (None: all)
+        self.tids: np.ndarray | None = None
+
+    def ids(self, t: object) -> object:
+        """Input triangle id(s) of checked triangle(s) ``t`` (an int or an array)."""
+        if self.tids is None:
+            return t
+        out = self.tids[np.asarray(t, np.int64)]
+        return int(out) if np.ndim(out) == 0 else out
 
     @property
     def has_errors(self) -> bool:
@@ -221,7 +237,10 @@ class _Findings:
 
     def add(self, kind: str, severity: Severity, message: str, entities: object = (),
             coordinates: np.ndarray | None = None, entity: str = "triangle") -> None:
-        ent = tuple(int(i) for i in np.asarray(entities, np.int64).reshape(-1))
+        ent_arr = np.asarray(entities, np.int64).reshape(-1)
+        if entity in ("triangle", "component") and self.tids is not None and ent_arr.size:
+            ent_arr = self.tids[ent_arr]
+        ent = tuple(int(i) for i in ent_arr)
         coords: tuple[tuple[float, float, float], ...] = ()
         if coordinates is not None and len(coordinates):
             c = np.asarray(coordinates, float).reshape(-1, 3)[:N_SHOWN]
@@ -243,7 +262,7 @@ class _Findings:
     # naming helpers (input numbering)
     def tri_name(self, t: int) -> str:
         assert self.t0 is not None
-        return f"triangle {t} {self.t0[t].tolist()}"
+        return f"triangle {self.ids(t)} {self.t0[t].tolist()}"
 
     def centroids(self, tids: np.ndarray) -> np.ndarray:
         assert self.p0 is not None and self.t0 is not None
@@ -314,8 +333,11 @@ def validate_mesh(
             tol_used = 1e-9 * diag
         else:
             tol_used = float(merge_tol)
-        p1, t1, old2new, new2old, bad = _check_vertices(fx, p0, t0,
-                                                        tol_used if merge else None)
+        p1, t1, old2new, new2old, bad, collapsed = _check_vertices(
+            fx, p0, t0, tol_used if merge else None)
+        if collapsed.any():
+            t1, bad, part_arr, tsets = _drop_collapsed(fx, collapsed, t1, bad, part_arr,
+                                                       tsets)
         vsets, emapped = _remap_sets(fx, vsets, esets, old2new)
         t_out = _check_topology(fx, p1, t1, new2old, bad, emapped, min_quality, stats)
         if not fx.has_errors:
@@ -483,8 +505,10 @@ def _check_vertices(fx: _Findings, p0: np.ndarray, t0: np.ndarray, tol: float | 
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Repeated indices, duplicate vertices (merge), collapse, unreferenced vertices.
 
-    Returns p1 (n1, 3), t1 (m, 3) renumbered, old2new (n,) (-1 = dropped), new2old (n1,)
-    and bad (m,) triangles with a repeated vertex (excluded from later checks).
+    Returns p1 (n1, 3), t1 (m, 3) renumbered, old2new (n,) (-1 = dropped), new2old (n1,),
+    bad (m,) triangles with a repeated vertex in the input (excluded from later checks) and
+    collapsed (m,) the triangles the merge collapsed, to be removed (none with repair off:
+    nothing is merged then).
     """
     n = len(p0)
     rep_in = _repeats(t0)
@@ -526,13 +550,15 @@ def _check_vertices(fx: _Findings, p0: np.ndarray, t0: np.ndarray, tol: float | 
         t = np.nonzero(collapsed)[0]
         a = t0[t[0]]
         same = [int(v) for v in a if (rep[a] == rep[v]).sum() > 1]
-        fx.add("collapsed_triangle", "error",
-               f"{fx.tri_name(t[0])} at {_xyz(fx.centroids(t)[0])} collapses when duplicate "
-               f"vertices are merged (vertices {', '.join(map(str, same))} are within "
-               f"{tol:.3g})" + _more(len(t)), t, fx.centroids(t))
+        # only a merge collapses a triangle, and merging is a repair: removing is too
+        fx.add("collapsed_triangle", "repaired",
+               f"removed {_plural(len(t), 'triangle')} that collapse when duplicate vertices "
+               f"are merged, e.g. {fx.tri_name(t[0])} at {_xyz(fx.centroids(t)[0])} "
+               f"(vertices {', '.join(map(str, same))} are within {tol:.3g})",
+               t, fx.centroids(t))
 
     used = np.zeros(n, bool)
-    used[t_rep.reshape(-1)] = True
+    used[t_rep[~collapsed].reshape(-1)] = True
     unref = np.nonzero(~used & (rep == np.arange(n)))[0]
     if unref.size:
         fx.fixable("unreferenced_vertices",
@@ -547,7 +573,29 @@ def _check_vertices(fx: _Findings, p0: np.ndarray, t0: np.ndarray, tol: float | 
     new_index = np.cumsum(keep) - 1
     old2new = np.where(keep[rep], new_index[rep], -1)
     new2old = np.nonzero(keep)[0]
-    return p0[new2old], old2new[t0], old2new, new2old, _repeats(t_rep)
+    return (p0[new2old], old2new[t0], old2new, new2old, _repeats(t_rep) & ~collapsed,
+            collapsed)
+
+
+def _drop_collapsed(fx: _Findings, collapsed: np.ndarray, t1: np.ndarray, bad: np.ndarray,
+                    part: np.ndarray, tsets: _Sets
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, _Sets]:
+    """The triangles, bad flags, part ids and triangle sets without the ``collapsed``
+    (m,) triangles; the findings then name the rest by their input ids (``fx.tids``)."""
+    keep = ~collapsed
+    assert fx.t0 is not None
+    fx.tids = np.nonzero(keep)[0]
+    fx.t0 = fx.t0[keep]
+    new = np.cumsum(keep) - 1
+    out: _Sets = {}
+    for name, idx in tsets.items():
+        gone = idx[collapsed[idx]]
+        if gone.size:
+            fx.add("set_members_lost", "repaired",
+                   f"triangle set {name!r} lost {_plural(len(gone), 'collapsed triangle')}, "
+                   f"e.g. triangle {gone[0]}", gone, entity="set")
+        out[name] = new[idx[keep[idx]]]
+    return t1[keep], bad[keep], part[keep], out
 
 
 def _repeats(t: np.ndarray) -> np.ndarray:
@@ -651,7 +699,8 @@ def _check_topology(fx: _Findings, p1: np.ndarray, t1: np.ndarray, new2old: np.n
         t_on = good[ent_tri[inv == nm[0]]]
         fx.add("non_manifold_edge", "error",
                f"edge ({e_old[0, 0]}, {e_old[0, 1]}) at {_xyz(p1[ek[0]].mean(0))} is shared "
-               f"by {counts[nm[0]]} triangles ({', '.join(map(str, t_on.tolist()))}); a "
+               f"by {counts[nm[0]]} triangles "
+               f"({', '.join(map(str, np.asarray(fx.ids(t_on)).tolist()))}); a "
                f"manifold edge has at most 2" + _more(len(nm)),
                e_old, p1[ek[:N_SHOWN]].mean(1), entity="edge")
 
@@ -777,9 +826,10 @@ def _orient(fx: _Findings, p1: np.ndarray, t1: np.ndarray, ea: np.ndarray, eb: n
         shared_old = sorted(set(fx.t0[a].tolist()) & set(fx.t0[b].tolist()))
         size = int((lab == lab[a]).sum())
         fx.add("non_orientable", "error",
-               f"triangles {a} and {b}, across edge ({', '.join(map(str, shared_old))}) at "
+               f"triangles {fx.ids(a)} and {fx.ids(b)}, across edge "
+               f"({', '.join(map(str, shared_old))}) at "
                f"{_xyz(p1[shared].mean(0))}, cannot be oriented consistently: their component "
-               f"({size:,} triangles, lowest {seeds[lab[a]]}) is non-orientable, like a "
+               f"({size:,} triangles, lowest {fx.ids(seeds[lab[a]])}) is non-orientable, like a "
                f"Moebius strip" + (f" (and {len(comps) - 1} more components)"
                                    if len(comps) > 1 else ""),
                seeds[comps], fx.centroids(seeds[comps]), entity="component")
@@ -825,10 +875,11 @@ def _orient(fx: _Findings, p1: np.ndarray, t1: np.ndarray, ea: np.ndarray, eb: n
         fx.fixable(
             "inward_orientation",
             f"turned {_plural(len(whole), 'closed component')} over to point outward, e.g. "
-            f"the component of triangle {seeds[c]} ({size[c]:,} triangles, enclosed volume "
-            f"{vol[c]:.4g})",
+            f"the component of triangle {fx.ids(seeds[c])} ({size[c]:,} triangles, enclosed "
+            f"volume {vol[c]:.4g})",
             f"{_plural(len(whole), 'closed component')} point inward, e.g. the component "
-            f"of triangle {seeds[c]} ({size[c]:,} triangles, enclosed volume {vol[c]:.4g})",
+            f"of triangle {fx.ids(seeds[c])} ({size[c]:,} triangles, enclosed volume "
+            f"{vol[c]:.4g})",
             seeds[whole], fx.centroids(seeds[whole]), entity="component")
     if not fx.repair:
         return t1.copy()
