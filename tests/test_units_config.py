@@ -71,6 +71,21 @@ def test_the_same_cracking_run_in_mm_and_in_m(tmp_path):
     _same_run(tmp_path, 0.8, 2)
 
 
+def test_the_pictures_and_the_progress_name_the_units():
+    from gelshell.pictures import _curve
+    from gelshell.run import Progress
+
+    units = {"length": "mm", "stress": "kPa", "force": "kPa*mm^2", "energy": "kPa*mm^3",
+             "Gc": "kPa*mm"}
+    rows = [{"displacement": "0", "force": "0"}, {"displacement": "1", "force": "2"}]
+    mon = {"set": "right", "direction": [1, 0, 0]}
+    assert _curve(rows, mon, units)[2:] == ("displacement u_x of right [mm]",
+                                            "force F_x on right [kPa*mm^2]")
+    assert _curve(rows, mon)[3] == "force F_x on right [mu x length^2]"  # no [units]
+    head = Progress(1.0, monitor=mon, units=units).header_lines()[0]
+    assert "(1, 0, 0) [mm]; force: its reaction along (1, 0, 0) [kPa*mm^2]" in head
+
+
 def test_unit_errors_and_the_scale_warning(tmp_path, caplog):
     raw = {"geometry": {"file": "strip.vtu", "unit": "mm"}, "parts": [{"thickness": 0.05}]}
     with pytest.raises(ConfigError, match=r"geometry\.unit = 'mm': give \[units\] length"):

@@ -222,6 +222,7 @@ class Progress:
     lam0: float = 0.0
     cracked: bool = False
     monitor: dict[str, Any] | None = None  # the manifest's "monitor" entry
+    units: dict[str, str] | None = None    # the manifest's "units" entry ([units])
     elapsed0: float = 0.0                  # seconds of earlier sessions (a resumed run)
     window: int = 5
     _recent: list[tuple[float, float]] = dataclasses.field(default_factory=list)
@@ -243,9 +244,11 @@ class Progress:
             along = "along (" + ", ".join(f"{c:g}" for c in m["direction"]) + ")"
         else:
             along = "along its prescribed direction"
+        u = self.units
+        length, force = (f"[{u['length']}]", f"[{u['force']}]") if u else \
+            ("[length]", "[stress x length^2, stress as mu]")
         lines = [f"load factor lam: 0 -> {self.lam_end:g}; disp: displacement {where} "
-                 f"{along} [length]; force: its reaction {along} [stress x length^2, "
-                 f"stress as mu]",
+                 f"{along} {length}; force: its reaction {along} {force}",
                  "min p: smallest phase field (1 intact, 0 cracked); newton, stagger: "
                  "iterations of the step; elapsed, left: h:mm:ss of the whole run, left "
                  "from the recent steps' cost, '?' while a crack may start or run",
@@ -594,6 +597,8 @@ class _StepWriter:
         self.progress = Progress(cfg.solver.lam_end, quiet=quiet,
                                  lam0=state.lam if state is not None else 0.0,
                                  monitor=model.describe_monitor(),
+                                 units=(cfg.units.derived() if cfg.units.length
+                                        or cfg.units.stress else None),
                                  elapsed0=float(rf.manifest.get("timings", {})
                                                 .get("solve_total", 0.0)) if state is not None else 0.0)
         self.progress.header()

@@ -81,5 +81,6 @@ def _config_sets(cfg: object, mesh: object, args: argparse.Namespace) -> None:
     from ..pictures import draw_sets
 
     folder = args.pictures or Path(f"{Path(args.file).stem}_sets")
-    paths = draw_sets(out, list(dict.fromkeys(names)), folder)
+    paths = draw_sets(out, list(dict.fromkeys(names)), folder,
+                      cfg.units.length or "")  # type: ignore[attr-defined]
     print(f"  pictures: {len(paths)} in {folder}/ (set_NAME.png)")
