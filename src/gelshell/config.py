@@ -9,7 +9,10 @@ class that reads its own table (``from_config``, found through the registries
 :data:`gelshell.bcs.BC_TYPES`, :data:`gelshell.loads.LOAD_TYPES`,
 :data:`gelshell.materials.MATERIALS`): ``cfg.bcs`` and ``cfg.loads`` hold those objects and
 each part its material object. The checks and :class:`ConfigError` live in
-:mod:`gelshell.schema`.
+:mod:`gelshell.schema`. Named sets made from geometry ([[set]]) are read by
+:mod:`gelshell.selectors` (``cfg.sets``) and added to the mesh by the runner
+(:func:`gelshell.run.configure_mesh`, which also applies ``geometry.unit`` -> ``[units]
+length`` and ``geometry.offset``); ``cfg.units`` only names units (docs/config.md#units).
 
 Validation is strict and names what is wrong: unknown keys are rejected (with the allowed
 ones listed), every value is type- and range-checked, and each message gives the dotted
@@ -525,7 +528,8 @@ def check_sets(cfg: SimulationConfig, mesh: Any) -> None:
     """Every set name the configuration uses exists in ``mesh`` (a SurfaceMesh): the
     ``set`` (tie: ``slave``, ``master``) of each [[bc]], [[load]] and [[obstacle]],
     ``phasefield.precrack``
-    and ``phasefield.separate``. Why here and before the model is built: the message can
+    and ``phasefield.separate`` (the mesh given has the [[set]] sets already:
+    :func:`gelshell.run.configure_mesh`). Why here and before the model is built: the message can
     then name the table the user wrote (``bc[2].set``) and the file, which the constraint
     builder, seeing only a set name, cannot (issue 19 item 6). Whether a set is of the
     right kind (an edge set for a symmetry plane) is checked by the condition itself."""

@@ -96,14 +96,17 @@ def near_point(x: np.ndarray, centre: Sequence[float], radius: float, tol: float
 
 def polyline_distance(x: np.ndarray, polyline: np.ndarray) -> np.ndarray:
     """(k,) distance of each point of ``x`` (k, 3) to the polyline (p, 3), p >= 2 (the
-    minimum over its segments of the distance to the segment)."""
-    a, b = polyline[:-1], polyline[1:]  # (s, 3)
-    ab = b - a
-    ll = np.einsum("ij,ij->i", ab, ab)
-    t = np.einsum("kij,ij->ki", x[:, None, :] - a[None], ab) / np.where(ll > 0, ll, 1.0)
-    t = np.clip(t, 0.0, 1.0)
-    foot = a[None] + t[..., None] * ab[None]
-    return np.linalg.norm(x[:, None, :] - foot, axis=2).min(1)
+    minimum over its segments of the distance to the segment; one segment at a time, so
+    memory stays O(k) for a long polyline on a large mesh)."""
+    x = np.asarray(x, float)
+    pl = np.asarray(polyline, float)
+    best = np.full(len(x), np.inf)
+    for a, b in zip(pl[:-1], pl[1:]):
+        ab = b - a
+        ll = float(ab @ ab)
+        t = np.clip((x - a) @ ab / ll, 0.0, 1.0) if ll > 0 else np.zeros(len(x))
+        np.minimum(best, np.linalg.norm(x - (a + t[:, None] * ab), axis=1), out=best)
+    return best
 
 
 def near_polyline(x: np.ndarray, polyline: Sequence[Sequence[float]], radius: float,
