@@ -223,7 +223,8 @@ def test_sets_of_a_config_on_a_mesh_file_reach_the_conditions(tmp_path):
     conditions then find them (check_sets runs in build_model)."""
     from gelshell.config import load_config
     from gelshell.io import write_mesh
-    from gelshell.run import build_mesh, build_model
+    from gelshell.config import check_sets
+    from gelshell.run import build_mesh
 
     m = grid_mesh()
     write_mesh(tmp_path / "plate.stl", SurfaceMesh(m.points, m.triangles))
@@ -258,7 +259,9 @@ x = 0.01
     cfg = load_config(tmp_path / "c.toml")
     mesh = build_mesh(cfg)
     assert len(mesh.edge_sets["held"]) == N and len(mesh.vertex_sets["pulled"]) == N + 1
-    build_model(cfg, mesh)  # the conditions accept the sets
+    check_sets(cfg, mesh)  # what build_model checks first: every set named exists
+    from gelshell.bcs import build_constraints
+    build_constraints(mesh, list(cfg.bcs))  # the clamp takes the edge set, the pull its vertices
     (tmp_path / "bad.toml").write_text((tmp_path / "c.toml").read_text()
                                        .replace('point = [4, 0, 0]', 'point = [5, 0, 0]'))
     with pytest.raises(ConfigError, match=r"bad\.toml: set\[1\] \('pulled'\): the "
