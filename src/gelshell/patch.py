@@ -61,7 +61,7 @@ from .mesh import MeshError, SurfaceMesh
 from .schema import ConfigError, _keys, _num, _str, _table, _vec3
 
 __all__ = ["PatchConfig", "patches_from_config", "flat_patch", "place_patches",
-           "refine_near", "vertex_normals"]
+           "refine_near"]
 
 log = logging.getLogger(__name__)
 
@@ -256,15 +256,6 @@ def _patch_file(path: str) -> SurfaceMesh:
 
 
 # ------------------------------------------------------------------ host geometry
-def vertex_normals(mesh: SurfaceMesh) -> np.ndarray:
-    """(n, 3) unit vertex normals: the sum of the adjacent triangles' area vectors."""
-    acc = np.zeros((mesh.n_vertices, 3))
-    for k in range(3):
-        np.add.at(acc, mesh.triangles[:, k], mesh._area_vectors)
-    nrm = np.linalg.norm(acc, axis=1, keepdims=True)
-    return np.divide(acc, nrm, out=np.zeros_like(acc), where=nrm > 0)
-
-
 def _on_host(host: SurfaceMesh, normals: np.ndarray, x: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(foot (k, 3), unit normal there (k, 3), triangle (k,)) of points x (k, 3)."""
@@ -339,7 +330,9 @@ def _mapped(host: SurfaceMesh, cfg: PatchConfig) -> tuple[SurfaceMesh, np.ndarra
     else:
         flat = flat_patch(cfg.shape, cfg.length, cfg.width, cfg.size,  # type: ignore[arg-type]
                           cfg.corner_radius)
-    normals = vertex_normals(host)
+    from .selectors import vertex_normals
+
+    normals = vertex_normals(host.points, host.triangles)
     c, n, _ = _on_host(host, normals, _centre(host, cfg)[None, :])
     a1, a2 = _frame(n[0], cfg.reference, cfg.angle)
     pts, nrm, tri = _walk(host, normals, c[0], n[0], a1, a2, flat.points[:, :2])
