@@ -16,6 +16,7 @@ from gelshell.geometry.simple import rectangle
 from gelshell.io import write_mesh
 from gelshell.materials import Hydrogel
 from gelshell.mesh import MeshError
+from gelshell.newton import NewtonOptions
 from gelshell.phasefield import PhaseFieldParams
 from gelshell.schema import ConfigError
 from gelshell.shell.model import Section
@@ -108,3 +109,69 @@ def test_field_config_and_file_errors(tmp_path):
     (tmp_path / "bad.csv").write_text("ux,uy,uz\n1,2,3\n1,2\n")
     with pytest.raises(MeshError, match="line 3 has 2 numbers"):
         read_field(tmp_path / "bad.csv")
+
+
+def test_piecewise_linear_prescribed_path_resolves_through_chains():
+    """ConstraintBuilder.fix_path: 0 at lam = 0, the values at the knots, linear between,
+    held beyond; two paths with different knots share the union; a DOF related to them
+    (a tie's chain) carries the same combination; dg is the slope of the segment ahead."""
+    from gelshell.constraints import ConstraintBuilder
+
+    b = ConstraintBuilder(4)
+    b.fix_path([0], [0.5, 1.0], [[2.0], [1.0]])
+    b.fix_path([1], [0.25], [[4.0]])
+    b.relate(2, [0, 1], [0.5, 0.25])
+    amap = b.build()
+    np.testing.assert_array_equal(amap.knots, [0.25, 0.5, 1.0])
+    for lam in (0.0, 0.1, 0.25, 0.4, 0.5, 0.8, 1.0, 1.7):
+        u = amap.expand(np.zeros(1), lam)
+        u0 = np.interp(lam, [0, 0.5, 1.0], [0, 2.0, 1.0])
+        u1 = np.interp(lam, [0, 0.25], [0, 4.0])
+        np.testing.assert_allclose(u[:3], [u0, u1, 0.5 * u0 + 0.25 * u1], atol=1e-15)
+    np.testing.assert_allclose(amap.dg(0.5)[:3], [-2.0, 0.0, -1.0])
+    np.testing.assert_allclose(amap.dg(0.1)[:3], [4.0, 16.0, 6.0])
+    np.testing.assert_allclose(amap.dg(2.0)[:3], 0.0)
+
+
+def test_field_frames_follow_the_load_factor(tmp_path):
+    """Frames [U/4, U/2] at lam = [0.1, 0.2] are the field 2.5 lam U on [0, 0.2]: the same
+    run to the solver's tolerances (damaged, before the crack runs); frames [U/2, U/4]
+    (out and half-way back, a cycle) end where the last frame says, with the damage of
+    the way out kept (the history is irreversible)."""
+    mesh = _strip()
+    _, amap = build_constraints(mesh, [Displacement.prescribed("right", x=1.0, z=0.0)])
+    U = amap.expand(np.zeros(amap.n_free), 1.0)[:3 * mesh.n_vertices].reshape(-1, 3)
+    np.save(tmp_path / "u.npy", U)
+    np.save(tmp_path / "frames.npy", np.stack([0.25 * U, 0.5 * U]))
+    np.save(tmp_path / "quarter.npy", 0.25 * U)
+    right = dict(set="right", components="xz")
+    held = Displacement.fixed("left")
+    # tight solver tolerances: the two fields differ by round-off in g(lam), and the
+    # solutions by what the solver's tolerances let through
+    opts = FractureOptions(newton=NewtonOptions(rtol=1e-12), tol_p=1e-10, tol_r=1e-10,
+                           dlam_max=0.1)
+
+    def run(bc, lam_end, steps, options=opts):
+        return run_fracture(FractureModel(mesh, Section(T, MAT), FR, [held, bc]), lam_end,
+                            steps, options)
+
+    a = run(DisplacementField(file=str(tmp_path / "u.npy"), scale=2.5, **right), 0.2, 4)
+    b = run(DisplacementField(file=str(tmp_path / "frames.npy"), at=(0.1, 0.2), **right),
+            0.2, 4)
+    assert len(a.history) == len(b.history) > 2
+    assert a.column("min_p")[-1] < 0.9
+    for col in ("lam", "force", "min_p", "strain_energy"):
+        np.testing.assert_allclose(b.column(col), a.column(col), rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(b.states[-1].u, a.states[-1].u, atol=1e-10)
+    np.save(tmp_path / "half.npy", 0.5 * U)
+    cycle = run(DisplacementField(file=(str(tmp_path / "half.npy"),
+                                        str(tmp_path / "quarter.npy")),
+                                  at=(0.25, 0.5), **right), 0.5, 4,
+                FractureOptions(dlam_max=0.125))
+    lam = cycle.column("lam")
+    assert cycle.completed and lam[-1] == pytest.approx(0.5)
+    u_end = cycle.states[-1].u[:3 * mesh.n_vertices].reshape(-1, 3)
+    np.testing.assert_allclose(u_end[mesh.vertex_sets["right"]][:, [0, 2]],
+                               U[mesh.vertex_sets["right"]][:, [0, 2]] / 4, atol=1e-15)
+    minp = cycle.column("min_p")
+    assert minp[-1] <= minp[lam <= 0.25 + 1e-12].min() + 1e-12 and minp[-1] < 0.9

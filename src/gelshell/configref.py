@@ -195,7 +195,9 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
                  "components": ("", "the prescribed components, letters of \"xyz\""),
                  "scale": ("-", "factor on the file's values (e.g. a unit conversion)"),
                  "tol": ("-", "largest distance of a vertex from the data's mesh, relative "
-                              "to its size")},
+                              "to its size"),
+                 "at": ("-", "frames (file a list, or a .npy (K, n, 3)): the load factor "
+                             "of each; u piecewise linear in lam from 0, the last held")},
     "patch": {
         "name": ("", "the patch's name: its sets are NAME, NAME/edge, NAME/corners and "
                      "NAME/site (the host triangles under it: the tie's master)"),

@@ -6,7 +6,7 @@ master surface — is a linear relation between DOFs. They all enter the solver 
 the full DOF vector ``u`` (n,) is an affine function of the independent unknowns ``y``
 (n_free,) and of the load factor ``lam``,
 
-    u = T y + g0 + lam * g1,
+    u = T y + g0 + lam * g1 (+ sum_j G_j phi_j(lam)),
 
 so the reduced residual is ``T^T r`` and the reduced tangent ``T^T K T``. A dependent DOF is
 eliminated exactly (no penalty, no Lagrange multiplier, so the reduced tangent keeps the
@@ -14,6 +14,14 @@ definiteness of the physical one).
 
 :class:`ConstraintBuilder` collects relations ``u_d = sum_k c_k u_{m_k} + v0 + lam * v1`` and
 resolves chains (a slave that depends on a DOF that is itself dependent) by substitution.
+
+A prescribed value may also be a piecewise-linear function of the load factor (a sequence
+of measured frames, :mod:`gelshell.bcs.field`): values at knots 0 < k_1 < ... < k_K, zero
+at lam = 0, linear between knots and held beyond the last. It is written on the hat
+functions phi_j of the union of all such knots (a piecewise-linear function on some of the
+knots is exactly piecewise linear on their union), so chains resolve it like v0 and v1,
+and ``g(lam)`` and its derivative stay a matrix-vector product. Without such values the map
+is the affine one above, unchanged.
 """
 
 from __future__ import annotations
@@ -32,7 +40,8 @@ class ConstraintError(ValueError):
 
 @dataclass(frozen=True, eq=False)
 class AffineMap:
-    """``u = T y + g0 + lam g1``; T (n, n_free) CSR, g0 and g1 (n,)."""
+    """``u = T y + g0 + lam g1 + G^T phi(lam)``; T (n, n_free) CSR, g0 and g1 (n,); knots
+    (K,) and G (K, n) the piecewise-linear part (module docstring; K = 0 without one)."""
 
     T: sp.csr_matrix
     g0: np.ndarray
@@ -44,6 +53,8 @@ class AffineMap:
     # what is derived from T once: reduce_matrix's linear map from K.data to
     # (T^T K T).data for K's pattern ("map"), and |T|^T for reduce_abs ("abs_T")
     _reduction: dict = field(default_factory=dict, repr=False, compare=False)
+    knots: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    G: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -55,7 +66,21 @@ class AffineMap:
 
     def expand(self, y: np.ndarray, lam: float) -> np.ndarray:
         """Full DOF vector (n,) from reduced unknowns (n_free,) at load factor ``lam``."""
-        return self.T @ y + self.g0 + lam * self.g1
+        return self.T @ y + self.g(lam)
+
+    def g(self, lam: float) -> np.ndarray:
+        """(n,) the prescribed part of u at load factor ``lam``."""
+        out = self.g0 + lam * self.g1
+        if self.G is not None:
+            out = out + _hats(self.knots, lam) @ self.G
+        return out
+
+    def dg(self, lam: float) -> np.ndarray:
+        """(n,) d g / d lam at ``lam`` (at a knot: the slope of the segment after it, the
+        direction a load path goes on)."""
+        if self.G is None:
+            return self.g1
+        return self.g1 + _hat_slopes(self.knots, lam) @ self.G
 
     def reduce(self, u: np.ndarray) -> np.ndarray:
         """Reduced unknowns of a full vector that satisfies the constraints."""
@@ -105,6 +130,26 @@ class AffineMap:
         return bool(self.T.nnz == self.n_free and np.all(self.T.data == 1.0))
 
 
+def _hats(knots: np.ndarray, lam: float) -> np.ndarray:
+    """(K,) phi_j(lam): hat functions on 0 = k_0 < k_1 < ... < k_K (the zero knot's own hat
+    left out: every value there is 0), the last one held at 1 beyond k_K."""
+    k = np.concatenate([[0.0], knots])
+    return np.array([np.interp(lam, k, np.eye(len(k))[j]) for j in range(1, len(k))])
+
+
+def _hat_slopes(knots: np.ndarray, lam: float) -> np.ndarray:
+    """(K,) d phi_j / d lam on the segment that starts at or contains ``lam``."""
+    k = np.concatenate([[0.0], knots])
+    out = np.zeros(len(knots))
+    i = int(np.searchsorted(k, lam, side="right")) - 1  # segment [k_i, k_{i+1})
+    if 0 <= i < len(k) - 1:
+        h = k[i + 1] - k[i]
+        if i >= 1:
+            out[i - 1] = -1.0 / h
+        out[i] = 1.0 / h
+    return out
+
+
 def _same_pattern(A: sp.csr_matrix, B: sp.csr_matrix) -> bool:
     if A.indices is B.indices and A.indptr is B.indptr:
         return True
@@ -152,6 +197,8 @@ class ConstraintBuilder:
     n: int
     _rel: dict[int, tuple[np.ndarray, np.ndarray, float, float]] = field(default_factory=dict)
     _origin: dict[int, str] = field(default_factory=dict)
+    # dof -> (knots (K,), values (K,)): a piecewise-linear prescribed value (fix_path)
+    _path: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
     def _check(self, dofs: np.ndarray) -> None:
         if dofs.size and (dofs.min() < 0 or dofs.max() >= self.n):
@@ -161,7 +208,8 @@ class ConstraintBuilder:
              what: str) -> None:
         if d in self._rel:
             old = self._rel[d]
-            same = (len(old[0]) == len(masters) == 0 and np.isclose(old[2], v0)
+            same = (d not in self._path and len(old[0]) == len(masters) == 0
+                    and np.isclose(old[2], v0)
                     and np.isclose(old[3], v1))
             if not same:
                 raise ConstraintError(f"DOF {d} is constrained twice: by {self._origin[d]} "
@@ -181,6 +229,26 @@ class ConstraintBuilder:
         for d, a, b in zip(dofs.tolist(), v0.tolist(), v1.tolist()):
             self._add(d, empty_i, empty_c, a, b, what)
 
+    def fix_path(self, dofs: np.ndarray, knots: np.ndarray, values: np.ndarray,
+                 what: str = "a prescribed path") -> None:
+        """``u_d = f_d(lam)`` for each DOF d, f_d piecewise linear through (0, 0) and
+        (knots[j], values[j, i]) for d = dofs[i], held beyond the last knot (module
+        docstring); knots (K,) increasing and > 0, values (K, len(dofs))."""
+        dofs = np.atleast_1d(np.asarray(dofs, np.int64))
+        self._check(dofs)
+        knots = np.asarray(knots, float)
+        values = np.asarray(values, float).reshape(len(knots), len(dofs))
+        if not (len(knots) and knots[0] > 0 and np.all(np.diff(knots) > 0)):
+            raise ConstraintError(f"{what}: the load factors of the frames must be > 0 and "
+                                  f"increasing, got {knots.tolist()}")
+        empty_i, empty_c = np.zeros(0, np.int64), np.zeros(0)
+        for i, d in enumerate(dofs.tolist()):
+            if d in self._rel:
+                raise ConstraintError(f"DOF {d} is constrained twice: by "
+                                      f"{self._origin[d]} and by {what}")
+            self._add(d, empty_i, empty_c, 0.0, 0.0, what)
+            self._path[d] = (knots, values[:, i])
+
     def relate(self, dof: int, masters: np.ndarray, coeffs: np.ndarray,
                what: str = "a linear relation") -> None:
         """``u_dof = sum_k coeffs[k] * u[masters[k]]``."""
@@ -198,6 +266,8 @@ class ConstraintBuilder:
         own) with values that satisfy u_dof = sum coeffs[k] u_masters[k] at every load
         factor: the relation adds nothing (e.g. a symmetry cut's pair both held at 0)."""
         rels = [self._rel.get(d) for d in [dof, *masters.tolist()]]
+        if any(d in self._path for d in [dof, *masters.tolist()]):
+            return False
         if any(r is None or len(r[0]) for r in rels):
             return False
         (_, _, a0, a1), rest = rels[0], rels[1:]  # type: ignore[misc]
@@ -214,6 +284,13 @@ class ConstraintBuilder:
         col_of[free] = np.arange(len(free))
         resolved: dict[int, tuple[dict[int, float], float, float]] = {}
         finished: list[int] = []  # relations with masters, masters' relations first
+        # the piecewise-linear values on the union of all knots (module docstring)
+        knots = np.unique(np.concatenate([k for k, _ in self._path.values()])) \
+            if self._path else np.zeros(0)
+        zero = np.zeros(len(knots))
+        path = {d: np.interp(knots, np.concatenate([[0.0], k]), np.concatenate([[0.0], v]))
+                for d, (k, v) in self._path.items()}
+        g2: dict[int, np.ndarray] = {}
 
         def resolve(d: int, stack: tuple[int, ...]) -> tuple[dict[int, float], float, float]:
             if d in resolved:
@@ -224,6 +301,7 @@ class ConstraintBuilder:
             masters, coeffs, v0, v1 = self._rel[d]
             row: dict[int, float] = {}
             g0, g1 = v0, v1
+            p2 = path.get(d, zero)
             for mm, cc in zip(masters.tolist(), coeffs.tolist()):
                 if dependent[mm]:
                     sub, s0, s1 = resolve(mm, stack + (d,))
@@ -231,9 +309,13 @@ class ConstraintBuilder:
                         row[k] = row.get(k, 0.0) + cc * v
                     g0 += cc * s0
                     g1 += cc * s1
+                    if mm in g2:
+                        p2 = p2 + cc * g2[mm]
                 else:
                     row[mm] = row.get(mm, 0.0) + cc
             resolved[d] = (row, g0, g1)
+            if p2 is not zero and len(knots):
+                g2[d] = p2
             if len(masters):
                 finished.append(d)
             return resolved[d]
@@ -256,4 +338,9 @@ class ConstraintBuilder:
         T.sum_duplicates()
         T.eliminate_zeros()
         transfers = tuple((d, self._rel[d][0], self._rel[d][1]) for d in reversed(finished))
-        return AffineMap(T=T, g0=g0, g1=g1, free=free, transfers=transfers)
+        G = None
+        if len(knots):
+            G = np.zeros((len(knots), self.n))
+            for d, v in g2.items():
+                G[:, d] = v
+        return AffineMap(T=T, g0=g0, g1=g1, free=free, transfers=transfers, knots=knots, G=G)

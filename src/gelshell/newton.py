@@ -537,7 +537,7 @@ def newton_controlled(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, l
         dgl = load_gradient_derivative(problem, u, lam, g, load_gradient)
         res.time_assembly += time.perf_counter() - t0
         r = amap.reduce_vector(g)
-        r_lam = amap.reduce_vector(K @ amap.g1 + dgl)
+        r_lam = amap.reduce_vector(K @ amap.dg(lam) + dgl)
         c, c_y, c_lam = control(y, lam)
         rn = float(np.linalg.norm(r))
         res.residuals.append(rn)
@@ -641,7 +641,7 @@ def solve_arclength(problem: EnergyProblem, amap: AffineMap, dlam0: float,
     # tangent at the start
     u = amap.expand(y, lam)
     _, g, K = problem.energy_gradient_hessian(u, lam)
-    r_lam = amap.reduce_vector(K @ amap.g1 + load_gradient_derivative(problem, u, lam, g,
+    r_lam = amap.reduce_vector(K @ amap.dg(lam) + load_gradient_derivative(problem, u, lam, g,
                                                                        load_gradient))
     try:
         b = -solver.factorize(amap.reduce_matrix(K)).solve(r_lam)

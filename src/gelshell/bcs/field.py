@@ -23,7 +23,13 @@ error naming the vertex: the data are then of another surface.
 
 The prescribed displacement is ``u_v = lam * scale * U_v`` in the components ``components``
 (the others free): an affine function of the load factor like every other condition
-(:mod:`gelshell.constraints`). Relative file names are relative to the configuration file
+(:mod:`gelshell.constraints`). A sequence of frames (a cardiac cycle: ``file`` a list of
+files, or a .npy of shape (K, n, 3)) with their load factors ``at`` (increasing, > 0) is
+followed piecewise linearly in the load factor: 0 at lam = 0, ``scale * U_k`` at
+``lam = at[k]``, linear between, the last frame held beyond (the constraint map's
+piecewise-linear part, :meth:`gelshell.constraints.ConstraintBuilder.fix_path`). Why in
+the load factor and not in a time: the solver follows one load parameter, and every
+other condition scales with it; a cycle is then one run from 0 to ``at[-1]``. Relative file names are relative to the configuration file
 (:meth:`DisplacementField.relative_to`, called by :func:`gelshell.config.parse_config`).
 The force monitor of a run driven only by fields (:class:`gelshell.fracture.FractureModel`)
 is the field's set, along each vertex's own prescribed direction ``U_v / |U_v|``, its
@@ -36,7 +42,7 @@ import logging
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, ClassVar, Mapping
+from typing import Any, ClassVar, Mapping, Sequence
 
 import numpy as np
 
@@ -44,7 +50,7 @@ from ..mesh import MeshError, SurfaceMesh
 from ..schema import ConfigError, _num, _str
 from .base import BoundaryCondition, ConstraintContext
 
-__all__ = ["DisplacementField", "read_field", "field_on_vertices"]
+__all__ = ["DisplacementField", "read_field", "read_frames", "field_on_vertices"]
 
 log = logging.getLogger(__name__)
 
@@ -82,6 +88,35 @@ def read_field(path: str | Path, array: str | None = None
         values = vectors[array]
     else:
         raise MeshError(f"{p}: a displacement field must be .npy, .csv, .vtu or .vtk")
+    return _checked(p, values), mesh
+
+
+def read_frames(files: str | Sequence[str], array: str | None = None
+                ) -> tuple[np.ndarray, SurfaceMesh | None]:
+    """(frames (K, n, 3), the mesh they are on or None) of one file or a list of files
+    (module docstring: a .npy (K, n, 3) holds K frames); every frame on the same mesh."""
+    names = [files] if isinstance(files, str) else list(files)
+    frames, mesh = [], None
+    for name in names:
+        if Path(name).suffix.lower() == ".npy" and np.load(name, mmap_mode="r").ndim == 3:
+            stack = np.load(name, allow_pickle=False)
+            for k in range(len(stack)):
+                frames.append(_checked(Path(name), stack[k]))
+            continue
+        values, m = read_field(name, array)
+        if mesh is not None and m is not None and m.n_vertices != mesh.n_vertices:
+            raise MeshError(f"{name}: its mesh has {m.n_vertices} vertices, the first "
+                            f"frame's {mesh.n_vertices}: every frame must be on one mesh")
+        mesh = mesh or m
+        frames.append(values)
+    lengths = sorted({len(f) for f in frames})
+    if len(lengths) > 1:
+        raise MeshError(f"{names[0]}: the frames have different numbers of rows "
+                        f"({', '.join(map(str, lengths))})")
+    return np.stack(frames), mesh
+
+
+def _checked(p: Path, values: np.ndarray) -> np.ndarray:
     values = np.asarray(values, float)
     if values.ndim != 2 or values.shape[1] != 3:
         raise MeshError(f"{p}: displacements must be an (n, 3) array, got shape "
@@ -89,7 +124,7 @@ def read_field(path: str | Path, array: str | None = None
     if not np.isfinite(values).all():
         row = int(np.nonzero(~np.isfinite(values).all(axis=1))[0][0])
         raise MeshError(f"{p}: row {row} of the displacements is not finite")
-    return values, mesh
+    return values
 
 
 def _read_csv(p: Path) -> np.ndarray:
@@ -111,7 +146,7 @@ def _read_csv(p: Path) -> np.ndarray:
 
 def field_on_vertices(points: np.ndarray, values: np.ndarray, source: SurfaceMesh,
                       tol: float, what: str) -> np.ndarray:
-    """(k, 3) values at ``points`` (k, 3) of a field ``values`` (n, 3) on the vertices of
+    """(k, d) values at ``points`` (k, 3) of a field ``values`` (n, d) on the vertices of
     ``source``: at each point's closest point on ``source``, barycentric on its triangle
     (module docstring); MeshError naming the point when it is farther than ``tol`` times
     the source's size from the source."""
@@ -125,7 +160,7 @@ def field_on_vertices(points: np.ndarray, values: np.ndarray, source: SurfaceMes
                         f"{dist[i]:.3g} from the displacement data's mesh (tolerance "
                         f"{tol * size:.3g} = tol {tol:g} x its size {size:.4g}): is it a "
                         f"mesh of the same surface?")
-    return np.einsum("kj,kjc->kc", w, values[source.triangles[tri]])
+    return np.einsum("kj,kjc->kc", w, np.asarray(values)[source.triangles[tri]])
 
 
 def _same_vertices(a: np.ndarray, b: np.ndarray) -> bool:
@@ -141,21 +176,40 @@ class DisplacementField(BoundaryCondition):
     how far (relative to the data mesh's size) a vertex may lie from the data's surface."""
 
     config_keys: ClassVar[dict[str, tuple[set[str], set[str]]]] = {
-        "field": ({"type", "set", "file", "on", "array", "components", "scale", "tol"},
-                  {"set", "file"})}
+        "field": ({"type", "set", "file", "on", "array", "components", "scale", "tol",
+                   "at"}, {"set", "file"})}
 
     set: str
-    file: str
+    file: str | tuple[str, ...]  # one file, or the frames' files
     on: str | None = None
     array: str | None = None
     components: str = "xyz"
     scale: float = 1.0
     tol: float = 1e-3
+    at: tuple[float, ...] | None = None  # the frames' load factors (None: u = lam U)
 
     @classmethod
     def from_config(cls, table: Mapping[str, Any], path: str) -> "DisplacementField":
         kw: dict[str, Any] = {k: _str(f"{path}.{k}", table[k])
-                              for k in ("set", "file", "on", "array") if k in table}
+                              for k in ("set", "on", "array") if k in table}
+        f = table["file"]
+        if isinstance(f, list):
+            if not f:
+                raise ConfigError(f"{path}.file = []: give a file or a list of files")
+            kw["file"] = tuple(_str(f"{path}.file[{j}]", x) for j, x in enumerate(f))
+        else:
+            kw["file"] = _str(f"{path}.file", f)
+        if "at" in table:
+            at = table["at"]
+            if not isinstance(at, list) or not at:
+                raise ConfigError(f"{path}.at = {at!r}: must be a list of load factors")
+            kw["at"] = tuple(_num(f"{path}.at[{j}]", x, gt=0) for j, x in enumerate(at))
+            if any(b <= a for a, b in zip(kw["at"], kw["at"][1:])):
+                raise ConfigError(f"{path}.at = {list(kw['at'])}: must increase")
+        elif isinstance(kw["file"], tuple) and len(kw["file"]) > 1:
+            raise ConfigError(f"{path}: a sequence of frames needs 'at', the load factor "
+                              f"of each")
+        files = kw["file"] if isinstance(kw["file"], tuple) else (kw["file"],)
         if "components" in table:
             comp = _str(f"{path}.components", table["components"])
             if not re.fullmatch(r"[xyz]{1,3}", comp) or len(set(comp)) != len(comp):
@@ -165,10 +219,14 @@ class DisplacementField(BoundaryCondition):
             kw["scale"] = _num(f"{path}.scale", table["scale"])
         if "tol" in table:
             kw["tol"] = _num(f"{path}.tol", table["tol"], gt=0)
-        ext = Path(kw["file"]).suffix.lower()
-        if ext not in (".npy", ".csv", *_MESH_DATA):
-            raise ConfigError(f"{path}.file = {kw['file']!r}: must be a .npy, .csv, .vtu or "
-                              f".vtk file")
+        exts = {Path(x).suffix.lower() for x in files}
+        for x in files:
+            if Path(x).suffix.lower() not in (".npy", ".csv", *_MESH_DATA):
+                raise ConfigError(f"{path}.file = {x!r}: must be a .npy, .csv, .vtu or "
+                                  f".vtk file")
+        if len(exts) > 1:
+            raise ConfigError(f"{path}.file: the frames' files must be of one format")
+        ext = exts.pop()
         if ext in _MESH_DATA and "on" in kw:
             raise ConfigError(f"{path}.on: a {ext} file carries its own mesh; `on` is for "
                               f".npy and .csv values")
@@ -181,9 +239,11 @@ class DisplacementField(BoundaryCondition):
         return cls(**kw)
 
     def to_config(self) -> dict[str, Any]:
-        out = {"type": self.type, "set": self.set, "file": self.file, "on": self.on,
-               "array": self.array, "components": self.components, "scale": self.scale,
-               "tol": self.tol}
+        out = {"type": self.type, "set": self.set,
+               "file": list(self.file) if isinstance(self.file, tuple) else self.file,
+               "on": self.on, "array": self.array, "components": self.components,
+               "scale": self.scale, "tol": self.tol,
+               "at": list(self.at) if self.at is not None else None}
         return {k: v for k, v in out.items() if v is not None}
 
     def relative_to(self, folder: str | Path) -> "DisplacementField":
@@ -196,13 +256,29 @@ class DisplacementField(BoundaryCondition):
                 return name
             return str(Path(folder).resolve() / name)
 
-        return replace(self, file=rebase(self.file), on=rebase(self.on))
+        files = tuple(rebase(x) for x in self.file) if isinstance(self.file, tuple) \
+            else rebase(self.file)
+        return replace(self, file=files, on=rebase(self.on))
 
     def values(self, mesh: SurfaceMesh) -> tuple[np.ndarray, np.ndarray]:
-        """(vertices (k,) of ``set``, U (k, 3) there, before ``scale``)."""
+        """(vertices (k,) of ``set``, U (k, 3) there, before ``scale``): the frame of the
+        largest displacement (the only one without ``at``)."""
+        verts, frames = self.frames(mesh)
+        return verts, frames[int(np.argmax(np.abs(frames).reshape(len(frames), -1)
+                                           .max(axis=1)))]
+
+    def frames(self, mesh: SurfaceMesh) -> tuple[np.ndarray, np.ndarray]:
+        """(vertices (k,) of ``set``, the frames (K, k, 3) there, before ``scale``)."""
         verts = mesh.vertex_set(self.set)
-        values, source = read_field(self.file, self.array)
+        stack, source = read_frames(self.file, self.array)
         what = f"displacement field {self.file!r} on {self.set!r}"
+        if self.at is not None and len(self.at) != len(stack):
+            raise MeshError(f"{what}: {len(stack)} frames but {len(self.at)} load factors "
+                            f"in 'at'")
+        if self.at is None and len(stack) > 1:
+            raise MeshError(f"{what}: {len(stack)} frames: give 'at', the load factor of "
+                            f"each")
+        values = np.moveaxis(stack, 0, 1)  # (n, K, 3): rows follow the vertices
         if source is None and self.on is not None:
             from ..io import read_mesh
 
@@ -212,16 +288,17 @@ class DisplacementField(BoundaryCondition):
                 raise MeshError(f"{what}: {len(values)} rows for a mesh of "
                                 f"{mesh.n_vertices} vertices (give `on`, the mesh the rows "
                                 f"belong to)")
-            return verts, values[verts]
+            return verts, np.moveaxis(values[verts], 1, 0)
         if len(values) != source.n_vertices:
             raise MeshError(f"{what}: {len(values)} rows for a data mesh of "
                             f"{source.n_vertices} vertices")
         if _same_vertices(source.points, mesh.points):
-            return verts, values[verts]
-        out = field_on_vertices(mesh.points[verts], values, source, self.tol, what)
+            return verts, np.moveaxis(values[verts], 1, 0)
+        flat = values.reshape(len(values), -1)  # every frame interpolated at once
+        out = field_on_vertices(mesh.points[verts], flat, source, self.tol, what)
         log.info("%s: interpolated from a mesh of %d vertices onto %d vertices", what,
                  source.n_vertices, len(verts))
-        return verts, out
+        return verts, np.moveaxis(out.reshape(len(verts), -1, 3), 1, 0)
 
     def moves(self, mesh: SurfaceMesh) -> bool:
         """True when it prescribes a non-zero displacement somewhere (a field of zeros
@@ -230,9 +307,15 @@ class DisplacementField(BoundaryCondition):
         return bool(self.scale != 0 and np.any(U[:, ["xyz".index(c) for c in self.components]]))
 
     def apply(self, ctx: ConstraintContext) -> None:
-        verts, U = self.values(ctx.mesh)
+        verts, frames = self.frames(ctx.mesh)
+        what = f"displacement field on {self.set!r}"
         for c, name in enumerate("xyz"):
-            if name in self.components:
-                ctx.builder.fix(ctx.dofs.vertex(verts, c), value=0.0,
-                                scaled=self.scale * U[:, c],
-                                what=f"displacement field on {self.set!r}")
+            if name not in self.components:
+                continue
+            dofs = ctx.dofs.vertex(verts, c)
+            if self.at is None:
+                ctx.builder.fix(dofs, value=0.0, scaled=self.scale * frames[0, :, c],
+                                what=what)
+            else:
+                ctx.builder.fix_path(dofs, np.asarray(self.at), self.scale * frames[:, :, c],
+                                     what=what)

@@ -227,7 +227,7 @@ def volume_control(model: ShellModel, amap: AffineMap, triangles: np.ndarray,
         gu = np.zeros(model.n_dof)
         np.add.at(gu, d, gv.reshape(-1))
         return (V - V_target) / V_scale, amap.reduce_vector(gu) / V_scale, \
-            float(gu @ amap.g1) / V_scale
+            float(gu @ amap.dg(lam)) / V_scale
 
     return control
 

@@ -81,7 +81,7 @@ def linear_solve(model: ShellModel, amap: AffineMap, f: np.ndarray, lam: float =
     if amap.n != model.n_dof:
         raise ValueError(f"the affine map has {amap.n} DOFs, the model {model.n_dof}")
     _, grad, K = model.energy_gradient_hessian(np.zeros(model.n_dof))
-    u0 = amap.g0 + lam * amap.g1
+    u0 = amap.g(lam)
     rhs = amap.reduce_vector(f - grad - K @ u0)
     Kr = amap.reduce_matrix(K)
     y = make_solver(solver).factorize(Kr).solve(rhs)
