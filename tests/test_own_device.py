@@ -71,8 +71,11 @@ def test_own_device_builds_from_the_stl_and_the_toml(tmp_path):
 def test_own_device_sensor_cracks_first_at_its_corner_nearest_the_rim_coarse(tmp_path):
     """As the built-in heart's sensor (tests/test_seed_examples.py): the rim's dilation
     strains the wall most near it, and the turned sensor cracks first at its corner
-    nearest the rim, early in the load path. ~60 s on the loaded 2-core machine (most of
-    it compiling the Ogden kernels)."""
+    nearest the rim, early in the load path: at that corner to one sensor element (0.75
+    here; on this coarse mesh the corner and its neighbour on the edge cross the threshold
+    in the same step, which of them is first depends on the step sizes), and not at any of
+    the other three corners (> 3 away). 1-3 min on the loaded 2-core machine (most of it
+    compiling the Ogden kernels)."""
     from gelshell.fracture import run_fracture
     from gelshell.run import _options
 
@@ -84,5 +87,8 @@ def test_own_device_sensor_cracks_first_at_its_corner_nearest_the_rim_coarse(tmp
     ini = res.initiation
     assert ini is not None, res.reason
     assert 0.05 < ini.lam < 0.3
-    np.testing.assert_allclose(ini.point, _corner_nearest_rim(mesh), atol=1e-12)
+    corners = mesh.points[mesh.vertex_sets["sensor/corners"]]
+    d = np.sort(np.linalg.norm(corners - ini.point, axis=1))
+    assert np.linalg.norm(_corner_nearest_rim(mesh) - ini.point) == d[0] <= 0.75 * 1.05
+    assert d[1] > 3.0
     assert np.all(np.diff(res.column("min_p")) <= 1e-12)
