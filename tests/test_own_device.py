@@ -72,9 +72,10 @@ def test_own_device_sensor_cracks_first_at_its_corner_nearest_the_rim_coarse(tmp
     """As the built-in heart's sensor (tests/test_seed_examples.py): the rim's dilation
     strains the wall most near it, and the turned sensor cracks first at its corner
     nearest the rim, early in the load path: at that corner to one sensor element (0.75
-    here; on this coarse mesh the corner and its neighbour on the edge cross the threshold
-    in the same step, which of them is first depends on the step sizes), and not at any of
-    the other three corners (> 3 away). 1-3 min on the loaded 2-core machine (most of it
+    here: on this coarse mesh the first cracked vertex is the corner or its neighbour on
+    the edge, depending on the step sizes - measured: the corner for lam_end 0.4 in 4
+    steps, the neighbour for 0.3 in 3), and not at any of the other three corners (> 3
+    away). 1-3 min on the loaded 2-core machine (most of it
     compiling the Ogden kernels)."""
     from gelshell.fracture import run_fracture
     from gelshell.run import _options
