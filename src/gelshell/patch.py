@@ -134,8 +134,9 @@ class PatchConfig:
             if kw.get("corner_radius", 0.0) and kw["shape"] != "rectangle":
                 raise ConfigError(f"{path}.corner_radius: only for a rectangle")
             if kw.get("corner_radius", 0.0) >= 0.5 * min(kw["length"], kw["width"]):
+                half = 0.5 * min(kw["length"], kw["width"])
                 raise ConfigError(f"{path}.corner_radius = {kw['corner_radius']}: must be < "
-                                  f"half the shorter side ({0.5 * min(kw['length'], kw['width'])})")
+                                  f"half the shorter side ({half})")
         if "refine_margin" in kw and "refine" not in kw:
             raise ConfigError(f"{path}.refine_margin: only with 'refine'")
         return cls(**kw)

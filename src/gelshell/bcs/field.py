@@ -29,7 +29,8 @@ followed piecewise linearly in the load factor: 0 at lam = 0, ``scale * U_k`` at
 ``lam = at[k]``, linear between, the last frame held beyond (the constraint map's
 piecewise-linear part, :meth:`gelshell.constraints.ConstraintBuilder.fix_path`). Why in
 the load factor and not in a time: the solver follows one load parameter, and every
-other condition scales with it; a cycle is then one run from 0 to ``at[-1]``. Relative file names are relative to the configuration file
+other condition scales with it; a cycle is then one run from 0 to ``at[-1]``. Relative
+file names are relative to the configuration file
 (:meth:`DisplacementField.relative_to`, called by :func:`gelshell.config.parse_config`).
 The force monitor of a run driven only by fields (:class:`gelshell.fracture.FractureModel`)
 is the field's set, along each vertex's own prescribed direction ``U_v / |U_v|``, its
@@ -137,7 +138,8 @@ def _read_csv(p: Path) -> np.ndarray:
         except ValueError:
             if i == 0:  # a header
                 continue
-            raise MeshError(f"{p}: line {i + 1} is not three numbers: {ln.strip()!r}") from None
+            raise MeshError(f"{p}: line {i + 1} is not three numbers: "
+                            f"{ln.strip()!r}") from None
         if len(rows[-1]) != 3:
             raise MeshError(f"{p}: line {i + 1} has {len(rows[-1])} numbers, not 3 "
                             f"(ux, uy, uz)")
@@ -304,7 +306,8 @@ class DisplacementField(BoundaryCondition):
         """True when it prescribes a non-zero displacement somewhere (a field of zeros
         holds its set, as a fixed condition does)."""
         _, U = self.values(mesh)
-        return bool(self.scale != 0 and np.any(U[:, ["xyz".index(c) for c in self.components]]))
+        cols = ["xyz".index(c) for c in self.components]
+        return bool(self.scale != 0 and np.any(U[:, cols]))
 
     def apply(self, ctx: ConstraintContext) -> None:
         verts, frames = self.frames(ctx.mesh)
