@@ -48,6 +48,14 @@ def test_patch_on_a_sphere_keeps_geodesic_distances_and_is_tied_tight():
     assert proj.distance.max() < 1e-12 * 2 * R
     assert set(np.unique(mesh.part).tolist()) == {0, 1}
     assert len(mesh.vertex_sets["sensor/corners"]) == 4
+    # centred on a named set: its vertices' centroid, projected (the north pole here)
+    top = SurfaceMesh(p, t, vertex_sets={"cap": np.nonzero(p[:, 2] > 9.0)[0]})
+    on_set = place_patches(top, [_patch(shape="ellipse", length=2.0, width=2.0, size=0.4,
+                                        centre_set="cap")])
+    tri = on_set.triangle_sets["sensor"]
+    a = on_set.triangle_areas[tri]
+    c = (a[:, None] * on_set.points[on_set.triangles[tri]].mean(axis=1)).sum(0) / a.sum()
+    assert np.linalg.norm(c[:2]) < 1e-2 * np.linalg.norm(c)  # the patch's centre on the pole
 
 
 @pytest.mark.parametrize("angle", [0.0, 0.7, -2.0])
