@@ -13,8 +13,8 @@ host's normal there, counted from ``reference``), its element size and its part 
    principal axes of area (the two largest are the patch's plane; its part ids become
    ``part``).
 2. **Frame.** The centre is projected onto the host (closest point); the normal there is
-   the barycentric interpolation of the host's area-weighted vertex normals (smooth across
-   facets). The first tangent axis is ``reference`` projected onto the tangent plane (so it
+   the barycentric interpolation of the host's vertex normals
+   (:func:`gelshell.selectors.vertex_normals`; smooth across facets). The first tangent axis is ``reference`` projected onto the tangent plane (so it
    counts from a direction the user can name, e.g. the heart's long axis; default the
    global x axis, or y where x is nearly normal), turned by ``angle`` (radians, right-hand
    rule about the normal): the patch's length runs along it.
