@@ -14,9 +14,10 @@ host's normal there, counted from ``reference``), its element size and its part 
    ``part``).
 2. **Frame.** The centre is projected onto the host (closest point); the normal there is
    the barycentric interpolation of the host's vertex normals
-   (:func:`gelshell.selectors.vertex_normals`; smooth across facets). The first tangent axis is ``reference`` projected onto the tangent plane (so it
-   counts from a direction the user can name, e.g. the heart's long axis; default the
-   global x axis, or y where x is nearly normal), turned by ``angle`` (radians, right-hand
+   (:func:`gelshell.selectors.vertex_normals`; smooth across facets). The first tangent
+   axis is ``reference`` projected onto the tangent plane (so it counts from a direction
+   the user can name, e.g. the heart's long axis; default the global x axis, or y where x
+   is nearly normal), turned by ``angle`` (radians, right-hand
    rule about the normal): the patch's length runs along it.
 3. **Mapping.** Each flat point (s, t) is carried onto the host by a discrete geodesic walk
    from the centre: straight in the tangent plane in steps of at most half the host's
