@@ -489,7 +489,7 @@ def _solver(raw: Any, phase: Any) -> SolverConfig:
 def parse_config(raw: Mapping[str, Any], source: str | None = None) -> SimulationConfig:
     """Validate a configuration given as nested dicts (e.g. parsed TOML)."""
     _keys("", raw, {"name", "description", "geometry", "parts", "bc", "load", "obstacle",
-                    "set", "patch", "units", "solver", "phasefield", "output"},
+                    "set", "units", "patch", "solver", "phasefield", "output"},
           {"geometry", "parts"})
     name = _str("name", raw.get("name", Path(source).stem if source else "run"))
     # a plain folder name: no separator, and no leading dot ("." and ".." would put the

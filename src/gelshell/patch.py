@@ -13,10 +13,11 @@ host's normal there, counted from ``reference``), its element size and its part 
    principal axes of area (the two largest are the patch's plane; its part ids become
    ``part``).
 2. **Frame.** The centre is projected onto the host (closest point); the normal there is
-   the barycentric interpolation of the host's area-weighted vertex normals (smooth across
-   facets). The first tangent axis is ``reference`` projected onto the tangent plane (so it
-   counts from a direction the user can name, e.g. the heart's long axis; default the
-   global x axis, or y where x is nearly normal), turned by ``angle`` (radians, right-hand
+   the barycentric interpolation of the host's vertex normals
+   (:func:`gelshell.selectors.vertex_normals`; smooth across facets). The first tangent
+   axis is ``reference`` projected onto the tangent plane (so it counts from a direction
+   the user can name, e.g. the heart's long axis; default the global x axis, or y where x
+   is nearly normal), turned by ``angle`` (radians, right-hand
    rule about the normal): the patch's length runs along it.
 3. **Mapping.** Each flat point (s, t) is carried onto the host by a discrete geodesic walk
    from the centre: straight in the tangent plane in steps of at most half the host's
@@ -61,7 +62,7 @@ from .mesh import MeshError, SurfaceMesh
 from .schema import ConfigError, _keys, _num, _str, _table, _vec3
 
 __all__ = ["PatchConfig", "patches_from_config", "flat_patch", "place_patches",
-           "refine_near", "vertex_normals"]
+           "refine_near"]
 
 log = logging.getLogger(__name__)
 
@@ -134,8 +135,9 @@ class PatchConfig:
             if kw.get("corner_radius", 0.0) and kw["shape"] != "rectangle":
                 raise ConfigError(f"{path}.corner_radius: only for a rectangle")
             if kw.get("corner_radius", 0.0) >= 0.5 * min(kw["length"], kw["width"]):
+                half = 0.5 * min(kw["length"], kw["width"])
                 raise ConfigError(f"{path}.corner_radius = {kw['corner_radius']}: must be < "
-                                  f"half the shorter side ({0.5 * min(kw['length'], kw['width'])})")
+                                  f"half the shorter side ({half})")
         if "refine_margin" in kw and "refine" not in kw:
             raise ConfigError(f"{path}.refine_margin: only with 'refine'")
         return cls(**kw)
@@ -256,15 +258,6 @@ def _patch_file(path: str) -> SurfaceMesh:
 
 
 # ------------------------------------------------------------------ host geometry
-def vertex_normals(mesh: SurfaceMesh) -> np.ndarray:
-    """(n, 3) unit vertex normals: the sum of the adjacent triangles' area vectors."""
-    acc = np.zeros((mesh.n_vertices, 3))
-    for k in range(3):
-        np.add.at(acc, mesh.triangles[:, k], mesh._area_vectors)
-    nrm = np.linalg.norm(acc, axis=1, keepdims=True)
-    return np.divide(acc, nrm, out=np.zeros_like(acc), where=nrm > 0)
-
-
 def _on_host(host: SurfaceMesh, normals: np.ndarray, x: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(foot (k, 3), unit normal there (k, 3), triangle (k,)) of points x (k, 3)."""
@@ -339,7 +332,9 @@ def _mapped(host: SurfaceMesh, cfg: PatchConfig) -> tuple[SurfaceMesh, np.ndarra
     else:
         flat = flat_patch(cfg.shape, cfg.length, cfg.width, cfg.size,  # type: ignore[arg-type]
                           cfg.corner_radius)
-    normals = vertex_normals(host)
+    from .selectors import vertex_normals
+
+    normals = vertex_normals(host.points, host.triangles)
     c, n, _ = _on_host(host, normals, _centre(host, cfg)[None, :])
     a1, a2 = _frame(n[0], cfg.reference, cfg.angle)
     pts, nrm, tri = _walk(host, normals, c[0], n[0], a1, a2, flat.points[:, :2])

@@ -94,12 +94,13 @@ def configure_mesh(cfg: SimulationConfig, mesh: SurfaceMesh) -> SurfaceMesh:
     mesh file's unit to the configuration's (``geometry.unit`` -> ``[units] length``), its
     named sets added (``[[set]]``, :func:`gelshell.selectors.define_sets`: selected on the
     face as given, in the configuration's units), moved to the mid-surface
-    (``geometry.offset``, :mod:`gelshell.geometry.offset`), then its patches placed
-    (``[[patch]]``, :func:`gelshell.patch.place_patches`: on the mid-surface, which the
-    shell is; a patch may be centred on a set). Then a warning when the mesh size, the
-    thicknesses and the phase-field lengths differ by orders of magnitude (a unit mistake,
-    :func:`scale_warnings`). ``gelshell info FILE --config`` shows the same mesh a run
-    would use."""
+    (``geometry.offset``, :mod:`gelshell.geometry.offset`), its patches placed
+    (``[[patch]]``, :func:`gelshell.patch.place_patches`: after the sets, so that a patch
+    may be centred on one, and on the reference surface the shell is integrated about, as
+    the built-in heart's sensor lies on its mid-wall). Then a warning when the mesh size,
+    the thicknesses and the phase-field lengths differ by orders of magnitude (a unit
+    mistake, :func:`scale_warnings`). ``gelshell info FILE --config`` shows the same mesh a
+    run would use."""
     g = cfg.geometry
     if g.unit is not None and cfg.units.length is not None and g.unit != cfg.units.length:
         from .config import LENGTH_UNITS
