@@ -322,11 +322,13 @@ NOTCH = dict(width=1.0, height=1.0, a=0.5, t=0.01, Gc=0.01, l=0.05, delta=0.12)
 
 def notched_plate_model(h_ratio: float = 2.0, l: float | None = None,
                         laplacian: str = "intrinsic", model: str = "AT2",
+                        precrack: bool = False,
                         **overrides: float) -> tuple[FractureModel, dict[str, float]]:
     """The notched plate (:data:`NOTCH`) with element size l / h_ratio in a band of
     half-width 3 l around the ligament (gmsh, slit=True) and size 2 l elsewhere, phase-field
     ``model`` "AT2" or "AT1"; ``notch_width`` (an override, in units of l; default 0, the
-    slit) > 0 for a U-notch of that width with a semicircular root whose apex is the tip.
+    slit) > 0 for a U-notch of that width with a semicircular root whose apex is the tip;
+    ``precrack`` True: no slit, the notch is a phase-field pre-crack (p = 0 on its line).
     Returns the model and the parameters used."""
     from ..geometry.plate import notched_plate as plate_mesh
 
@@ -337,7 +339,7 @@ def notched_plate_model(h_ratio: float = 2.0, l: float | None = None,
     prm["h"] = prm["l"] / h_ratio
     prm.setdefault("notch_width", 0.0)
     mesh = plate_mesh(prm["width"], prm["height"], prm["a"], size=2 * prm["l"],
-                      refine_size=prm["h"], refine_width=3 * prm["l"], slit=True,
+                      refine_size=prm["h"], refine_width=3 * prm["l"], slit=not precrack,
                       notch_width=prm["notch_width"] * prm["l"])
     vs = dict(mesh.vertex_sets)
     vs["all"] = np.arange(mesh.n_vertices)
@@ -346,7 +348,7 @@ def notched_plate_model(h_ratio: float = 2.0, l: float | None = None,
            Displacement.fixed("top", "x"), Displacement.prescribed("top", y=prm["delta"])]
     model = FractureModel(mesh, Section(prm["t"], Hydrogel(1.0, 2.17, 1e-3)),
                           PhaseFieldParams(prm["Gc"], prm["l"], model), bcs,
-                          laplacian=laplacian,
+                          laplacian=laplacian, precrack=("notch",) if precrack else (),
                           separate=("bottom", "top"))
     return model, prm
 
@@ -402,21 +404,24 @@ def notched_plate_energy(model: FractureModel, res: FractureResult,
             "bulk": float(e[~near & inner].sum() / unit)}
 
 
-def notched_plate_at1(fine: bool = False) -> list[Check]:
+def notched_plate_at1(fine: bool = False, notch_width: float = 8.0) -> list[Check]:
     """The notched plate of :func:`notched_plate` with AT1 (b/l = 10, h = l/2; --fine:
-    l/4): the crack starts at the notch, runs straight to the far edge
-    (:func:`notched_plate_checks` without its AT2 energy check), no diffuse damage (the
-    crack energy further than 6 l from the crack line and from the far edge below 1 % of
-    Gc t b, :func:`notched_plate_energy`: AT1 is elastic below its threshold), the
-    dissipated energy within 10 % of Gc t (b + pi l / 2)(1 + 3 h / (16 l)) (the crack,
-    the half-disc cap of AT1's profile around the slit tip where the crack starts, and the
-    core excess of a crack one element wide; docs/phasefield.md#6-at1-an-elastic-threshold),
-    and the bounds 0 <= p <= 1, p
-    non-increasing, in every step (shown as 1 + violation). The issue's criterion, the
-    total within 10 % of Gc t b, is not met at b/l = 10 (1.22-1.32 over h = l/8 ... l/2,
-    measured in docs/phasefield.md): the tip cap alone is pi l/(2 b) = 0.16 of it."""
+    l/4) and, by default, a U-notch of width 2 D = 8 l (semicircular root, apex at the
+    slit's tip; ``notch_width`` in units of l, 0 for the slit): the crack starts at the
+    notch, runs straight to the far edge (:func:`notched_plate_checks` without its AT2
+    energy check), no diffuse damage (the crack energy further than 6 l from the crack line
+    and from the far edge below 1 % of Gc t b, :func:`notched_plate_energy`: AT1 is elastic
+    below its threshold), the dissipated energy within 10 % of Gc t (b + cap)(1 + 3 h /
+    (16 l)) (the crack; the cap behind its start, :func:`at1_tip_cap`: 0.2025 l behind the
+    U-notch's root, pi l / 2 behind a slit's tip; the core excess of a crack one element
+    wide), and the bounds 0 <= p <= 1, p non-increasing, in every step (shown as 1 +
+    violation). Why the U-notch: behind a slit's tip the damage band wraps round the
+    crack's start in material (16 % of Gc t b at b/l = 10); a root of radius D leaves
+    almost none there. The issue's criterion, the total within 10 % of Gc t b, is still not
+    met at b/l = 10 (1.17 / 1.14 / 1.13 over h = l/2 ... l/8: the history field's process
+    zone and the damage along the root; docs/phasefield.md#6-at1-an-elastic-threshold)."""
     h_ratio = 4.0 if fine else 2.0
-    model, prm = notched_plate_model(h_ratio, model="AT1")
+    model, prm = notched_plate_model(h_ratio, model="AT1", notch_width=notch_width)
     res = run_fracture(model, 1.0, n_steps=10, options=FractureOptions(dlam_max=0.1))
     name = "notched-plate-at1"
     out = [c for c in notched_plate_checks(model, res, prm, name=name)
@@ -425,7 +430,8 @@ def notched_plate_at1(fine: bool = False) -> list[Check]:
         return out
     b, l = prm["width"] - prm["a"], prm["l"]
     split = notched_plate_energy(model, res, prm)
-    ref = prm["Gc"] * prm["t"] * (b + np.pi * l / 2) * (1 + 3 / (16 * h_ratio))
+    cap = at1_tip_cap(l, 0.5 * notch_width * l)
+    ref = prm["Gc"] * prm["t"] * (b + cap) * (1 + 3 / (16 * h_ratio))
     out += [Check(name, "1 + bulk energy / (Gc t b)", 1.0, 1.0 + split["bulk"], 0.01),
             Check(name, "dissipated vs crack + tip cap", ref, res.dissipated, 0.10),
             Check(name, "1 + bound violation", 1.0, 1.0 + bound_violation(res), 0.0)]
