@@ -60,17 +60,20 @@ def _mesh_plate(width: float, height: float, a: float, size: float, refine_size:
     with gmsh_session("notched_plate") as gmsh:
         occ = gmsh.model.occ
         rect = occ.addRectangle(0.0, 0.0, 0.0, W, H)
-        p_tip = occ.addPoint(a, 0.5 * H, 0.0)
-        p_right = occ.addPoint(W, 0.5 * H, 0.0)
-        lig = occ.addLine(p_tip, p_right)
         if R > 0:
+            p_tip = occ.addPoint(a, 0.5 * H, 0.0)
+            p_right = occ.addPoint(W, 0.5 * H, 0.0)
+            lig = occ.addLine(p_tip, p_right)
             slot = occ.addRectangle(-R, 0.5 * H - R, 0.0, a, 2 * R)  # past x = 0: a clean cut
             root = occ.addDisk(a - R, 0.5 * H, 0.0, R, R)
             cut, _ = occ.cut([(2, rect)], [(2, slot), (2, root)])
             faces, _ = occ.fragment(cut, [(1, lig)])
-        else:
+        else:  # the entities in the order of session 8: the same mesh as before
             p_left = occ.addPoint(0.0, 0.5 * H, 0.0)
+            p_tip = occ.addPoint(a, 0.5 * H, 0.0)
+            p_right = occ.addPoint(W, 0.5 * H, 0.0)
             notch = occ.addLine(p_left, p_tip)
+            lig = occ.addLine(p_tip, p_right)
             faces, _ = occ.fragment([(2, rect)], [(1, notch), (1, lig)])
         occ.synchronize()
         if sum(1 for d, _ in faces if d == 2) != 2:
