@@ -33,7 +33,8 @@ would close it.
 
 Named sets (edge set and vertex set of the same name): ``bottom`` (y = 0), ``top``
 (y = H), ``left`` (x = 0), ``right`` (x = W), ``ligament`` (y = H/2, a <= x <= W), and
-``notch_upper`` / ``notch_lower`` (slit) or ``notch`` (pre-crack); vertex set ``tip``.
+``notch_upper`` / ``notch_lower`` (slit) or ``notch`` (pre-crack line, or the U-notch's
+surface); vertex set ``tip``.
 """
 
 from __future__ import annotations
