@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gelshell.bcs import Displacement, DisplacementField, build_constraints
-from gelshell.bcs.field import read_field
+from gelshell.bcs.field import read_field, read_frames
 from gelshell.config import parse_config
 from gelshell.fracture import FractureModel, FractureOptions, run_fracture
 from gelshell.geometry.simple import rectangle
@@ -175,3 +175,17 @@ def test_field_frames_follow_the_load_factor(tmp_path):
                                U[mesh.vertex_sets["right"]][:, [0, 2]] / 4, atol=1e-15)
     minp = cycle.column("min_p")
     assert minp[-1] <= minp[lam <= 0.25 + 1e-12].min() + 1e-12 and minp[-1] < 0.9
+
+
+def test_field_npy_file_errors_are_one_line(tmp_path):
+    """A missing .npy (alone or in a list of frames) and an object .npy (it would need
+    pickle) are MeshErrors naming the file, not a numpy traceback."""
+    np.save(tmp_path / "ok.npy", np.zeros((4, 3)))
+    np.save(tmp_path / "obj.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    for files, msg in ((str(tmp_path / "nope.npy"), r"nope.npy: no such displacement file"),
+                       ([str(tmp_path / "nope.npy"), str(tmp_path / "ok.npy")],
+                        r"nope.npy: no such displacement file"),
+                       ([str(tmp_path / "obj.npy")], r"obj.npy: not a numeric .npy array")):
+        with pytest.raises(MeshError, match=msg):
+            read_frames(files)
+    assert read_frames([str(tmp_path / "ok.npy")] * 2)[0].shape == (2, 4, 3)

@@ -69,7 +69,7 @@ def read_field(path: str | Path, array: str | None = None
         raise MeshError(f"{p}: no such displacement file")
     mesh = None
     if ext == ".npy":
-        values = np.load(p, allow_pickle=False)
+        values = _load_npy(p)
     elif ext == ".csv":
         values = _read_csv(p)
     elif ext in _MESH_DATA:
@@ -99,10 +99,9 @@ def read_frames(files: str | Sequence[str], array: str | None = None
     names = [files] if isinstance(files, str) else list(files)
     frames, mesh = [], None
     for name in names:
-        if Path(name).suffix.lower() == ".npy" and np.load(name, mmap_mode="r").ndim == 3:
-            stack = np.load(name, allow_pickle=False)
-            for k in range(len(stack)):
-                frames.append(_checked(Path(name), stack[k]))
+        if Path(name).suffix.lower() == ".npy":  # (n, 3), or (K, n, 3): K frames
+            stack = _load_npy(Path(name))
+            frames += [_checked(Path(name), f) for f in (stack if stack.ndim == 3 else [stack])]
             continue
         values, m = read_field(name, array)
         if mesh is not None and m is not None and m.n_vertices != mesh.n_vertices:
@@ -115,6 +114,18 @@ def read_frames(files: str | Sequence[str], array: str | None = None
         raise MeshError(f"{names[0]}: the frames have different numbers of rows "
                         f"({', '.join(map(str, lengths))})")
     return np.stack(frames), mesh
+
+
+def _load_npy(p: Path) -> np.ndarray:
+    """The array of a .npy file; MeshError (one line, naming the file) when it is missing
+    or not a plain numeric array (an object array would need pickle, which a data file
+    must not run)."""
+    if not p.is_file():
+        raise MeshError(f"{p}: no such displacement file")
+    try:
+        return np.load(p, allow_pickle=False)
+    except (ValueError, OSError) as exc:
+        raise MeshError(f"{p}: not a numeric .npy array ({exc})") from None
 
 
 def _checked(p: Path, values: np.ndarray) -> np.ndarray:
