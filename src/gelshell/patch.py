@@ -12,8 +12,9 @@ host's normal there, counted from ``reference``), its element size and its part 
    is meshed by the same function); a patch file's vertices are taken in their own
    principal axes of area (the two largest are the patch's plane; its part ids become
    ``part``).
-2. **Frame.** The centre is projected onto the host (closest point); the normal there is
-   the barycentric interpolation of the host's vertex normals
+2. **Frame.** The centre is projected onto the host (closest point; a centre farther from
+   the host than the patch's diameter is an error, a typo rather than a placement); the
+   normal there is the barycentric interpolation of the host's vertex normals
    (:func:`gelshell.selectors.vertex_normals`; smooth across facets). The first tangent
    axis is ``reference`` projected onto the tangent plane (so it counts from a direction
    the user can name, e.g. the heart's long axis; default the global x axis, or y where x
@@ -335,7 +336,18 @@ def _mapped(host: SurfaceMesh, cfg: PatchConfig) -> tuple[SurfaceMesh, np.ndarra
     from .selectors import vertex_normals
 
     normals = vertex_normals(host.points, host.triangles)
-    c, n, _ = _on_host(host, normals, _centre(host, cfg)[None, :])
+    given = _centre(host, cfg)
+    c, n, _ = _on_host(host, normals, given[None, :])
+    # a centre farther from the surface than the patch is large is a typo, not a
+    # placement: the projection would silently put the patch somewhere else
+    extent = 2.0 * float(np.linalg.norm(flat.points[:, :2], axis=1).max(initial=0.0))
+    gap = float(np.linalg.norm(c[0] - given))
+    if gap > extent:
+        key = "centre" if cfg.centre is not None else f"centre_set {cfg.centre_set!r}"
+        raise MeshError(f"patch {cfg.name!r}: {key} "
+                        f"({', '.join(f'{x:.6g}' for x in given)}) is {gap:.4g} from the "
+                        f"surface, more than the patch's diameter {extent:.4g}; give a point "
+                        f"on or near the surface")
     a1, a2 = _frame(n[0], cfg.reference, cfg.angle)
     pts, nrm, tri = _walk(host, normals, c[0], n[0], a1, a2, flat.points[:, :2])
     patch = flat.replace(points=pts)
