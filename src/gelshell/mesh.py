@@ -350,21 +350,26 @@ class SurfaceMesh:
         return float(self.triangle_areas.sum())
 
     # ----------------------------------------------------------------- sets
-    def edge_set_indices(self, name: str) -> np.ndarray:
-        """Edge indices of the named edge set (MeshError if a pair is not a mesh edge)."""
-        pairs = self.edge_sets[name]
+    def edge_indices(self, pairs: np.ndarray, what: str = "edge") -> np.ndarray:
+        """(k,) indices into :attr:`edges` of the vertex pairs (k, 2), either order
+        (MeshError naming ``what`` if a pair is not a mesh edge). :attr:`edges` is sorted
+        lexicographically, so this is one binary search."""
+        pairs = np.sort(np.asarray(pairs, np.int64).reshape(-1, 2), axis=1)
         if len(pairs) == 0:
             return np.zeros(0, np.int64)
         e = self.edges
         key = e[:, 0] * self.n_vertices + e[:, 1]
         q = pairs[:, 0] * self.n_vertices + pairs[:, 1]
-        pos = np.searchsorted(key, q)
-        pos = np.clip(pos, 0, len(key) - 1)
+        pos = np.clip(np.searchsorted(key, q), 0, len(key) - 1)
         bad = key[pos] != q
         if bad.any():
             a, b = pairs[np.argmax(bad)]
-            raise MeshError(f"edge set {name!r}: ({a}, {b}) is not an edge of the mesh")
+            raise MeshError(f"{what}: ({a}, {b}) is not an edge of the mesh")
         return pos.astype(np.int64)
+
+    def edge_set_indices(self, name: str) -> np.ndarray:
+        """Edge indices of the named edge set (MeshError if a pair is not a mesh edge)."""
+        return self.edge_indices(self.edge_sets[name], f"edge set {name!r}")
 
     def edge_set_vertices(self, name: str) -> np.ndarray:
         """Sorted unique vertices of the named edge set."""

@@ -440,7 +440,7 @@ def _split(mesh: SurfaceMesh, marked: np.ndarray) -> SurfaceMesh:
     esets = {}
     for name, pairs in mesh.edge_sets.items():
         pairs = np.sort(np.asarray(pairs, np.int64).reshape(-1, 2), axis=1)
-        ei = _edge_index(mesh, pairs)
+        ei = mesh.edge_indices(pairs, f"edge set {name!r}")
         mm = mid[ei]
         whole = pairs[mm < 0]
         halves = np.vstack([np.column_stack([pairs[mm >= 0, 0], mm[mm >= 0]]),
@@ -455,13 +455,6 @@ def _split(mesh: SurfaceMesh, marked: np.ndarray) -> SurfaceMesh:
                                      or [np.zeros(0, np.int64)])
     return SurfaceMesh(pts, triangles, vertex_sets=vsets, edge_sets=esets,
                        triangle_sets=tsets, part=mesh.part[parent_of])
-
-
-def _edge_index(mesh: SurfaceMesh, pairs: np.ndarray) -> np.ndarray:
-    """Edge indices of sorted vertex pairs (k, 2) (all edges of the mesh)."""
-    key = mesh.edges[:, 0] * mesh.n_vertices + mesh.edges[:, 1]
-    q = pairs[:, 0] * mesh.n_vertices + pairs[:, 1]
-    return np.searchsorted(key, q)  # edges are sorted lexicographically
 
 
 # ------------------------------------------------------------------ placing

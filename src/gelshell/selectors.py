@@ -350,9 +350,7 @@ def _select(mesh: Any, d: SetDefinition) -> np.ndarray:
         loop = mesh.boundary_loops[k]
         if on == "vertices":
             return np.unique(loop)
-        pairs = np.sort(np.column_stack([loop, np.roll(loop, -1)]), axis=1)
-        key = mesh.edges[:, 0] * mesh.n_vertices + mesh.edges[:, 1]
-        e = np.searchsorted(key, pairs[:, 0] * mesh.n_vertices + pairs[:, 1])
+        e = mesh.edge_indices(np.column_stack([loop, np.roll(loop, -1)]))
         if on == "edges":
             return np.unique(e)
         return np.unique(mesh.edge_triangles[e, 0])  # the triangles along the loop
