@@ -64,7 +64,7 @@ from .contact import Obstacle, obstacle_from_config
 from .loads import ConfigLoad, load_from_config
 from .materials import MATERIALS, Hydrogel, Material
 from .patch import PatchConfig, patches_from_config
-from .schema import ConfigError, _fmt, _keys, _num, _str, _table
+from .schema import ConfigError, _fmt, _keys, _num, _str, _table, _unique_names
 from .selectors import SetDefinition, set_from_config
 
 __all__ = ["ConfigError", "SimulationConfig", "GeometryConfig", "PartConfig", "SolverConfig",
@@ -575,20 +575,14 @@ def check_sets(cfg: SimulationConfig, mesh: Any) -> None:
 def _sets(raw: list[Any]) -> tuple[SetDefinition, ...]:
     """The [[set]] tables (gelshell.selectors); ConfigError for a name given twice."""
     out = tuple(set_from_config(i, t) for i, t in enumerate(raw))
-    names = [d.name for d in out]
-    for i, n in enumerate(names):
-        if n in names[:i]:
-            raise ConfigError(f"set[{i}].name = {n!r}: given twice")
+    _unique_names("set", [d.name for d in out])
     return out
 
 
 def _obstacles(raw: list[Any]) -> tuple[Obstacle, ...]:
     """The [[obstacle]] tables (gelshell.contact); ConfigError for a repeated name."""
     out = tuple(obstacle_from_config(i, o) for i, o in enumerate(raw))
-    names = [o.name for o in out]
-    for i, n in enumerate(names):
-        if n in names[:i]:
-            raise ConfigError(f"obstacle[{i}].name = {n!r}: given twice")
+    _unique_names("obstacle", [o.name for o in out])
     return out
 
 

@@ -60,7 +60,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .mesh import MeshError, SurfaceMesh
-from .schema import ConfigError, _keys, _num, _str, _table, _vec3
+from .schema import ConfigError, _keys, _num, _str, _table, _unique_names, _vec3
 
 __all__ = ["PatchConfig", "patches_from_config", "flat_patch", "place_patches",
            "refine_near"]
@@ -161,10 +161,7 @@ def patches_from_config(raw: Any, source: str | None = None) -> tuple[PatchConfi
     if not isinstance(raw, list):
         raise ConfigError("patch: must be a list of tables ([[patch]])")
     out = tuple(PatchConfig.from_config(i, p) for i, p in enumerate(raw))
-    names = [p.name for p in out]
-    for i, n in enumerate(names):
-        if n in names[:i]:
-            raise ConfigError(f"patch[{i}].name = {n!r}: given twice")
+    _unique_names("patch", [p.name for p in out])
     if source is not None:
         out = tuple(p.relative_to(Path(source).parent) for p in out)
     return out

@@ -8,7 +8,7 @@ validate them here without importing :mod:`gelshell.config`.
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 __all__ = ["ConfigError"]
 
@@ -69,3 +69,11 @@ def _keys(path: str, table: Mapping[str, Any], allowed: set[str],
     if missing:
         where = f"[{path}]" if path else "the configuration"
         raise ConfigError(f"{where} needs {missing[0]!r}")
+
+
+def _unique_names(key: str, names: Sequence[str]) -> None:
+    """ConfigError naming ``key[i].name`` for the first name given twice in a list of
+    tables ([[set]], [[patch]], [[obstacle]]: each names what the others refer to)."""
+    for i, n in enumerate(names):
+        if n in names[:i]:
+            raise ConfigError(f"{key}[{i}].name = {n!r}: given twice")
