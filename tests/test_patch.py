@@ -147,6 +147,8 @@ def test_patch_tables_and_errors():
                      ({"size": -1}, "must be > 0")):
         with pytest.raises(ConfigError, match=msg):
             parse_config({**base, "patch": [{**table, **bad}]})
+    with pytest.raises(ConfigError, match=r"patch\[1\]\.name = 's': given twice"):
+        parse_config({**base, "patch": [table, table]})
     host = rectangle(4, 4, 4.0, 4.0)
     with pytest.raises(MeshError, match="already has a set 'left'"):
         place_patches(host, [_patch(name="left", length=1.0, width=1.0, size=0.5,
