@@ -156,7 +156,8 @@ def test_patch_tables_and_errors():
     with pytest.raises(MeshError, match="part 0 is already a part"):
         place_patches(host, [_patch(length=1.0, width=1.0, size=0.5, centre=[2, 2, 0],
                                     part=0)])
-    # a centre 3 above the plane, beyond the patch's diameter (1.41): a typo, not a placement
+    # a centre 3 above the plane, beyond the patch's diameter (1.41) and a tenth of the
+    # plane's size (0.57): a typo, not a placement
     with pytest.raises(MeshError, match=r"centre \(2, 2, 3\) is 3 from the surface"):
         place_patches(host, [_patch(length=1.0, width=1.0, size=0.5, centre=[2, 2, 3])])
     assert place_patches(host, [_patch(length=1.0, width=1.0, size=0.5,

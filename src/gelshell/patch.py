@@ -13,8 +13,9 @@ host's normal there, counted from ``reference``), its element size and its part 
    principal axes of area (the two largest are the patch's plane; its part ids become
    ``part``).
 2. **Frame.** The centre is projected onto the host (closest point; a centre farther from
-   the host than the patch's diameter is an error, a typo rather than a placement); the
-   normal there is the barycentric interpolation of the host's vertex normals
+   the host than both the patch's diameter and a tenth of the host's size is an error, a
+   typo rather than a placement); the normal there is the barycentric interpolation of
+   the host's vertex normals
    (:func:`gelshell.selectors.vertex_normals`; smooth across facets). The first tangent
    axis is ``reference`` projected onto the tangent plane (so it counts from a direction
    the user can name, e.g. the heart's long axis; default the global x axis, or y where x
@@ -335,16 +336,19 @@ def _mapped(host: SurfaceMesh, cfg: PatchConfig) -> tuple[SurfaceMesh, np.ndarra
     normals = vertex_normals(host.points, host.triangles)
     given = _centre(host, cfg)
     c, n, _ = _on_host(host, normals, given[None, :])
-    # a centre farther from the surface than the patch is large is a typo, not a
-    # placement: the projection would silently put the patch somewhere else
-    extent = 2.0 * float(np.linalg.norm(flat.points[:, :2], axis=1).max(initial=0.0))
+    # a centre farther from the surface than the patch is large (and than a tenth of the
+    # surface: a centre given on a wall's face, half a thickness from the mid-surface
+    # the patch goes on, is fine) is a typo, not a placement: the projection would
+    # silently put the patch somewhere else
+    diameter = 2.0 * float(np.linalg.norm(flat.points[:, :2], axis=1).max(initial=0.0))
+    bound = max(diameter, 0.1 * float(np.linalg.norm(np.ptp(host.points, axis=0))))
     gap = float(np.linalg.norm(c[0] - given))
-    if gap > extent:
+    if gap > bound:
         key = "centre" if cfg.centre is not None else f"centre_set {cfg.centre_set!r}"
         raise MeshError(f"patch {cfg.name!r}: {key} "
                         f"({', '.join(f'{x:.6g}' for x in given)}) is {gap:.4g} from the "
-                        f"surface, more than the patch's diameter {extent:.4g}; give a point "
-                        f"on or near the surface")
+                        f"surface, more than the patch's diameter {diameter:.4g} and a "
+                        f"tenth of the surface's size; give a point on or near the surface")
     a1, a2 = _frame(n[0], cfg.reference, cfg.angle)
     pts, nrm, tri = _walk(host, normals, c[0], n[0], a1, a2, flat.points[:, :2])
     patch = flat.replace(points=pts)
