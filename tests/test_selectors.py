@@ -299,3 +299,19 @@ on = "triangles"
     assert "east: 48 triangles  [[set]]" in out  # half of 2 rings x 24 x 2 triangles
     assert sorted(p.name for p in (tmp_path / "pics").iterdir()) == \
         ["set_east.png", "set_hole.png"]
+
+
+def test_info_with_a_config_on_a_broken_mesh_says_the_sets_are_not_made(tmp_path, capsys):
+    """A mesh with errors gets no sets, and info says so instead of printing nothing."""
+    from gelshell.cli import main
+    from gelshell.io import write_mesh
+
+    # three triangles on one edge: non-manifold, an error the validator cannot repair
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1.0]])
+    write_mesh(tmp_path / "nm.obj", SurfaceMesh(pts, np.array([[0, 1, 2], [1, 0, 3],
+                                                               [0, 1, 4]])))
+    (tmp_path / "c.toml").write_text('[geometry]\nfile = "nm.obj"\n[[parts]]\n'
+                                     'thickness = 0.1\n')
+    assert main(["info", str(tmp_path / "nm.obj"), "--config", str(tmp_path / "c.toml"),
+                 "--no-pictures"]) == 1
+    assert "c.toml: not made (the mesh has errors)" in capsys.readouterr().out

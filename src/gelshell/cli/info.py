@@ -42,6 +42,8 @@ def run(args: argparse.Namespace) -> int:
     if mesh is None:
         print(f"  {raw.n_vertices} vertices, {raw.n_triangles} triangles (as read; not usable)")
         print(report.format())
+        if cfg is not None:
+            print(f"sets with {args.config}: not made (the mesh has errors)")
         return 1
     s = mesh.summary()
     print(f"  {s['vertices']} vertices, {s['triangles']} triangles, {s['edges']} edges")
@@ -58,6 +60,8 @@ def run(args: argparse.Namespace) -> int:
     print(report.format())
     if cfg is not None and report.ok:
         _config_sets(cfg, mesh, args)
+    elif cfg is not None:
+        print(f"sets with {args.config}: not made (the mesh has errors)")
     return 0 if report.ok else 1
 
 
