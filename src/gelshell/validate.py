@@ -502,7 +502,8 @@ def _check_input(fx: _Findings, points: object, triangles: object,
 
 # --------------------------------------------------------------------- stage 2: vertices
 def _check_vertices(fx: _Findings, p0: np.ndarray, t0: np.ndarray, tol: float | None
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                               np.ndarray]:
     """Repeated indices, duplicate vertices (merge), collapse, unreferenced vertices.
 
     Returns p1 (n1, 3), t1 (m, 3) renumbered, old2new (n,) (-1 = dropped), new2old (n1,),
