@@ -295,6 +295,7 @@ on = "triangles"
     assert main(["info", str(tmp_path / "ring.stl"), "--config", str(tmp_path / "c.toml"),
                  "--pictures", str(tmp_path / "pics")]) == 0
     out = capsys.readouterr().out
+    assert "c.toml: 72 vertices, 96 triangles, parts [0]" in out  # as the file: no patch
     assert "hole: 24 edges  [[set]]" in out
     assert "east: 48 triangles  [[set]]" in out  # half of 2 rings x 24 x 2 triangles
     assert sorted(p.name for p in (tmp_path / "pics").iterdir()) == \

@@ -68,10 +68,15 @@ def run(args: argparse.Namespace) -> int:
 def _config_sets(cfg: object, mesh: object, args: argparse.Namespace) -> None:
     """The sets of ``mesh`` as the configuration makes them: each with its kind and size
     (the configuration's own marked), and a picture of each unless ``--no-pictures``."""
+    import numpy as np
+
     from ..run import configure_mesh
 
     out = configure_mesh(cfg, mesh)  # type: ignore[arg-type]
     mine = {d.name for d in cfg.sets}  # type: ignore[attr-defined]
+    # the run's mesh can differ from the file's (units, offset, refinement, patches)
+    print(f"mesh with {args.config}: {out.n_vertices} vertices, {out.n_triangles} "
+          f"triangles, parts {sorted(int(p) for p in np.unique(out.part))}")
     print(f"sets with {args.config}:")
     names: list[str] = []
     for kind, sets in (("vertices", out.vertex_sets), ("edges", out.edge_sets),
