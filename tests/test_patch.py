@@ -144,7 +144,9 @@ def test_patch_tables_and_errors():
                      ({"shape": "file"}, "needs 'file'"),
                      ({"corner_radius": 0.5}, "must be < half"),
                      ({"shape": "ellipse", "corner_radius": 0.1}, "only for a rectangle"),
-                     ({"size": -1}, "must be > 0")):
+                     ({"size": -1}, "must be > 0"),
+                     ({"angle": 30}, r"in radians, at most 2 pi \(if degrees were meant: "
+                                     r"0.523599\)")):
         with pytest.raises(ConfigError, match=msg):
             parse_config({**base, "patch": [{**table, **bad}]})
     with pytest.raises(ConfigError, match=r"patch\[1\]\.name = 's': given twice"):

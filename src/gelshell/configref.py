@@ -225,7 +225,7 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
                              "surface)"),
         "centre_set": ("", "or a set whose vertices' centroid is the centre"),
         "angle": ("rad", "turn of the length axis about the surface normal, from "
-                         "`reference`"),
+                         "`reference` (radians, |angle| <= 2 pi)"),
         "reference": ("-", "direction the angle counts from, projected onto the tangent "
                            "plane (default x, or y where x is nearly normal)"),
         "size": ("length", "element size of a generated patch"),

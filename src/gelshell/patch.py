@@ -109,6 +109,11 @@ class PatchConfig:
                 kw[k] = _num(f"{path}.{k}", t[k], ge=0)
         if "angle" in t:
             kw["angle"] = _num(f"{path}.angle", t["angle"])
+            # radians, while a [[set]] normal cone's angle is in degrees: a turn beyond a
+            # full one is never needed, so it is the other unit
+            if abs(kw["angle"]) > 2 * math.pi:
+                raise ConfigError(f"{path}.angle = {t['angle']}: in radians, at most 2 pi "
+                                  f"(if degrees were meant: {math.radians(kw['angle']):.6g})")
         if "part" in t:
             kw["part"] = _num(f"{path}.part", t["part"], ge=0, integer=True)
         for k in ("centre", "reference"):
