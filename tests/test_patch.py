@@ -144,9 +144,13 @@ def test_patch_tables_and_errors():
                      ({"shape": "file"}, "needs 'file'"),
                      ({"corner_radius": 0.5}, "must be < half"),
                      ({"shape": "ellipse", "corner_radius": 0.1}, "only for a rectangle"),
-                     ({"size": -1}, "must be > 0")):
+                     ({"size": -1}, "must be > 0"),
+                     ({"angle": 30}, r"in radians, at most 2 pi \(if degrees were meant: "
+                                     r"0.523599\)")):
         with pytest.raises(ConfigError, match=msg):
             parse_config({**base, "patch": [{**table, **bad}]})
+    with pytest.raises(ConfigError, match=r"patch\[1\]\.name = 's': given twice"):
+        parse_config({**base, "patch": [table, table]})
     host = rectangle(4, 4, 4.0, 4.0)
     with pytest.raises(MeshError, match="already has a set 'left'"):
         place_patches(host, [_patch(name="left", length=1.0, width=1.0, size=0.5,
@@ -154,6 +158,12 @@ def test_patch_tables_and_errors():
     with pytest.raises(MeshError, match="part 0 is already a part"):
         place_patches(host, [_patch(length=1.0, width=1.0, size=0.5, centre=[2, 2, 0],
                                     part=0)])
+    # a centre 3 above the plane, beyond the patch's diameter (1.41) and a tenth of the
+    # plane's size (0.57): a typo, not a placement
+    with pytest.raises(MeshError, match=r"centre \(2, 2, 3\) is 3 from the surface"):
+        place_patches(host, [_patch(length=1.0, width=1.0, size=0.5, centre=[2, 2, 3])])
+    assert place_patches(host, [_patch(length=1.0, width=1.0, size=0.5,
+                                       centre=[2, 2, 0.5])]).n_triangles > host.n_triangles
     with pytest.raises(MeshError, match="no set 'nowhere'"):
         place_patches(host, [_patch(length=1.0, width=1.0, size=0.5,
                                     centre_set="nowhere")])

@@ -12,8 +12,10 @@ host's normal there, counted from ``reference``), its element size and its part 
    is meshed by the same function); a patch file's vertices are taken in their own
    principal axes of area (the two largest are the patch's plane; its part ids become
    ``part``).
-2. **Frame.** The centre is projected onto the host (closest point); the normal there is
-   the barycentric interpolation of the host's vertex normals
+2. **Frame.** The centre is projected onto the host (closest point; a centre farther from
+   the host than both the patch's diameter and a tenth of the host's size is an error, a
+   typo rather than a placement); the normal there is the barycentric interpolation of
+   the host's vertex normals
    (:func:`gelshell.selectors.vertex_normals`; smooth across facets). The first tangent
    axis is ``reference`` projected onto the tangent plane (so it counts from a direction
    the user can name, e.g. the heart's long axis; default the global x axis, or y where x
@@ -59,7 +61,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .mesh import MeshError, SurfaceMesh
-from .schema import ConfigError, _keys, _num, _str, _table, _vec3
+from .schema import ConfigError, _keys, _num, _str, _table, _unique_names, _vec3
 
 __all__ = ["PatchConfig", "patches_from_config", "flat_patch", "place_patches",
            "refine_near"]
@@ -107,6 +109,11 @@ class PatchConfig:
                 kw[k] = _num(f"{path}.{k}", t[k], ge=0)
         if "angle" in t:
             kw["angle"] = _num(f"{path}.angle", t["angle"])
+            # radians, while a [[set]] normal cone's angle is in degrees: a turn beyond a
+            # full one is never needed, so it is the other unit
+            if abs(kw["angle"]) > 2 * math.pi:
+                raise ConfigError(f"{path}.angle = {t['angle']}: in radians, at most 2 pi "
+                                  f"(if degrees were meant: {math.radians(kw['angle']):.6g})")
         if "part" in t:
             kw["part"] = _num(f"{path}.part", t["part"], ge=0, integer=True)
         for k in ("centre", "reference"):
@@ -160,10 +167,7 @@ def patches_from_config(raw: Any, source: str | None = None) -> tuple[PatchConfi
     if not isinstance(raw, list):
         raise ConfigError("patch: must be a list of tables ([[patch]])")
     out = tuple(PatchConfig.from_config(i, p) for i, p in enumerate(raw))
-    names = [p.name for p in out]
-    for i, n in enumerate(names):
-        if n in names[:i]:
-            raise ConfigError(f"patch[{i}].name = {n!r}: given twice")
+    _unique_names("patch", [p.name for p in out])
     if source is not None:
         out = tuple(p.relative_to(Path(source).parent) for p in out)
     return out
@@ -335,7 +339,21 @@ def _mapped(host: SurfaceMesh, cfg: PatchConfig) -> tuple[SurfaceMesh, np.ndarra
     from .selectors import vertex_normals
 
     normals = vertex_normals(host.points, host.triangles)
-    c, n, _ = _on_host(host, normals, _centre(host, cfg)[None, :])
+    given = _centre(host, cfg)
+    c, n, _ = _on_host(host, normals, given[None, :])
+    # a centre farther from the surface than the patch is large (and than a tenth of the
+    # surface: a centre given on a wall's face, half a thickness from the mid-surface
+    # the patch goes on, is fine) is a typo, not a placement: the projection would
+    # silently put the patch somewhere else
+    diameter = 2.0 * float(np.linalg.norm(flat.points[:, :2], axis=1).max(initial=0.0))
+    bound = max(diameter, 0.1 * float(np.linalg.norm(np.ptp(host.points, axis=0))))
+    gap = float(np.linalg.norm(c[0] - given))
+    if gap > bound:
+        key = "centre" if cfg.centre is not None else f"centre_set {cfg.centre_set!r}"
+        raise MeshError(f"patch {cfg.name!r}: {key} "
+                        f"({', '.join(f'{x:.6g}' for x in given)}) is {gap:.4g} from the "
+                        f"surface, more than the patch's diameter {diameter:.4g} and a "
+                        f"tenth of the surface's size; give a point on or near the surface")
     a1, a2 = _frame(n[0], cfg.reference, cfg.angle)
     pts, nrm, tri = _walk(host, normals, c[0], n[0], a1, a2, flat.points[:, :2])
     patch = flat.replace(points=pts)
@@ -428,7 +446,7 @@ def _split(mesh: SurfaceMesh, marked: np.ndarray) -> SurfaceMesh:
     esets = {}
     for name, pairs in mesh.edge_sets.items():
         pairs = np.sort(np.asarray(pairs, np.int64).reshape(-1, 2), axis=1)
-        ei = _edge_index(mesh, pairs)
+        ei = mesh.edge_indices(pairs, f"edge set {name!r}")
         mm = mid[ei]
         whole = pairs[mm < 0]
         halves = np.vstack([np.column_stack([pairs[mm >= 0, 0], mm[mm >= 0]]),
@@ -443,13 +461,6 @@ def _split(mesh: SurfaceMesh, marked: np.ndarray) -> SurfaceMesh:
                                      or [np.zeros(0, np.int64)])
     return SurfaceMesh(pts, triangles, vertex_sets=vsets, edge_sets=esets,
                        triangle_sets=tsets, part=mesh.part[parent_of])
-
-
-def _edge_index(mesh: SurfaceMesh, pairs: np.ndarray) -> np.ndarray:
-    """Edge indices of sorted vertex pairs (k, 2) (all edges of the mesh)."""
-    key = mesh.edges[:, 0] * mesh.n_vertices + mesh.edges[:, 1]
-    q = pairs[:, 0] * mesh.n_vertices + pairs[:, 1]
-    return np.searchsorted(key, q)  # edges are sorted lexicographically
 
 
 # ------------------------------------------------------------------ placing

@@ -42,6 +42,8 @@ def run(args: argparse.Namespace) -> int:
     if mesh is None:
         print(f"  {raw.n_vertices} vertices, {raw.n_triangles} triangles (as read; not usable)")
         print(report.format())
+        if cfg is not None:
+            print(f"sets with {args.config}: not made (the mesh has errors)")
         return 1
     s = mesh.summary()
     print(f"  {s['vertices']} vertices, {s['triangles']} triangles, {s['edges']} edges")
@@ -58,16 +60,23 @@ def run(args: argparse.Namespace) -> int:
     print(report.format())
     if cfg is not None and report.ok:
         _config_sets(cfg, mesh, args)
+    elif cfg is not None:
+        print(f"sets with {args.config}: not made (the mesh has errors)")
     return 0 if report.ok else 1
 
 
 def _config_sets(cfg: object, mesh: object, args: argparse.Namespace) -> None:
     """The sets of ``mesh`` as the configuration makes them: each with its kind and size
     (the configuration's own marked), and a picture of each unless ``--no-pictures``."""
+    import numpy as np
+
     from ..run import configure_mesh
 
     out = configure_mesh(cfg, mesh)  # type: ignore[arg-type]
     mine = {d.name for d in cfg.sets}  # type: ignore[attr-defined]
+    # the run's mesh can differ from the file's (units, offset, refinement, patches)
+    print(f"mesh with {args.config}: {out.n_vertices} vertices, {out.n_triangles} "
+          f"triangles, parts {sorted(int(p) for p in np.unique(out.part))}")
     print(f"sets with {args.config}:")
     names: list[str] = []
     for kind, sets in (("vertices", out.vertex_sets), ("edges", out.edge_sets),
