@@ -62,8 +62,6 @@ def test_forms_jacobian_and_hessian_match_ad(variant: str) -> None:
     m = 80
     x, X, sign, kind, pp, pn = _random_elements(m, rng)
     forms, _ = smod._split_energy_fns(Hydrogel, 4, variant)
-    f_ad = np.asarray(jax.vmap(forms)(x, X, sign, kind, pp, pn))
-    J_ad = np.asarray(jax.vmap(jax.jacfwd(forms))(x, X, sign, kind, pp, pn))
     lam = rng.normal(size=(m, 6))
     hphi = rng.normal(size=(m, 6, 6))
     hphi = hphi + hphi.transpose(0, 2, 1)
@@ -71,7 +69,13 @@ def test_forms_jacobian_and_hessian_match_ad(variant: str) -> None:
     def contracted(xx, lm, *ka):
         return jax.hessian(lambda z: jnp.dot(lm, forms(z, *ka)))(xx)
 
-    H_ad = np.array(jax.vmap(contracted)(x, lam, X, sign, kind, pp, pn))
+    # one jitted AD reference (run op by op, JAX compiled each primitive: ~15 s idle)
+    @jax.jit
+    def reference(x, lam, *ka):
+        return (jax.vmap(forms)(x, *ka), jax.vmap(jax.jacfwd(forms))(x, *ka),
+                jax.vmap(contracted)(x, lam, *ka))
+
+    f_ad, J_ad, H_ad = (np.array(a) for a in reference(x, lam, X, sign, kind, pp, pn))
     H_ad += np.einsum("mka,mkl,mlb->mab", J_ad, hphi, J_ad)
     g_ad = np.einsum("mka,mk->ma", J_ad, lam)
 
