@@ -52,9 +52,6 @@ def test_every_example_and_command_is_named():
         assert f"`gelshell {cmd}" in README, cmd
 
 
-@pytest.mark.xfail(strict=True, reason="the default suite is over its 5-minute budget "
-                   "(405-435 s measured in session 8); it passes again, and must then lose "
-                   "this mark, once the README can say <= 300 s")
 def test_the_readme_says_how_long_the_default_suite_takes():
     m = re.search(r"default suite[^.]*?(\d+) tests in (\d+)-(\d+) s", README)
     assert m, "README: the default suite's size and time"
