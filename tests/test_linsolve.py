@@ -1,5 +1,7 @@
 """Linear solvers: both back-ends solve symmetric indefinite systems to round-off."""
 
+import os
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -132,3 +134,22 @@ assert np.linalg.norm(A @ x - 1) < 1e-10
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 0, (out.returncode, out.stderr[-2000:])
+
+
+def test_the_mkl_library_is_looked_up_once_per_process(monkeypatch):
+    """After one PARDISO handle, PYPARDISO_MKL_RT names the library that handle loaded, so
+    later handles (and child processes) skip pypardiso's recursive search; a user's own
+    setting is kept."""
+    pytest.importorskip("pypardiso")
+    from gelshell.linsolve import pardiso_handle
+
+    monkeypatch.delenv("PYPARDISO_MKL_RT", raising=False)
+    first = pardiso_handle(-2)
+    assert os.environ["PYPARDISO_MKL_RT"] == first.libmkl._name
+    second = pardiso_handle(11)
+    assert second.libmkl._name == first.libmkl._name
+    own = os.path.join(os.path.dirname(first.libmkl._name), ".",
+                       os.path.basename(first.libmkl._name))  # the same file, spelt otherwise
+    monkeypatch.setenv("PYPARDISO_MKL_RT", own)
+    assert pardiso_handle(-2).libmkl._name == own
+    assert os.environ["PYPARDISO_MKL_RT"] == own

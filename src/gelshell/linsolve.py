@@ -100,11 +100,28 @@ class _PardisoFactor:
         return self._inertia
 
 
+def pardiso_handle(mtype: int):  # -> pypardiso.PyPardisoSolver
+    """A new pypardiso handle of matrix type ``mtype``, the MKL library looked up once per
+    process. Why: unless ``PYPARDISO_MKL_RT`` names the library, pypardiso searches the
+    environment's lib folders recursively for every handle (0.2-0.3 s of CPU in a
+    pip-installed environment, where the loader does not know MKL); every run, static solve
+    and sweep task makes handles. After the first handle the library it loaded is put into
+    ``PYPARDISO_MKL_RT`` (unless the user set it), so later handles, and child processes
+    such as Dask workers, load the same file without the search."""
+    import pypardiso
+
+    handle = pypardiso.PyPardisoSolver(mtype=mtype)
+    path = getattr(getattr(handle, "libmkl", None), "_name", None)
+    if path and "PYPARDISO_MKL_RT" not in os.environ:
+        os.environ["PYPARDISO_MKL_RT"] = path
+    return handle
+
+
 class PardisoSolver:
     """MKL PARDISO (pypardiso), real symmetric indefinite (mtype -2).
 
-    One PyPardisoSolver handle is kept per solver object: creating a handle costs ~0.17 s
-    (pypardiso looks up the MKL library), more than factorising a 30k-DOF shell system.
+    One PyPardisoSolver handle is kept per solver object (made by :func:`pardiso_handle`:
+    the first handle of a process looks up the MKL library, ~0.2-0.3 s).
     A new ``factorize`` releases the previous factors, so a factor object is valid until
     the next ``factorize`` of the same solver (the Newton loop holds one at a time).
     """
@@ -115,7 +132,7 @@ class PardisoSolver:
     def __init__(self) -> None:
         import pypardiso  # noqa: F401  (ImportError -> caller falls back)
 
-        self._handle = pypardiso.PyPardisoSolver(mtype=self.mtype)
+        self._handle = pardiso_handle(self.mtype)
         self._handle.set_statistical_info_off()
         # (shape, indptr, indices) of the analysed pattern; None before the first factorize
         self._pattern: tuple[tuple[int, int], np.ndarray, np.ndarray] | None = None
