@@ -1,9 +1,9 @@
 """Run the seed devices' built-in configurations, time them and read off what the seed shows.
 
-    python benchmarks/seed_devices.py                         # all eight, seed mesh sizes
+    python benchmarks/seed_devices.py                         # all ten, seed mesh sizes
     python benchmarks/seed_devices.py matrix-gc0.1 --repeat 3 # median of 3 wall times
     python benchmarks/seed_devices.py --coarse                # the coarse meshes of the tests
-    python benchmarks/seed_devices.py capsule-compression --set parts[0].thickness=0.05
+    python benchmarks/seed_devices.py capsule-compression-glued --set parts[0].thickness=0.05
     python benchmarks/seed_devices.py matrix-gc0.3 --profile    # + where the time goes
 
 Each run goes through ``gelshell.run.run_config`` exactly as ``gelshell run NAME`` does
@@ -39,7 +39,8 @@ import numpy as np
 from gelshell.geometry.assembled import heart_sensor_coordinates
 from gelshell.geometry.matrix import broken_fibres
 
-SEEDS = ["capsule-compression", "capsule-shear", "matrix-gc0.1", "matrix-gc0.2",
+SEEDS = ["capsule-compression", "capsule-shear", "capsule-compression-glued",
+         "capsule-shear-glued", "matrix-gc0.1", "matrix-gc0.2",
          "matrix-gc0.3", "biosensor-gc0.3", "biosensor-gc0.6", "biosensor-gc1.2"]
 
 #: Coarse meshes (the ones tests/test_seed_examples.py builds).

@@ -37,12 +37,15 @@ COARSE = {
     "notched-plate": [],
     "capsule-compression": ["geometry.params.size=0.05"],
     "capsule-shear": ["geometry.params.size=0.06"],
+    "capsule-compression-glued": ["geometry.params.size=0.05"],
+    "capsule-shear-glued": ["geometry.params.size=0.06"],
     "matrix": ["geometry.params.size=0.05"],
     "biosensor": ["geometry.params.heart_size=1.5", "geometry.params.sensor_site_size=0.5",
                   "geometry.params.sensor_size=0.3"],
 }
 
-CONFIGS = ["notched-plate", "capsule-compression", "capsule-shear", "matrix-gc0.1",
+CONFIGS = ["notched-plate", "capsule-compression", "capsule-shear",
+           "capsule-compression-glued", "capsule-shear-glued", "matrix-gc0.1",
            "matrix-gc0.2", "matrix-gc0.3", "biosensor-gc0.3", "biosensor-gc0.6",
            "biosensor-gc1.2"]
 

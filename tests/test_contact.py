@@ -191,7 +191,7 @@ def test_obstacle_table():
 
 
 def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
-    """capsule-compression-plates on a coarse mesh (h = 0.1 R), three steps: the plate's
+    """capsule-compression (plates) on a coarse mesh (h = 0.1 R), three steps: the plate's
     force and its contact region grow, nothing penetrates by more than the tolerance
     (1e-6 t), the history has the obstacle's columns, and a run continued from the
     checkpoint arrays of step 1 (the multipliers are part of the state) reproduces
@@ -201,7 +201,7 @@ def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
     from gelshell.fracture import FractureState, run_fracture
     from gelshell.run import _options, _row, build_mesh, build_model
 
-    cfg = load_config(example_path("capsule-compression-plates"),
+    cfg = load_config(example_path("capsule-compression"),
                       ["geometry.params.size=0.1", "solver.lam_end=0.1125",
                        "solver.steps=3", "solver.dlam_max=0.0375"])
     mesh = build_mesh(cfg)
@@ -220,7 +220,7 @@ def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
     assert row["obstacle_plate_force"] == pytest.approx(f[-1])
     assert row["obstacle_plate_normal"] == pytest.approx(f[-1])  # pressing along -z
     assert row["obstacle_plate_tangential"] <= 1e-9 * f[-1]
-    assert row["obstacle_plate_travel"] == pytest.approx(0.13 * res.history[-1].lam)
+    assert row["obstacle_plate_travel"] == pytest.approx(0.15 * res.history[-1].lam)
     ck = {k: np.asarray(v) for k, v in res.states[1].to_arrays().items()}
     again = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts,
                          state=FractureState.from_arrays(ck))
@@ -242,61 +242,147 @@ def test_monolithic_scheme_updates_the_multipliers_as_the_staggered_one(size):
 
     out = {}
     for scheme in ("staggered", "monolithic"):
-        cfg = load_config(example_path("capsule-compression-plates"),
+        cfg = load_config(example_path("capsule-compression"),
                           [f"geometry.params.size={size}", "solver.lam_end=0.05",
                            "solver.steps=1", f"solver.scheme={scheme}"])
         mesh = build_mesh(cfg)
         model = build_model(cfg, mesh)
         res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg))
         assert res.completed
-        assert model.contact.gaps(res.state.u, res.state.lam).min() > -1e-6 * 0.03
+        t = cfg.parts[0].thickness
+        assert model.contact.gaps(res.state.u, res.state.lam).min() > -1e-6 * t
         out[scheme] = res.history[-1].force
     assert out["monolithic"] == pytest.approx(out["staggered"], rel=1e-4)
     assert out["staggered"] > 0
 
 
-@pytest.mark.slow
-def test_capsule_plates_coarse_run_cracks_in_the_contact_region():
-    """The whole coarse capsule-compression-plates run (h = 0.05 R, ~3-5 min): the force
-    rises while the contact region grows, peaks, and drops by > 40 % in one step when the
-    crack runs (measured: 1.89e-4 -> 9.3e-5 at u/R = 0.115); the crack starts in the
-    flattened contact region near the pole (measured: at the pole, H largest at polar
-    angle 0.148 rad), not at a hole as with the glued cap (docs/seed_devices.md)."""
+def _capsule_run(name: str, overrides: list[str]):
+    """A built-in capsule configuration run as `gelshell run` runs it (without files):
+    (result, mesh, config)."""
     from gelshell.config import load_config
     from gelshell.examples import example_path
     from gelshell.fracture import run_fracture
     from gelshell.run import _options, build_mesh, build_model
 
-    cfg = load_config(example_path("capsule-compression-plates"),
-                      ["geometry.params.size=0.05"])
+    cfg = load_config(example_path(name), overrides)
     mesh = build_mesh(cfg)
     model = build_model(cfg, mesh)
     res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg))
+    return res, mesh, cfg, model
+
+
+def _rim_distance(mesh, x) -> float:
+    rim = mesh.points[mesh.vertex_sets["holes"]]
+    return float(np.linalg.norm(rim - np.asarray(x, float), axis=1).min())
+
+
+#: capsule-compression with the session-8 thickness t/R = 0.03 (plate at R + t/2, travel
+#: 0.13 R): the case that cracks under the plate (docs/seed_devices.md)
+THICK = ["parts[0].thickness=0.03", "obstacle[0].point=[0, 0, 1.015]",
+         "obstacle[0].path=[[0, 0, -0.13]]"]
+
+
+@pytest.mark.slow
+def test_capsule_compression_coarse_run_cracks_at_a_hole():
+    """The whole coarse capsule-compression run (plates, t/R = 0.02, h = 0.05 R): the
+    force rises while the contact region grows, and the crack starts at a hole: within
+    1.5 l of a rim (measured: on the rim of the hole nearest the pole, where the damage
+    is largest from u/R = 0.06 on), with the plate's contact region already large (> 20
+    vertices), and the force drops by > 25 % once it runs (docs/seed_devices.md)."""
+    res, mesh, cfg, _ = _capsule_run("capsule-compression", ["geometry.params.size=0.05"])
+    l = cfg.parts[0].l
+    assert res.initiation is not None
+    assert _rim_distance(mesh, res.initiation.point) < 1.5 * l
+    k = res.initiation.step
+    assert res.history[k - 1].obstacles["plate"][4] > 20  # a contact region, not a point
+    f = res.column("force")
+    assert f[k:].min() < 0.75 * f.max()
+
+
+@pytest.mark.slow
+def test_capsule_compression_thicker_cracks_in_the_contact_region():
+    """The coarse run with t/R = 0.03 (h = 0.05 R, ~3-5 min): the crack starts in the
+    flattened contact region near the pole (measured: at the pole, u/R = 0.115, the force
+    1.89e-4 -> 9.3e-5 in one step), not at a hole: flattening the cap bends it by the
+    strain t / (2 R) = 1.5 %, close to the critical strain, which is why the default is
+    t/R = 0.02 (docs/seed_devices.md)."""
+    res, mesh, cfg, _ = _capsule_run("capsule-compression",
+                                     ["geometry.params.size=0.05"] + THICK)
     assert res.initiation is not None
     k = res.initiation.step
     f = res.column("force")
     assert f[k] < 0.6 * f[k - 1]
     x = np.asarray(res.initiation.point)
     assert np.arccos(x[2] / np.linalg.norm(x)) < 0.2
-    assert res.history[k - 1].obstacles["plate"][4] > 20  # a contact region, not a point
+    assert res.history[k - 1].obstacles["plate"][4] > 20
+
+
+def test_capsule_shear_bonded_plates_drag_the_capsule():
+    """capsule-shear (bonded plates) on a coarse quarter (h = 0.14 R), squeezed and slid
+    a little (lam = 0.35: slide 0.0375 R): the bonded patch grows during the squeeze and
+    never loses a vertex, every bonded vertex stays at its anchor (all three directions,
+    1e-6 t) and none penetrates, and the plate's force along the slide is positive and
+    grows with it (~5 s CPU)."""
+    res, mesh, cfg, model = _capsule_run("capsule-shear", [
+        "geometry.params.size=0.14", "solver.lam_end=0.35", "solver.steps=4",
+        "solver.dlam_max=0.1"])
+    assert res.completed
+    t = cfg.parts[0].thickness
+    c = model.contact
+    stuck = []
+    for st in res.states:
+        assert c.gaps(st.u, st.lam).min() > -1e-6 * t
+        b = st.contact.stuck
+        x = mesh.points[c.v] + c.dofs.displacements(st.u)[c.v]
+        slip = x[b] - c.obstacles[0].translation(st.lam) - st.contact.anchor[b]
+        assert np.abs(slip).max(initial=0.0) < 1e-6 * t
+        stuck.append(b.copy())
+    for a, b in zip(stuck, stuck[1:]):
+        assert np.all(b[a])  # bonded for good
+    assert stuck[-1].sum() > stuck[1].sum() > 0
+    lam = res.column("lam")
+    f = res.column("force")
+    slid = lam > 0.2 + 1e-9
+    # (measured 3.5e-8, 1.8e-8, 5.9e-7 at the three slid levels: at the first two, a
+    # slide of < 0.01 R, the force is at the level of the squeeze's residual shear)
+    assert slid.sum() >= 2 and np.all(f[slid] > 0) and f[slid][-1] > 10 * f[slid][0]
+
+
+@pytest.mark.slow
+def test_capsule_shear_coarse_run_cracks_at_the_bonded_patch_edge():
+    """The whole coarse capsule-shear run (bonded plates, h = 0.06 R, ~6 min loaded): the
+    force along the slide rises to a peak (measured 4.2e-5 at u/R = 0.135), drops by
+    > 25 % as the damage localises, and the crack starts at the +x edge of the bonded
+    contact region (measured: the bonded vertex of largest x, polar angle 15.2 deg), not
+    at a hole (measured 4.9 l from the nearest rim), as with the glued cap
+    (docs/seed_devices.md)."""
+    res, mesh, cfg, model = _capsule_run("capsule-shear", ["geometry.params.size=0.06"])
+    l = cfg.parts[0].l
+    assert res.initiation is not None
+    x = np.asarray(res.initiation.point)
+    assert x[0] > 0  # the leading side of the slide (+x)
+    assert _rim_distance(mesh, x) > 3 * l
+    k = res.initiation.step
+    bonded = model.contact.v[res.states[k].contact.stuck]
+    assert res.initiation.vertex in bonded
+    assert x[0] > mesh.points[bonded, 0].max() - l  # at the patch's +x edge
+    f = res.column("force")
+    assert f[:k + 1].min() < f.max() and f[k] < 0.75 * f.max()
 
 
 @pytest.mark.slow
 def test_capsule_between_rough_plates_rolls_when_sheared():
-    """The coarse capsule-shear-plates run (h = 0.06 R, ~3 min): squeezed by 0.05 R and
-    then slid by 0.1 R, the capsule rolls between the rough plates: the force along the
-    slide stays below 5 % of the normal force (measured 1.8e-6 against 1.5e-4; the glued
-    cap's shear force peaks at 2.1e-4), the patch stays stuck (no pair slips: the run
-    converged with rough contact), and no crack starts (docs/seed_devices.md)."""
-    from gelshell.config import load_config
-    from gelshell.examples import example_path
-    from gelshell.fracture import run_fracture
-    from gelshell.run import _options, build_mesh, build_model
-
-    cfg = load_config(example_path("capsule-shear-plates"), ["geometry.params.size=0.06"])
-    mesh = build_mesh(cfg)
-    model = build_model(cfg, mesh)
-    res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg))
+    """capsule-shear with rough plates instead of bonded ones (t/R = 0.03 and the session-8
+    path: squeezed by 0.05 R, then slid by 0.1 R; h = 0.06 R, ~3 min): the capsule rolls
+    between the plates: the force along the slide stays below 5 % of the normal force
+    (measured 1.8e-6 against 1.5e-4; the glued cap's shear force peaks at 2.1e-4), the
+    patch stays stuck (no pair slips: the run converged with rough contact), and no crack
+    starts: why the default is bonded (docs/seed_devices.md)."""
+    res, mesh, cfg, _ = _capsule_run("capsule-shear", [
+        "geometry.params.size=0.06", "obstacle[0].friction=rough",
+        "parts[0].thickness=0.03", "obstacle[0].point=[0, 0, 1.015]",
+        "obstacle[0].path=[[0, 0, -0.05], [0.1, 0, -0.05]]", "obstacle[0].at=[0.3, 1.0]",
+        "solver.steps=30"])
     assert res.completed and res.initiation is None
     normal = np.array([r.obstacles["plate"][0] for r in res.history])
     along = np.abs(res.column("force"))

@@ -11,13 +11,16 @@ from gelshell.config import load_config
 from gelshell.examples import example_names, example_path
 from gelshell.run import build_mesh, build_model
 
-SEEDS = ["capsule-compression", "capsule-shear", "matrix-gc0.1", "matrix-gc0.2",
+SEEDS = ["capsule-compression", "capsule-shear", "capsule-compression-glued",
+         "capsule-shear-glued", "matrix-gc0.1", "matrix-gc0.2",
          "matrix-gc0.3", "biosensor-gc0.3", "biosensor-gc0.6", "biosensor-gc1.2"]
 
 #: Coarse meshes: seconds to build, same element-count buckets across tests.
 COARSE = {
     "capsule-compression": ["geometry.params.size=0.1"],
     "capsule-shear": ["geometry.params.size=0.14"],
+    "capsule-compression-glued": ["geometry.params.size=0.1"],
+    "capsule-shear-glued": ["geometry.params.size=0.14"],
     "matrix": ["geometry.params.size=0.08"],
     "biosensor": ["geometry.params.heart_size=2.5", "geometry.params.sensor_site_size=0.6",
                   "geometry.params.sensor_size=0.6"],
@@ -68,10 +71,25 @@ def test_config_builds_its_model_coarse(name):
     u1 = model.amap.expand(np.zeros(model.amap.n_free), 1.0)[:3 * mesh.n_vertices]
     u1 = u1.reshape(-1, 3)
     if name == "capsule-compression":
+        # a frictionless plate touching the pole's contact face (t/2 above it) at lam = 0
+        (o,) = model.contact.obstacles
+        t = cfg.parts[0].thickness
+        assert model.describe_monitor()["obstacle"] == "plate" and o.friction == "frictionless"
+        assert model.contact.gaps(model.amap.expand(np.zeros(model.amap.n_free), 0.0), 0.0).min() == pytest.approx(0.0, abs=1e-12)
+        np.testing.assert_allclose(o.translation(1.0), [0, 0, -0.15])
+        assert o.point[2] == pytest.approx(1.0 + t / 2)
+    elif name == "capsule-shear":
+        (o,) = model.contact.obstacles
+        assert o.friction == "bonded" and model.describe_monitor()["obstacle"] == "plate"
+        np.testing.assert_allclose(o.direction(), [1, 0, 0])
+        np.testing.assert_allclose(o.translation(0.2), [0, 0, -0.05])
+        np.testing.assert_allclose(o.translation(1.0), [0.2, 0, -0.05])
+        assert mesh.points[:, 1].min() == 0.0 and mesh.points[:, 2].min() == 0.0
+    elif name == "capsule-compression-glued":
         assert model.monitor == "top"
         np.testing.assert_allclose(model.direction, [0, 0, -1])
         np.testing.assert_allclose(u1[mesh.vertex_sets["top"], 2], -0.065)
-    elif name == "capsule-shear":
+    elif name == "capsule-shear-glued":
         assert model.monitor == "top"
         np.testing.assert_allclose(model.direction, [1, 0, 0])
         top = u1[mesh.vertex_sets["top"]]
@@ -250,16 +268,17 @@ def _rim_distance(mesh, x) -> float:
     return float(np.linalg.norm(rim - np.asarray(x, float), axis=1).min())
 
 
-def test_capsule_compression_damages_first_at_a_hole_and_softens():
-    """Fast version of the capsule check (h = 0.05 R ~ l, up to the force peak, ~20 s):
+def test_capsule_compression_glued_damages_first_at_a_hole_and_softens():
+    """Fast version of the glued-cap capsule check (h = 0.05 R ~ l, up to the force peak, ~20 s):
     once damage is noticeable (min p < 0.95) the least intact vertex lies next to a hole
     and moves towards it: within 3 l of a rim throughout and within 2.5 l at the last step
     (measured 2.6 l -> 2.0 l; the hole radius 0.05 R is below l, so the smoothed damage
     centres on the meridian below the hole, not on the rim; the whole run's crack starts
     1.05 l from it, see the slow test). The load curve softens (secant stiffness falls by
     > 20 % before the peak)."""
-    res, mesh, cfg = _run("capsule-compression", ["geometry.params.size=0.05",
-                                                  "solver.lam_end=0.55", "solver.steps=6"])
+    res, mesh, cfg = _run("capsule-compression-glued", ["geometry.params.size=0.05",
+                                                        "solver.lam_end=0.55",
+                                                        "solver.steps=6"])
     l = cfg.parts[0].l
     f = res.column("force")
     d = res.column("displacement_monitor")
@@ -274,11 +293,11 @@ def test_capsule_compression_damages_first_at_a_hole_and_softens():
 
 
 @pytest.mark.slow
-def test_capsule_compression_cracks_suddenly_at_a_hole_coarse():
+def test_capsule_compression_glued_cracks_suddenly_at_a_hole_coarse():
     """The whole coarse run (h = 0.05 R, ~3 min): the force peaks, then drops by > 40 % in
     one step (the crack runs at a fixed load), and the crack starts within 1.5 l of a
     hole rim (measured: 1.05 l, below the hole nearest the pole)."""
-    res, mesh, cfg = _run("capsule-compression", ["geometry.params.size=0.05"])
+    res, mesh, cfg = _run("capsule-compression-glued", ["geometry.params.size=0.05"])
     l = cfg.parts[0].l
     assert res.initiation is not None
     assert _rim_distance(mesh, res.initiation.point) < 1.5 * l
@@ -289,7 +308,7 @@ def test_capsule_compression_cracks_suddenly_at_a_hole_coarse():
 
 
 @pytest.mark.slow
-def test_capsule_shear_quarter_cracks_at_the_cap_edge_and_runs_into_a_hole_coarse():
+def test_capsule_shear_glued_quarter_cracks_at_the_cap_edge_and_runs_into_a_hole_coarse():
     """The whole coarse shear run on the quarter model (h = 0.06 R, ~2-4 min): the force
     softens, then drops by > 25 % in one step; the crack starts within l of the loaded
     cap's edge (measured: polar angle 24.7 deg, the cap's edge at 25.8) and by the end
@@ -298,7 +317,7 @@ def test_capsule_shear_quarter_cracks_at_the_cap_edge_and_runs_into_a_hole_coars
     import scipy.sparse as sp
     from scipy.sparse.csgraph import connected_components
 
-    res, mesh, cfg = _run("capsule-shear", ["geometry.params.size=0.06"])
+    res, mesh, cfg = _run("capsule-shear-glued", ["geometry.params.size=0.06"])
     l = cfg.parts[0].l
     assert res.initiation is not None
     x = np.asarray(res.initiation.point)
