@@ -32,6 +32,42 @@ def test_sphere_plate_reissner_within_5_percent():
     assert np.all(np.abs(r.tangential) <= 1e-9 * np.abs(r.force))
 
 
+def test_dimpled_sphere_takes_the_mirror_buckled_branch():
+    """A sphere with an initial inward dimple of 0.5 t at the pole, pressed by 1-4 t,
+    inverts its cap (the mirror-buckled branch): the pole leaves the plate by about the
+    approach (the mirror image of the cap lies delta below the plate) and the contact is
+    a ring, fewer vertices than the perfect sphere's disc at half the approach, whose
+    pole stays pressed on the plate (16 x 16 octant; ~5 s CPU). (A perfect sphere pressed
+    from 2 t to 4 t in one level lands on the inverted branch too, measured: the flattened
+    branch of the fine load paths is not the only equilibrium; docs/contact.md.)"""
+    t = 0.01
+    flat = sphere_plate(16, [t, 2 * t])
+    dimpled = sphere_plate(16, [t, 2 * t, 3 * t, 4 * t], dimple=0.5)
+    assert np.all(np.abs(flat.pole_gap) < 1e-5)          # in contact (tolerance 1e-6 t)
+    assert dimpled.pole_gap[-1] > 0.6 * 4                # off the plate by ~delta / t
+    assert dimpled.pole_gap[-1] > dimpled.pole_gap[-2] + 0.5
+    assert dimpled.in_contact[-1] < flat.in_contact[-1]  # a ring, not a disc
+    assert np.all(dimpled.min_gap > -1e-6)
+
+
+@pytest.mark.slow
+def test_mirror_buckled_force_grows_as_the_square_root_of_the_approach():
+    """The dimpled sphere on a finer mesh (48 x 48, grade 2; 40 levels of 0.25 t to 10 t,
+    ~10 min loaded): the force on the mirror-buckled branch grows as delta^m with m within
+    0.15 of 1/2 over delta = 2 ... 10 t (Pogorelov's sqrt(delta); measured in
+    docs/contact.md), while the perfect sphere's flattened branch stiffens (m > 1.3)."""
+    t = 0.01
+    d = np.arange(0.25, 10.0 + 1e-9, 0.25) * t
+    r = sphere_plate(48, d, dimple=0.5)
+    m = r.delta >= 2 * t
+    slope = np.polyfit(np.log(r.delta[m]), np.log(r.force[m]), 1)[0]
+    assert abs(slope - 0.5) < 0.15, slope
+    assert np.all(r.pole_gap[r.delta >= 4 * t] > 2.0)
+    flat = sphere_plate(24, d[(d >= 2 * t) & (d <= 5 * t) | (d < 2 * t)])
+    mf = flat.delta >= 2 * t
+    assert np.polyfit(np.log(flat.delta[mf]), np.log(flat.force[mf]), 1)[0] > 1.3
+
+
 def test_answer_does_not_depend_on_the_penalty():
     """The augmented Lagrangian's fixed point is the constrained equilibrium: a 100-fold
     change of the penalty changes the force by no more than the multiplier tolerance,

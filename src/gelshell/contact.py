@@ -21,6 +21,9 @@ How it is enforced: augmented Lagrangian (Uzawa), why
         Phi_n = (max(0, lam_n - rho g)^2 - lam_n^2) / (2 rho)
         Phi_t = -mu_t . s + rho / 2 |s|^2          (stuck pairs, s the tangential slip)
 
+    (a bonded pair, once stuck, has Phi_t with s the whole offset from its anchor and no
+    Phi_n: its anchor holds the normal direction too),
+
     a convex, once continuously differentiable function of u with a consistent
     (generalised) Hessian, so Newton with the energy line search minimises it as any
     other energy. After each converged mechanics solve the multipliers are updated

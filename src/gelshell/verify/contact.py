@@ -16,6 +16,13 @@ compression of the whole sphere adds a compliance of relative order t / R (1 %).
 
 The mesh is the octant face of an octahedron, subdivided into n^2 triangles, graded towards
 the pole and projected onto the sphere: no parametric pole, no hole.
+
+Beyond delta ~ 2t a perfect sphere stays on the branch whose contact region is a
+flattened disc; the mirror-buckled branch (the cap inside the plate's mirror image, a ring
+of contact, F ~ sqrt(delta); Pogorelov 1988, "Bendings of surfaces and stability of
+shells", AMS) is reached through an imperfection: ``dimple`` gives the pole an initial
+inward dimple of depth ``dimple * t`` over the polar angle 2 sqrt(t / R) (about two
+bending lengths; profile (1 - (theta / theta_0)^2)^2), so the plate first touches a ring.
 """
 
 from __future__ import annotations
@@ -98,17 +105,29 @@ class PlateResult:
     min_gap: np.ndarray      # (k,) smallest gap / t over all vertices
     uzawa: np.ndarray        # (k,) multiplier updates
     seconds: float
+    pole_gap: np.ndarray | None = None  # (k,) the pole's gap / t (> 0: off the plate)
 
 
 def sphere_plate(n: int, deltas: Sequence[float], t: float = 0.01, E: float = 1.0,
                  nu: float = 0.3, penalty: float = 100.0, grade: float = 2.0,
-                 tol: float = 1e-6, set_name: str | None = None) -> PlateResult:
+                 tol: float = 1e-6, set_name: str | None = None,
+                 dimple: float = 0.0) -> PlateResult:
     """Press the eighth sphere (:func:`octant_sphere_mesh`, n) with the upper plate to the
     approaches ``deltas`` (a path of load levels: lam = delta, the plate moves by -lam in
     z; a decreasing sequence unloads) and return the plate force on the whole sphere (4x
-    the eighth's: the eighth holds a quarter of the upper cap)."""
+    the eighth's: the eighth holds a quarter of the upper cap). ``dimple``: depth / t of
+    an initial inward dimple at the pole (module docstring; 0: the perfect sphere)."""
     t0 = time.perf_counter()
     mesh = octant_sphere_mesh(n, grade)
+    P = mesh.points
+    r = np.linalg.norm(P, axis=1)
+    theta = np.arccos(np.clip(P[:, 2] / r, -1.0, 1.0))
+    pole = int(np.argmin(theta))
+    if dimple:
+        th0 = 2.0 * math.sqrt(t)  # R = 1
+        w = np.where(theta < th0, dimple * t * (1.0 - (theta / th0) ** 2) ** 2, 0.0)
+        mesh = SurfaceMesh(P * ((r - w) / r)[:, None], mesh.triangles,
+                           vertex_sets=mesh.vertex_sets, edge_sets=mesh.edge_sets)
     bcs = [Symmetry("sym_x", (1.0, 0.0, 0.0)), Symmetry("sym_y", (0.0, 1.0, 0.0)),
            Symmetry("sym_z", (0.0, 0.0, 1.0))]
     mirror, amap = build_constraints(mesh, bcs)
@@ -120,7 +139,7 @@ def sphere_plate(n: int, deltas: Sequence[float], t: float = 0.01, E: float = 1.
     contact = Contact.build(mesh, {0: sec}, [plate], K0, penalty=penalty, tol=tol)
     problem = ShellProblem(model, contact=contact)
     steps = solve_contact_path(problem, amap, list(deltas))
-    F, Ft, nc, gmin, uz = [], [], [], [], []
+    F, Ft, nc, gmin, uz, gp = [], [], [], [], [], []
     for s in steps:
         u = amap.expand(s.y, s.lam)
         rep = contact.obstacle_forces(u, s.lam, s.state)[0]
@@ -129,9 +148,11 @@ def sphere_plate(n: int, deltas: Sequence[float], t: float = 0.01, E: float = 1.
         nc.append(rep["in_contact"])
         gmin.append(float(contact.gaps(u, s.lam).min()) / t)
         uz.append(s.uzawa)
+        at = np.flatnonzero(contact.v == pole)  # (none if the pole may not touch)
+        gp.append(float(contact.gaps(u, s.lam)[at[0]]) / t if len(at) else math.nan)
     return PlateResult(n, mesh.n_triangles, np.asarray(deltas, float), np.array(F),
                        np.array(Ft), np.array(nc), np.array(gmin), np.array(uz),
-                       time.perf_counter() - t0)
+                       time.perf_counter() - t0, np.array(gp))
 
 
 def convergence_table(ns: Sequence[int] = (8, 16, 32), delta: float = 1e-4) -> str:
