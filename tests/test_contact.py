@@ -192,18 +192,25 @@ def test_bonded_contact_drags_and_pulls_without_lift_off():
         st = s.state.stuck
         slip = x[st] - contact.obstacles[0].translation(s.lam) - s.state.anchor[st]
         assert np.abs(slip).max() < 1e-6 * t  # all three directions held
-    F = contact.obstacle_forces(amap.expand(slid.y, slid.lam), slid.lam, slid.state)[0]
-    assert F["force"][0] > 0.1 * abs(F["force"][2]) and F["force"][2] < 0
+    held = np.unique(np.concatenate([mesh.vertex_set(b) for b in
+                                     ("left", "right", "bottom", "top")]))
+
+    def reaction(u):  # the clamps' reactions (the shell's internal forces there)
+        r = model.energy_gradient(u)[1]
+        return model.dofs.displacements(amap.reactions(r))[held].sum(axis=0)
+
+    u = amap.expand(slid.y, slid.lam)
+    F = contact.obstacle_forces(u, slid.lam, slid.state)[0]["force"]
+    assert F[0] > 0.1 * abs(F[2]) and F[2] < 0
+    R = reaction(u)  # tangential to 1e-3 as in the rough test (the clamps' director slots)
+    assert R[2] == pytest.approx(-F[2], rel=1e-6)
+    assert np.allclose(R[:2], -F[:2], rtol=1e-3, atol=1e-3 * abs(F[0]))
     u = amap.expand(lifted.y, lifted.lam)
     G = contact.obstacle_forces(u, lifted.lam, lifted.state)[0]
     assert G["force"][2] > 0 and G["normal"] < 0  # it pulls
     assert np.array_equal(lifted.state.stuck, slid.state.stuck) and slid.state.stuck.any()
     assert G["in_contact"] == int(slid.state.stuck.sum())
-    r = model.energy_gradient(u)[1]
-    reac = model.dofs.displacements(amap.reactions(r))
-    held = np.unique(np.concatenate([mesh.vertex_set(b) for b in
-                                     ("left", "right", "bottom", "top")]))
-    assert reac[held].sum(axis=0)[2] == pytest.approx(-G["force"][2], rel=1e-6)
+    assert reaction(u)[2] == pytest.approx(-G["force"][2], rel=1e-6)
 
 
 def test_obstacle_table():
