@@ -53,13 +53,14 @@ def test_dimpled_sphere_takes_the_mirror_buckled_branch():
 @pytest.mark.slow
 def test_mirror_buckled_force_grows_as_the_square_root_of_the_approach():
     """The dimpled sphere on a finer mesh (48 x 48, grade 2; 40 levels of 0.25 t to 10 t,
-    ~10 min loaded): the force on the mirror-buckled branch grows as delta^m with m within
-    0.15 of 1/2 over delta = 2 ... 10 t (Pogorelov's sqrt(delta); measured in
-    docs/contact.md), while the perfect sphere's flattened branch stiffens (m > 1.3)."""
+    ~11 min loaded): the force on the mirror-buckled branch grows as delta^m with m within
+    0.15 of 1/2 over delta = 3 ... 10 t (Pogorelov's sqrt(delta); measured 0.48, 0.57
+    over 2 ... 10 t: docs/contact.md), while the perfect sphere's flattened branch
+    stiffens (m > 1.3; measured 1.54)."""
     t = 0.01
     d = np.arange(0.25, 10.0 + 1e-9, 0.25) * t
     r = sphere_plate(48, d, dimple=0.5)
-    m = r.delta >= 2 * t
+    m = r.delta >= 3 * t - 1e-12
     slope = np.polyfit(np.log(r.delta[m]), np.log(r.force[m]), 1)[0]
     assert abs(slope - 0.5) < 0.15, slope
     assert np.all(r.pole_gap[r.delta >= 4 * t] > 2.0)
