@@ -328,7 +328,8 @@ THICK = ["parts[0].thickness=0.03", "obstacle[0].point=[0, 0, 1.015]",
 
 @pytest.mark.slow
 def test_capsule_compression_coarse_run_cracks_at_a_hole():
-    """The whole coarse capsule-compression run (plates, t/R = 0.02, h = 0.05 R): the
+    """The whole coarse capsule-compression run (plates, t/R = 0.02, h = 0.05 R; ~5 min
+    CPU, 24 min wall on a loaded machine): the
     force rises while the contact region grows, and the crack starts at a hole: within
     1.5 l of a rim (measured: on the rim of the hole nearest the pole, where the damage
     is largest from u/R = 0.06 on), with the plate's contact region already large (> 20
@@ -394,7 +395,7 @@ def test_capsule_shear_bonded_plates_drag_the_capsule():
 
 @pytest.mark.slow
 def test_capsule_shear_coarse_run_cracks_at_the_bonded_patch_edge():
-    """The whole coarse capsule-shear run (bonded plates, h = 0.06 R, ~6 min loaded): the
+    """The whole coarse capsule-shear run (bonded plates, h = 0.06 R, ~1 min CPU): the
     force along the slide rises to a peak (measured 4.2e-5 at u/R = 0.135), drops by
     > 25 % as the damage localises, and the crack starts at the +x edge of the bonded
     contact region (measured: the bonded vertex of largest x, polar angle 15.2 deg), not
