@@ -223,7 +223,8 @@ def test_obstacle_table():
     assert obstacle_from_config(0, ob.to_config()) == ob
     glue = obstacle_from_config(0, {"name": "g", "shape": "plane", "point": [0, 0, 1],
                                     "normal": [0, 0, 1], "friction": "bonded"})
-    assert glue.bonded and not glue.rough and obstacle_from_config(0, glue.to_config()) == glue
+    assert glue.bonded and not glue.rough
+    assert obstacle_from_config(0, glue.to_config()) == glue
     with pytest.raises(ConfigError, match="friction"):
         obstacle_from_config(0, {"name": "g", "shape": "plane", "point": [0, 0, 1],
                                  "normal": [0, 0, 1], "friction": "sticky"})

@@ -74,8 +74,10 @@ def test_config_builds_its_model_coarse(name):
         # a frictionless plate touching the pole's contact face (t/2 above it) at lam = 0
         (o,) = model.contact.obstacles
         t = cfg.parts[0].thickness
-        assert model.describe_monitor()["obstacle"] == "plate" and o.friction == "frictionless"
-        assert model.contact.gaps(model.amap.expand(np.zeros(model.amap.n_free), 0.0), 0.0).min() == pytest.approx(0.0, abs=1e-12)
+        assert model.describe_monitor()["obstacle"] == "plate"
+        assert o.friction == "frictionless"
+        u0 = model.amap.expand(np.zeros(model.amap.n_free), 0.0)
+        assert model.contact.gaps(u0, 0.0).min() == pytest.approx(0.0, abs=1e-12)
         np.testing.assert_allclose(o.translation(1.0), [0, 0, -0.15])
         assert o.point[2] == pytest.approx(1.0 + t / 2)
     elif name == "capsule-shear":

@@ -89,8 +89,8 @@ class Obstacle:
     ``axis``, ``radius``. ``inside`` (sphere, cylinder): the shell is inside (a vessel
     wall), else outside (an indenter). ``set``: the vertex set that may touch it (None: all
     vertices). ``rough``: no slip while in contact; ``bonded``: stuck in all directions
-    from the first touch on, no lift-off (at most one of the two). ``path``: the translation at the end of
-    each stage, reached at the load factors ``at`` (increasing, default 1/k, 2/k, ..., 1
+    from the first touch on, no lift-off (at most one of the two). ``path``: the
+    translation at the end of each stage, reached at the load factors ``at`` (increasing, default 1/k, 2/k, ..., 1
     for k stages); linear in between, from 0 at lam = 0; beyond the last stage it stays,
     below 0 the first stage is extended. ``along``: the direction its force and travel are
     reported along (the run's force monitor; default the first stage's direction, e.g. a
@@ -450,7 +450,8 @@ class Contact:
         """Slip s (k, 3) of the stuck pairs from their anchors (zero elsewhere) and the
         projectors P (k, 3, 3) onto the directions the anchor holds: the tangent plane
         of the current normal (rough), all three (bonded: P = I)."""
-        P = np.eye(3)[None] - (~self.bonded)[:, None, None] * n[:, :, None] * n[:, None, :]
+        nn = n[:, :, None] * n[:, None, :]
+        P = np.eye(3)[None] - (~self.bonded)[:, None, None] * nn
         w = x - T - cs.anchor
         s = np.einsum("kij,kj->ki", P, w) * cs.stuck[:, None]
         return s, P
