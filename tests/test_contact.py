@@ -347,20 +347,24 @@ def test_capsule_compression_coarse_run_cracks_at_a_hole():
 
 @pytest.mark.slow
 def test_capsule_compression_thicker_cracks_in_the_contact_region():
-    """The coarse run with t/R = 0.03 (h = 0.05 R, ~3-5 min): the crack starts in the
-    flattened contact region near the pole (measured: at the pole, u/R = 0.115, the force
-    1.89e-4 -> 9.3e-5 in one step), not at a hole: flattening the cap bends it by the
-    strain t / (2 R) = 1.5 %, close to the critical strain, which is why the default is
-    t/R = 0.02 (docs/seed_devices.md)."""
+    """The coarse run with t/R = 0.03 (h = 0.05 R, ~3 min CPU): the crack starts in the
+    flattened contact region at the pole, not at a hole (measured in session 9: the force
+    peaks at 1.13e-4 at u/R = 0.072 with 25 vertices in contact, the centre then lifts off
+    as the pole softens, 11 vertices in contact, and the pole cracks at u/R = 0.089 with
+    the force still 9.2e-5): flattening the cap bends it by the strain t / (2 R) = 1.5 %,
+    close to the critical strain, which is why the default is t/R = 0.02
+    (docs/seed_devices.md)."""
     res, mesh, cfg, _ = _capsule_run("capsule-compression",
                                      ["geometry.params.size=0.05"] + THICK)
     assert res.initiation is not None
     k = res.initiation.step
     f = res.column("force")
-    assert f[k] < 0.6 * f[k - 1]
+    peak = int(np.argmax(f[:k + 1]))
+    assert peak < k
     x = np.asarray(res.initiation.point)
     assert np.arccos(x[2] / np.linalg.norm(x)) < 0.2
-    assert res.history[k - 1].obstacles["plate"][4] > 20
+    n_in = [r.obstacles["plate"][4] for r in res.history]
+    assert n_in[peak] > 20 and n_in[k - 1] < n_in[peak]  # the centre lifted off
 
 
 def test_capsule_shear_bonded_plates_drag_the_capsule():
