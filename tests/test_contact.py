@@ -32,6 +32,43 @@ def test_sphere_plate_reissner_within_5_percent():
     assert np.all(np.abs(r.tangential) <= 1e-9 * np.abs(r.force))
 
 
+def test_dimpled_sphere_takes_the_mirror_buckled_branch():
+    """A sphere with an initial inward dimple of 0.5 t at the pole, pressed by 1-4 t,
+    inverts its cap (the mirror-buckled branch): the pole leaves the plate by about the
+    approach (the mirror image of the cap lies delta below the plate) and the contact is
+    a ring, fewer vertices than the perfect sphere's disc at half the approach, whose
+    pole stays pressed on the plate (16 x 16 octant; ~5 s CPU). (A perfect sphere pressed
+    from 2 t to 4 t in one level lands on the inverted branch too, measured: the flattened
+    branch of the fine load paths is not the only equilibrium; docs/contact.md.)"""
+    t = 0.01
+    flat = sphere_plate(16, [t, 2 * t])
+    dimpled = sphere_plate(16, [t, 2 * t, 3 * t, 4 * t], dimple=0.5)
+    assert np.all(np.abs(flat.pole_gap) < 1e-5)          # in contact (tolerance 1e-6 t)
+    assert dimpled.pole_gap[-1] > 0.6 * 4                # off the plate by ~delta / t
+    assert dimpled.pole_gap[-1] > dimpled.pole_gap[-2] + 0.5
+    assert dimpled.in_contact[-1] < flat.in_contact[-1]  # a ring, not a disc
+    assert np.all(dimpled.min_gap > -1e-6)
+
+
+@pytest.mark.slow
+def test_mirror_buckled_force_grows_as_the_square_root_of_the_approach():
+    """The dimpled sphere on a finer mesh (48 x 48, grade 2; 40 levels of 0.25 t to 10 t,
+    ~11 min loaded): the force on the mirror-buckled branch grows as delta^m with m within
+    0.15 of 1/2 over delta = 3 ... 10 t (Pogorelov's sqrt(delta); measured 0.48, 0.57
+    over 2 ... 10 t: docs/contact.md), while the perfect sphere's flattened branch
+    stiffens (m > 1.3; measured 1.54)."""
+    t = 0.01
+    d = np.arange(0.25, 10.0 + 1e-9, 0.25) * t
+    r = sphere_plate(48, d, dimple=0.5)
+    m = r.delta >= 3 * t - 1e-12
+    slope = np.polyfit(np.log(r.delta[m]), np.log(r.force[m]), 1)[0]
+    assert abs(slope - 0.5) < 0.15, slope
+    assert np.all(r.pole_gap[r.delta >= 4 * t] > 2.0)
+    flat = sphere_plate(24, d[(d >= 2 * t) & (d <= 5 * t) | (d < 2 * t)])
+    mf = flat.delta >= 2 * t
+    assert np.polyfit(np.log(flat.delta[mf]), np.log(flat.force[mf]), 1)[0] > 1.3
+
+
 def test_answer_does_not_depend_on_the_penalty():
     """The augmented Lagrangian's fixed point is the constrained equilibrium: a 100-fold
     change of the penalty changes the force by no more than the multiplier tolerance,
@@ -156,18 +193,25 @@ def test_bonded_contact_drags_and_pulls_without_lift_off():
         st = s.state.stuck
         slip = x[st] - contact.obstacles[0].translation(s.lam) - s.state.anchor[st]
         assert np.abs(slip).max() < 1e-6 * t  # all three directions held
-    F = contact.obstacle_forces(amap.expand(slid.y, slid.lam), slid.lam, slid.state)[0]
-    assert F["force"][0] > 0.1 * abs(F["force"][2]) and F["force"][2] < 0
+    held = np.unique(np.concatenate([mesh.vertex_set(b) for b in
+                                     ("left", "right", "bottom", "top")]))
+
+    def reaction(u):  # the clamps' reactions (the shell's internal forces there)
+        r = model.energy_gradient(u)[1]
+        return model.dofs.displacements(amap.reactions(r))[held].sum(axis=0)
+
+    u = amap.expand(slid.y, slid.lam)
+    F = contact.obstacle_forces(u, slid.lam, slid.state)[0]["force"]
+    assert F[0] > 0.1 * abs(F[2]) and F[2] < 0
+    R = reaction(u)  # tangential to 1e-3 as in the rough test (the clamps' director slots)
+    assert R[2] == pytest.approx(-F[2], rel=1e-6)
+    assert np.allclose(R[:2], -F[:2], rtol=1e-3, atol=1e-3 * abs(F[0]))
     u = amap.expand(lifted.y, lifted.lam)
     G = contact.obstacle_forces(u, lifted.lam, lifted.state)[0]
     assert G["force"][2] > 0 and G["normal"] < 0  # it pulls
     assert np.array_equal(lifted.state.stuck, slid.state.stuck) and slid.state.stuck.any()
     assert G["in_contact"] == int(slid.state.stuck.sum())
-    r = model.energy_gradient(u)[1]
-    reac = model.dofs.displacements(amap.reactions(r))
-    held = np.unique(np.concatenate([mesh.vertex_set(b) for b in
-                                     ("left", "right", "bottom", "top")]))
-    assert reac[held].sum(axis=0)[2] == pytest.approx(-G["force"][2], rel=1e-6)
+    assert reaction(u)[2] == pytest.approx(-G["force"][2], rel=1e-6)
 
 
 def test_obstacle_table():
@@ -179,7 +223,8 @@ def test_obstacle_table():
     assert obstacle_from_config(0, ob.to_config()) == ob
     glue = obstacle_from_config(0, {"name": "g", "shape": "plane", "point": [0, 0, 1],
                                     "normal": [0, 0, 1], "friction": "bonded"})
-    assert glue.bonded and not glue.rough and obstacle_from_config(0, glue.to_config()) == glue
+    assert glue.bonded and not glue.rough
+    assert obstacle_from_config(0, glue.to_config()) == glue
     with pytest.raises(ConfigError, match="friction"):
         obstacle_from_config(0, {"name": "g", "shape": "plane", "point": [0, 0, 1],
                                  "normal": [0, 0, 1], "friction": "sticky"})
@@ -191,7 +236,7 @@ def test_obstacle_table():
 
 
 def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
-    """capsule-compression-plates on a coarse mesh (h = 0.1 R), three steps: the plate's
+    """capsule-compression (plates) on a coarse mesh (h = 0.1 R), three steps: the plate's
     force and its contact region grow, nothing penetrates by more than the tolerance
     (1e-6 t), the history has the obstacle's columns, and a run continued from the
     checkpoint arrays of step 1 (the multipliers are part of the state) reproduces
@@ -201,7 +246,7 @@ def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
     from gelshell.fracture import FractureState, run_fracture
     from gelshell.run import _options, _row, build_mesh, build_model
 
-    cfg = load_config(example_path("capsule-compression-plates"),
+    cfg = load_config(example_path("capsule-compression"),
                       ["geometry.params.size=0.1", "solver.lam_end=0.1125",
                        "solver.steps=3", "solver.dlam_max=0.0375"])
     mesh = build_mesh(cfg)
@@ -220,7 +265,7 @@ def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
     assert row["obstacle_plate_force"] == pytest.approx(f[-1])
     assert row["obstacle_plate_normal"] == pytest.approx(f[-1])  # pressing along -z
     assert row["obstacle_plate_tangential"] <= 1e-9 * f[-1]
-    assert row["obstacle_plate_travel"] == pytest.approx(0.13 * res.history[-1].lam)
+    assert row["obstacle_plate_travel"] == pytest.approx(0.15 * res.history[-1].lam)
     ck = {k: np.asarray(v) for k, v in res.states[1].to_arrays().items()}
     again = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts,
                          state=FractureState.from_arrays(ck))
@@ -242,61 +287,152 @@ def test_monolithic_scheme_updates_the_multipliers_as_the_staggered_one(size):
 
     out = {}
     for scheme in ("staggered", "monolithic"):
-        cfg = load_config(example_path("capsule-compression-plates"),
+        cfg = load_config(example_path("capsule-compression"),
                           [f"geometry.params.size={size}", "solver.lam_end=0.05",
                            "solver.steps=1", f"solver.scheme={scheme}"])
         mesh = build_mesh(cfg)
         model = build_model(cfg, mesh)
         res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg))
         assert res.completed
-        assert model.contact.gaps(res.state.u, res.state.lam).min() > -1e-6 * 0.03
+        t = cfg.parts[0].thickness
+        assert model.contact.gaps(res.state.u, res.state.lam).min() > -1e-6 * t
         out[scheme] = res.history[-1].force
     assert out["monolithic"] == pytest.approx(out["staggered"], rel=1e-4)
     assert out["staggered"] > 0
 
 
-@pytest.mark.slow
-def test_capsule_plates_coarse_run_cracks_in_the_contact_region():
-    """The whole coarse capsule-compression-plates run (h = 0.05 R, ~3-5 min): the force
-    rises while the contact region grows, peaks, and drops by > 40 % in one step when the
-    crack runs (measured: 1.89e-4 -> 9.3e-5 at u/R = 0.115); the crack starts in the
-    flattened contact region near the pole (measured: at the pole, H largest at polar
-    angle 0.148 rad), not at a hole as with the glued cap (docs/seed_devices.md)."""
+def _capsule_run(name: str, overrides: list[str]):
+    """A built-in capsule configuration run as `gelshell run` runs it (without files):
+    (result, mesh, config)."""
     from gelshell.config import load_config
     from gelshell.examples import example_path
     from gelshell.fracture import run_fracture
     from gelshell.run import _options, build_mesh, build_model
 
-    cfg = load_config(example_path("capsule-compression-plates"),
-                      ["geometry.params.size=0.05"])
+    cfg = load_config(example_path(name), overrides)
     mesh = build_mesh(cfg)
     model = build_model(cfg, mesh)
     res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg))
+    return res, mesh, cfg, model
+
+
+def _rim_distance(mesh, x) -> float:
+    rim = mesh.points[mesh.vertex_sets["holes"]]
+    return float(np.linalg.norm(rim - np.asarray(x, float), axis=1).min())
+
+
+#: capsule-compression with the session-8 thickness t/R = 0.03 (plate at R + t/2, travel
+#: 0.13 R): the case that cracks under the plate (docs/seed_devices.md)
+THICK = ["parts[0].thickness=0.03", "obstacle[0].point=[0, 0, 1.015]",
+         "obstacle[0].path=[[0, 0, -0.13]]"]
+
+
+@pytest.mark.slow
+def test_capsule_compression_coarse_run_cracks_at_a_hole():
+    """The whole coarse capsule-compression run (plates, t/R = 0.02, h = 0.05 R; ~5 min
+    CPU, 24 min wall on a loaded machine): the
+    force rises while the contact region grows, and the crack starts at a hole: within
+    1.5 l of a rim (measured: on the rim of the hole nearest the pole, where the damage
+    is largest from u/R = 0.06 on), with the plate's contact region already large (> 20
+    vertices), and the force drops by > 25 % once it runs (docs/seed_devices.md)."""
+    res, mesh, cfg, _ = _capsule_run("capsule-compression", ["geometry.params.size=0.05"])
+    l = cfg.parts[0].l
+    assert res.initiation is not None
+    assert _rim_distance(mesh, res.initiation.point) < 1.5 * l
+    k = res.initiation.step
+    assert res.history[k - 1].obstacles["plate"][4] > 20  # a contact region, not a point
+    f = res.column("force")
+    assert f[k:].min() < 0.75 * f.max()
+
+
+@pytest.mark.slow
+def test_capsule_compression_thicker_cracks_in_the_contact_region():
+    """The coarse run with t/R = 0.03 (h = 0.05 R, ~3 min CPU): the crack starts in the
+    flattened contact region at the pole, not at a hole (measured in session 9: the force
+    peaks at 1.13e-4 at u/R = 0.072 with 25 vertices in contact, the centre then lifts off
+    as the pole softens, 11 vertices in contact, and the pole cracks at u/R = 0.089 with
+    the force still 9.2e-5): flattening the cap bends it by the strain t / (2 R) = 1.5 %,
+    close to the critical strain, which is why the default is t/R = 0.02
+    (docs/seed_devices.md)."""
+    res, mesh, cfg, _ = _capsule_run("capsule-compression",
+                                     ["geometry.params.size=0.05"] + THICK)
     assert res.initiation is not None
     k = res.initiation.step
     f = res.column("force")
-    assert f[k] < 0.6 * f[k - 1]
+    peak = int(np.argmax(f[:k + 1]))
+    assert peak < k
     x = np.asarray(res.initiation.point)
     assert np.arccos(x[2] / np.linalg.norm(x)) < 0.2
-    assert res.history[k - 1].obstacles["plate"][4] > 20  # a contact region, not a point
+    n_in = [r.obstacles["plate"][4] for r in res.history]
+    assert n_in[peak] > 20 and n_in[k - 1] < n_in[peak]  # the centre lifted off
+
+
+def test_capsule_shear_bonded_plates_drag_the_capsule():
+    """capsule-shear (bonded plates) on a coarse quarter (h = 0.14 R), squeezed and slid
+    a little (lam = 0.35: slide 0.0375 R): the bonded patch grows during the squeeze and
+    never loses a vertex, every bonded vertex stays at its anchor (all three directions,
+    1e-6 t) and none penetrates, and the plate's force along the slide is positive and
+    grows with it (~5 s CPU)."""
+    res, mesh, cfg, model = _capsule_run("capsule-shear", [
+        "geometry.params.size=0.14", "solver.lam_end=0.35", "solver.steps=4",
+        "solver.dlam_max=0.1"])
+    assert res.completed
+    t = cfg.parts[0].thickness
+    c = model.contact
+    stuck = []
+    for st in res.states:
+        assert c.gaps(st.u, st.lam).min() > -1e-6 * t
+        b = st.contact.stuck
+        x = mesh.points[c.v] + c.dofs.displacements(st.u)[c.v]
+        slip = x[b] - c.obstacles[0].translation(st.lam) - st.contact.anchor[b]
+        assert np.abs(slip).max(initial=0.0) < 1e-6 * t
+        stuck.append(b.copy())
+    for a, b in zip(stuck, stuck[1:]):
+        assert np.all(b[a])  # bonded for good
+    assert stuck[-1].sum() > stuck[1].sum() > 0
+    lam = res.column("lam")
+    f = res.column("force")
+    slid = lam > 0.2 + 1e-9
+    # (measured 3.5e-8, 1.8e-8, 5.9e-7 at the three slid levels: at the first two, a
+    # slide of < 0.01 R, the force is at the level of the squeeze's residual shear)
+    assert slid.sum() >= 2 and np.all(f[slid] > 0) and f[slid][-1] > 10 * f[slid][0]
+
+
+@pytest.mark.slow
+def test_capsule_shear_coarse_run_cracks_at_the_bonded_patch_edge():
+    """The whole coarse capsule-shear run (bonded plates, h = 0.06 R, ~1 min CPU): the
+    force along the slide rises to a peak (measured 4.2e-5 at u/R = 0.135), drops by
+    > 25 % as the damage localises, and the crack starts at the +x edge of the bonded
+    contact region (measured: the bonded vertex of largest x, polar angle 15.2 deg), not
+    at a hole (measured 4.9 l from the nearest rim), as with the glued cap
+    (docs/seed_devices.md)."""
+    res, mesh, cfg, model = _capsule_run("capsule-shear", ["geometry.params.size=0.06"])
+    l = cfg.parts[0].l
+    assert res.initiation is not None
+    x = np.asarray(res.initiation.point)
+    assert x[0] > 0  # the leading side of the slide (+x)
+    assert _rim_distance(mesh, x) > 3 * l
+    k = res.initiation.step
+    bonded = model.contact.v[res.states[k].contact.stuck]
+    assert res.initiation.vertex in bonded
+    assert x[0] > mesh.points[bonded, 0].max() - l  # at the patch's +x edge
+    f = res.column("force")
+    assert f[:k + 1].min() < f.max() and f[k] < 0.75 * f.max()
 
 
 @pytest.mark.slow
 def test_capsule_between_rough_plates_rolls_when_sheared():
-    """The coarse capsule-shear-plates run (h = 0.06 R, ~3 min): squeezed by 0.05 R and
-    then slid by 0.1 R, the capsule rolls between the rough plates: the force along the
-    slide stays below 5 % of the normal force (measured 1.8e-6 against 1.5e-4; the glued
-    cap's shear force peaks at 2.1e-4), the patch stays stuck (no pair slips: the run
-    converged with rough contact), and no crack starts (docs/seed_devices.md)."""
-    from gelshell.config import load_config
-    from gelshell.examples import example_path
-    from gelshell.fracture import run_fracture
-    from gelshell.run import _options, build_mesh, build_model
-
-    cfg = load_config(example_path("capsule-shear-plates"), ["geometry.params.size=0.06"])
-    mesh = build_mesh(cfg)
-    model = build_model(cfg, mesh)
-    res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg))
+    """capsule-shear with rough plates instead of bonded ones (t/R = 0.03 and the session-8
+    path: squeezed by 0.05 R, then slid by 0.1 R; h = 0.06 R, ~3 min): the capsule rolls
+    between the plates: the force along the slide stays below 5 % of the normal force
+    (measured 1.8e-6 against 1.5e-4; the glued cap's shear force peaks at 2.1e-4), the
+    patch stays stuck (no pair slips: the run converged with rough contact), and no crack
+    starts: why the default is bonded (docs/seed_devices.md)."""
+    res, mesh, cfg, _ = _capsule_run("capsule-shear", [
+        "geometry.params.size=0.06", "obstacle[0].friction=rough",
+        "parts[0].thickness=0.03", "obstacle[0].point=[0, 0, 1.015]",
+        "obstacle[0].path=[[0, 0, -0.05], [0.1, 0, -0.05]]", "obstacle[0].at=[0.3, 1.0]",
+        "solver.steps=30"])
     assert res.completed and res.initiation is None
     normal = np.array([r.obstacles["plate"][0] for r in res.history])
     along = np.abs(res.column("force"))
