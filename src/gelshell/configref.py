@@ -216,6 +216,8 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
                                    "force is the break"),
         "scheme": ("", "\"staggered\" or \"monolithic\" (Newton on u and p together)"),
         "max_monolithic": ("-", "Newton iterations of one monolithic attempt"),
+        "max_transient": ("-", "pseudo-time steps of a monolithic running-crack increment "
+                               "(0: staggered iteration)"),
     },
     "solver.newton": {
         "rtol": ("-", "residual relative to the larger of the first one and the load scale"),

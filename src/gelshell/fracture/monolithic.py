@@ -49,6 +49,14 @@ __all__ = ["CoupledSystem", "CoupledPoint", "Monolithic"]
 #: crawled at |R_u| ~ const with alpha 1e-3...1e-1)
 STAGNATION = 2
 
+#: the pseudo-time step of :meth:`Monolithic._transient`: the first (1: about half the
+#: staggered update of p), its floor (below it the attempt fails) and its cap (beyond it
+#: a step is a Newton step to round-off)
+TRANSIENT_DTAU0 = 1.0
+TRANSIENT_DTAU_MIN = 1e-4
+TRANSIENT_DTAU_MAX = 1e12
+TRANSIENT_GROW = 2.0
+
 #: monolithic solves per increment with contact (Uzawa updates of the multipliers between
 #: them, gelshell.contact): two or three are typical
 MAX_UZAWA = 30
@@ -187,9 +195,10 @@ class CoupledSystem:
         self._pattern = (np.cumsum(indptr), (self._keys % n).astype(np.int64))
         self._last = None
 
-    def jacobian(self, pt: CoupledPoint) -> sp.csr_matrix:
+    def jacobian(self, pt: CoupledPoint, shift: np.ndarray | None = None) -> sp.csr_matrix:
         """The coupled Jacobian (n_y + n_q square, CSR) at ``pt``, in a pattern kept across
-        calls so that PARDISO keeps its symbolic analysis."""
+        calls so that PARDISO keeps its symbolic analysis; ``shift`` (n_q,) is added to the
+        diagonal of J_pp (the pseudo-time term of :meth:`Monolithic._transient`)."""
         model, pf, f = self.model, self.pf, self.free
         amap, shell = model.amap, model.shell
         problem = model.problem.with_phase(pt.pe).with_contact(self.contact_state)
@@ -210,6 +219,8 @@ class CoupledSystem:
             free_rows = sp.diags((~pt.at_bound).astype(float))
             Jpu = free_rows @ Jpu
             Jpp = free_rows @ Jpp + sp.diags(np.where(pt.at_bound, 2.0 * pt.diag, 0.0))
+        if shift is not None:
+            Jpp = Jpp + sp.diags(shift)
         J = sp.bmat([[Juu, Jup], [Jpu, Jpp]], format="csr")
         return self._kept(J)
 
@@ -281,6 +292,7 @@ class Monolithic:
         # (matching and scaling) depends on the values, so an exact resume redoes it there
         self._analysed: tuple[CoupledPoint | None, np.ndarray | None] = (None, None)
         self.fallbacks = 0
+        self.transients = 0  # increments handed to the pseudo-transient continuation
         self.jacobians = 0
 
     def snapshot(self) -> dict[str, np.ndarray]:
@@ -343,25 +355,43 @@ class Monolithic:
             # increment after ``stuck_jump`` such cuts)
             out.status, out.stuck = "cut", out.dp > opts.dp_target
             return out
+        newton, tangents = out.newton, out.tangents
+        if opts.max_transient > 0:
+            # a running crack at a fixed load: follow the coupled system in pseudo time to
+            # its steady state (the staggered fixed point)
+            log.info("monolithic Newton failed at the smallest increment (lam = %.6g: %s): "
+                     "pseudo-transient continuation", lam, out.reason)
+            self.transients += 1
+            if model.contact is not None and st.contact is not None:
+                out = self._with_contact(model, st, lam, y0, opts, can_cut, watch,
+                                         transient=True)
+            else:
+                out = self._transient(st, lam, y0, opts, watch)
+            out.newton += newton
+            out.tangents += tangents
+            if out.status in ("converged", "broken"):
+                return out
+            newton, tangents = out.newton, out.tangents
         self.fallbacks += 1
-        log.info("monolithic Newton failed at the smallest increment (lam = %.6g: %s): "
+        log.info("monolithic scheme failed at the smallest increment (lam = %.6g: %s): "
                  "staggered iteration for this increment (fallback %d)", lam, out.reason,
                  self.fallbacks)
         att = stagger(model, st, lam, y0, y_fallback, opts, tan, fscale, can_cut, watch)
-        # the failed attempt's counts are the increment's; its iterates (and any crack seen
-        # in them) are not
-        att.newton += out.newton
-        att.tangents += out.tangents
+        # the failed attempts' counts are the increment's; their iterates (and any crack
+        # seen in them) are not
+        att.newton += newton
+        att.tangents += tangents
         return att
 
     def _with_contact(self, model: FractureModel, st: FractureState, lam: float,
                       y0: np.ndarray, opts: FractureOptions, can_cut: bool,
-                      watch: np.ndarray | None) -> Attempt:
+                      watch: np.ndarray | None, transient: bool = False) -> Attempt:
         """Newton on (y, q) at frozen contact multipliers, Uzawa update, repeated (each
         solve from the last) until the update is feasible (no penetration, no pair
         changed status: :meth:`gelshell.contact.Contact.update`) and the solve at the
         updated multipliers needs no iteration (the acceptance test passes at once: the
-        multipliers changed by less than tol_r of the force level)."""
+        multipliers changed by less than tol_r of the force level). ``transient``: each
+        solve by :meth:`_transient` instead of :meth:`_newton` (a running crack)."""
         assert self.system is not None and model.contact is not None
         cs = st.contact
         y, p0 = np.array(y0, float), st.p
@@ -369,7 +399,8 @@ class Monolithic:
         out = Attempt("failed", reason="contact multipliers not converged")
         for _ in range(MAX_UZAWA):
             self.system.contact_state = cs
-            out = self._newton(st, lam, y, opts, can_cut, watch, p0=p0)
+            out = (self._transient(st, lam, y, opts, watch, p0=p0) if transient else
+                   self._newton(st, lam, y, opts, can_cut, watch, p0=p0))
             steps = out.newton
             newton += steps
             tangents += out.tangents
@@ -453,6 +484,111 @@ class Monolithic:
                       "max|R_p/2diag| = %.3e, alpha = %.3g", k, lam, pt.rn, tol_u,
                       float(np.max(np.abs(pt.Rp / (2 * pt.diag)), initial=0.0)), alpha)
 
+    def _transient(self, st: FractureState, lam: float, y0: np.ndarray,
+                   opts: FractureOptions, watch: np.ndarray | None,
+                   p0: np.ndarray | None = None) -> Attempt:
+        """Pseudo-transient continuation of the coupled system at the fixed load ``lam``
+        from (y0, q(p0)) (p0 default: p_n): the increment of a running crack, where Newton
+        finds no solution near the last state (the path snaps back).
+
+        Step k solves, by one Newton step with the residual-merit line search,
+
+            R_u(y, q) = 0,    R_p(y, q) + 2 diag_k (q - q_k) / dtau_k = 0
+
+        (backward Euler in a pseudo time on the phase-field rows only, a differential-
+        algebraic form: the mechanics stays at equilibrium, Coffey, Kelley & Keyes 2003,
+        SIAM J. Sci. Comput. 25, 553-569; diag_k the scaling of R_p, so that dtau is
+        dimensionless and a small dtau moves p by about dtau times the staggered update
+        R_p / (2 diag)). dtau grows by switched evolution relaxation, dtau_k+1 = dtau_k
+        |F_k| / |F_k+1| with F the scaled steady residual (sqrt of the merit), capped at
+        ``TRANSIENT_DTAU_MAX`` (Kelley & Keyes 1998, SIAM J. Numer. Anal. 35, 508-523); a
+        failed line search divides it by 10. At a steady state the pseudo-time term is
+        zero: the solution is the staggered fixed point, accepted by the same test
+        (:meth:`_accept`). Why this and not more Newton: the running crack has no
+        equilibrium near the state it starts from, so Newton's merit stalls (the cutbacks
+        reach the smallest increment); the pseudo time makes each step a well-posed,
+        nearby viscous problem (small dtau: J_pp dominated by the positive shift) and lets
+        the crack advance as far per step as the residual's decrease allows. Why not the
+        staggered iteration: it advances by one fixed-point update per 2-5 mechanics
+        solves (100-200 iterations per running increment were measured). Irreversibility
+        and bounds as in :meth:`_newton` (H = max(H_n, S) with the increment's H_n, q
+        projected on its box). As the staggered scheme, while the crack runs (p moved by
+        more than ``dp_cut``, or more than ``max_stagger`` steps) the break test is made
+        at every iterate with ``stop_when_broken``. Status converged, broken or failed
+        (``max_transient`` steps, dtau below ``TRANSIENT_DTAU_MIN``, a failed
+        factorisation); newton counts the pseudo-time steps, tangents the Jacobians."""
+        cs = self.system
+        assert cs is not None and self.solver is not None
+        model = cs.model
+        out = Attempt("failed")
+        if cs.bounded:
+            cs.set_bounds(st.p)
+        pt = cs.point(st.H, lam, np.array(y0, float), cs.q_of(st.p if p0 is None else p0))
+        self.fac = None  # the cached Newton Jacobian: not that of a pseudo-time step
+        dtau = TRANSIENT_DTAU0
+        phi = self._merit(pt, pt, opts)
+        fac: Factorization | None = None
+        w = 2.0 * pt.diag / dtau
+        fresh = False
+        k = 0
+        while True:
+            out.E, out.r, out.rn, out.force_level = pt.E, pt.r, pt.rn, pt.level
+            out.y, out.u, out.p, out.H = pt.y, pt.u, pt.p, pt.H
+            out.dp = float(np.max(np.abs(pt.p - st.p)))
+            if watch is not None and out.first_crack is None:
+                _watch(out, watch, pt.p, k, opts)
+            out.running = out.running or out.dp > opts.dp_cut or k > opts.max_stagger
+            if pt.rn <= opts.tol_r * pt.level + opts.newton.atol and \
+                    self._accept(pt, st, opts, out):
+                log.info("pseudo-transient continuation at lam = %.6g converged in %d "
+                         "steps (%d Jacobians)", lam, k, out.tangents)
+                return out
+            if k > 0 and out.running and opts.stop_when_broken:
+                force = model.monitored_force(pt.r, pt.u, lam, cs.contact_state)
+                rule = model.broken_by(pt.p, force, st, lam, opts)
+                if rule:
+                    out.status, out.reason = "broken", f"{rule} (while the crack ran)"
+                    return out
+            if k >= opts.max_transient:
+                out.reason = f"pseudo-transient continuation not converged in {k} steps"
+                return out
+            if fac is None:
+                w = 2.0 * pt.diag / dtau
+                fac = self._factorize(pt, out, shift=w)
+                fresh = True
+                if fac is None:
+                    return out
+            dx = -fac.solve(pt.residual())  # the pseudo-time term is zero at (y_k, q_k)
+            trial = self._line_search(pt, dx, phi, opts, (pt.q, w)) \
+                if np.all(np.isfinite(dx)) else None
+            if trial is None:
+                fac = None
+                if fresh:
+                    dtau *= 0.1
+                if dtau < TRANSIENT_DTAU_MIN:
+                    out.reason = (f"pseudo-transient continuation: no step at dtau = "
+                                  f"{dtau:.3g}")
+                    return out
+                continue
+            prev, (pt, alpha) = pt, trial
+            k += 1
+            out.newton = k
+            phi_new = self._merit(pt, pt, opts)
+            # modified Newton in pseudo time: the factorised J + w keeps (and dtau with it)
+            # while a full step contracts the step's own residual as in _newton
+            if alpha < 1.0 or self._merit(pt, prev, opts, (prev.q, w)) > \
+                    opts.tangent_contraction ** 2 * phi:
+                fac = None
+            if fac is None:
+                ser = np.sqrt(phi / max(phi_new, 1e-300))
+                dtau = min(dtau * (max(ser, TRANSIENT_GROW) if alpha == 1.0 else alpha),
+                           TRANSIENT_DTAU_MAX)
+            fresh = False
+            phi = phi_new
+            log.debug("pseudo-time step %d at lam = %.6g: |R_u| = %.3e, merit %.3e, "
+                      "alpha = %.3g, next dtau = %.3g, dp = %.3g", k, lam, pt.rn, phi,
+                      alpha, dtau, out.dp)
+
     def _accept(self, pt: CoupledPoint, st: FractureState, opts: FractureOptions,
                 out: Attempt) -> bool:
         """The staggered acceptance test at the iterate ``pt``; on success fills ``out``
@@ -471,10 +607,11 @@ class Monolithic:
         out.dp = float(np.max(np.abs(p_star - st.p)))
         return True
 
-    def _factorize(self, pt: CoupledPoint, out: Attempt) -> Factorization | None:
+    def _factorize(self, pt: CoupledPoint, out: Attempt,
+                   shift: np.ndarray | None = None) -> Factorization | None:
         cs = self.system
         assert cs is not None and self.solver is not None
-        J = cs.jacobian(pt)
+        J = cs.jacobian(pt, shift)
         if cs._keys is not self._analysed[1]:  # noqa: SLF001 - a new pattern: PARDISO
             self._analysed = (pt, cs._keys)  # noqa: SLF001 - analyses J (its values too)
         out.tangents += 1
@@ -486,18 +623,24 @@ class Monolithic:
             return None
 
     @staticmethod
-    def _merit(pt: CoupledPoint, ref: CoupledPoint, opts: FractureOptions) -> float:
-        """phi at ``pt`` with the scales (force level, diagonal of S) of ``ref``."""
+    def _merit(pt: CoupledPoint, ref: CoupledPoint, opts: FractureOptions,
+               pseudo: tuple[np.ndarray, np.ndarray] | None = None) -> float:
+        """phi at ``pt`` with the scales (force level, diagonal of S) of ``ref``; with
+        ``pseudo`` = (q_k, w) (n_q,) of the residual R_p + w (q - q_k) of a pseudo-time
+        step (:meth:`_transient`)."""
         su = opts.tol_r * ref.level + opts.newton.atol
-        zp = pt.Rp / (2.0 * ref.diag * opts.tol_p)
+        Rp = pt.Rp if pseudo is None else pt.Rp + pseudo[1] * (pt.q - pseudo[0])
+        zp = Rp / (2.0 * ref.diag * opts.tol_p)
         return float((pt.rn / su) ** 2 + zp @ zp)
 
     def _line_search(self, pt: CoupledPoint, dx: np.ndarray, phi0: float,
-                     opts: FractureOptions) -> tuple[CoupledPoint, float] | None:
+                     opts: FractureOptions,
+                     pseudo: tuple[np.ndarray, np.ndarray] | None = None
+                     ) -> tuple[CoupledPoint, float] | None:
         """Backtracking (halving) along dx from ``pt`` until the merit satisfies Armijo,
         phi <= (1 - 2 c alpha) phi0 (its slope along an exact Newton direction is -2 phi0);
         q projected on [0, 1] (AT1 unknowns on their bounds). None when ``max_backtracks``
-        halvings do not do."""
+        halvings do not do. ``pseudo``: the merit of a pseudo-time step (:meth:`_merit`)."""
         cs = self.system
         assert cs is not None
         ny = cs.n_y
@@ -508,7 +651,7 @@ class Monolithic:
             q = np.clip(pt.q + alpha * dx[ny:], *cs.box)
             trial = cs.point(pt.Hn, pt.lam, y, q)
             if np.isfinite(trial.E) and np.all(np.isfinite(trial.rr)):
-                phi = self._merit(trial, pt, opts)
+                phi = self._merit(trial, pt, opts, pseudo)
                 if phi <= (1.0 - 2.0 * c * alpha) * phi0:
                     return trial, alpha
             alpha *= 0.5

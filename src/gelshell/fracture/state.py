@@ -59,6 +59,7 @@ class FractureOptions:
     #                                  the force is the break (FractureModel.unstable_drop)
     scheme: str = "staggered"     # how an increment is solved: staggered | monolithic
     max_monolithic: int = 25      # Newton iterations of one monolithic attempt
+    max_transient: int = 60       # pseudo-time steps of a running crack (0: staggered)
 
     def __post_init__(self) -> None:
         if self.tol_r < self.newton.rtol:
@@ -79,6 +80,9 @@ class FractureOptions:
                              "round-off floor)")
         if self.max_monolithic < 1:
             raise ValueError("FractureOptions: max_monolithic must be >= 1")
+        if self.max_transient < 0:
+            raise ValueError("FractureOptions: max_transient must be >= 0 (0: the "
+                             "staggered iteration for a running crack)")
         if self.scheme not in SCHEMES:
             raise ValueError(f"FractureOptions: scheme must be one of "
                              f"{' | '.join(SCHEMES)}, got {self.scheme!r}")
