@@ -3,6 +3,7 @@
     python benchmarks/solvers.py                       # every seed config + notched plate
     python benchmarks/solvers.py capsule-shear notched-plate --schemes staggered
     python benchmarks/solvers.py --size seed capsule-shear   # the seed's own mesh
+    python benchmarks/solvers.py notched-plate --schemes monolithic monolithic-staggered
 
 Each configuration is built once (``gelshell.run.build_mesh`` / ``build_model``, the
 coarse overrides of ``COARSE`` unless ``--size seed``) and run with ``run_fracture`` exactly
@@ -13,7 +14,11 @@ factorisations, the time in the tangent assembly (element Hessians and scatter),
 factorisation, in the phase field (its solves and the driving energy) and the rest; then
 the answers (peak force and its displacement, displacement at initiation, dissipated
 energy, how the run ended) and, per config, the ratio staggered : monolithic of the wall
-time. The machines are shared and noisy: the ratio is what survives.
+and CPU time, with the relative differences of the answers. The machines are shared and
+noisy: the ratio is what survives (CPU seconds more than wall seconds under load).
+Scheme ``monolithic-staggered`` is the monolithic scheme with its running-crack increments
+handed to the staggered iteration (``max_transient = 0``, the scheme before the
+pseudo-transient continuation).
 
 The times are taken by wrapping a few library methods in this process (nothing in the
 library measures itself).
@@ -42,14 +47,22 @@ COARSE = {
                   "geometry.params.sensor_size=0.3"],
 }
 
-CONFIGS = ["notched-plate", "capsule-compression", "capsule-shear", "matrix-gc0.1",
-           "matrix-gc0.2", "matrix-gc0.3", "biosensor-gc0.3", "biosensor-gc0.6",
-           "biosensor-gc1.2"]
+#: every built-in config (``gelshell.examples``), the AT1 variants and the plate-loaded
+#: capsules included
+CONFIGS = ["notched-plate", "notched-plate-at1", "capsule-compression",
+           "capsule-compression-plates", "capsule-shear", "capsule-shear-plates",
+           "matrix-gc0.1", "matrix-gc0.2", "matrix-gc0.3", "biosensor-gc0.3",
+           "biosensor-gc0.6", "biosensor-gc0.6-at1", "biosensor-gc1.2"]
 
 
 def overrides(name: str) -> list[str]:
-    """The coarse overrides of a config (by its name, or its family before the '-gc')."""
-    return COARSE.get(name, COARSE.get(name.split("-")[0], []))
+    """The coarse overrides of a config: those of the longest ``COARSE`` name it starts
+    with (``capsule-compression-plates`` has the compressed capsule's; the notched plate's
+    AT1 variant keeps its own refined mesh)."""
+    if name == "notched-plate-at1":
+        return []
+    keys = [k for k in COARSE if name.startswith(k)]
+    return COARSE[max(keys, key=len)] if keys else []
 
 
 class Timers:
@@ -111,20 +124,22 @@ def run_one(name: str, scheme: str, size: str, timers: Timers) -> dict[str, Any]
     mesh = build_mesh(cfg)
     model = build_model(cfg, mesh)
     opts = _options(cfg)
-    if scheme != "staggered" or hasattr(opts, "scheme"):
+    if scheme == "monolithic-staggered":  # the running crack by the staggered fallback
+        opts = dataclasses.replace(opts, scheme="monolithic", max_transient=0)
+    elif scheme != "staggered" or hasattr(opts, "scheme"):
         opts = dataclasses.replace(opts, scheme=scheme)
     # compile the kernels of this mesh outside the measured run
     run_fracture(model, 1e-3 * cfg.solver.lam_end, 1, opts)
     timers.reset()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     h = res.history
     peak = res.peak
     ini = res.initiation
     ini_disp = h[ini.step].displacement_monitor if ini is not None else np.nan
     row = dict(config=name, scheme=scheme, triangles=mesh.n_triangles,
-               dofs=model.amap.n_free, wall=wall, steps=len(h) - 1,
+               dofs=model.amap.n_free, wall=wall, cpu=cpu, steps=len(h) - 1,
                newton=res.newton_iterations, stagger=res.stagger_iterations,
                tangents=timers.calls["assembly"],
                factorisations=timers.calls["factorisation"],
@@ -133,32 +148,43 @@ def run_one(name: str, scheme: str, size: str, timers: Timers) -> dict[str, Any]
                t_phase=timers.time["phase field"],
                peak_force=peak.force, peak_disp=peak.displacement_monitor,
                init_disp=ini_disp, dissipated=res.dissipated,
+               cracked=int(np.sum((res.state.p < opts.crack_threshold)
+                                  & model.can_crack(opts))),
                end=res.reason)
     row["t_other"] = wall - row["t_assembly"] - row["t_factor"] - row["t_phase"]
     return row
 
 
 def print_table(rows: list[dict[str, Any]]) -> None:
-    head = ("config", "scheme", "tri", "wall s", "steps", "Newton", "stagger", "tangents",
-            "factor.", "assembly", "factor s", "phase", "other", "peak F", "u peak",
-            "u init", "dissipated", "end")
+    head = ("config", "scheme", "tri", "wall s", "CPU s", "steps", "Newton", "stagger",
+            "tangents", "factor.", "assembly", "factor s", "phase", "other", "peak F",
+            "u peak", "u init", "dissipated", "cracked", "end")
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for r in rows:
-        vals = (r["config"], r["scheme"], r["triangles"], f"{r['wall']:.1f}", r["steps"],
-                r["newton"], r["stagger"], r["tangents"], r["factorisations"],
-                f"{r['t_assembly']:.1f}", f"{r['t_factor']:.1f}", f"{r['t_phase']:.1f}",
-                f"{r['t_other']:.1f}", f"{r['peak_force']:.5g}", f"{r['peak_disp']:.5g}",
-                f"{r['init_disp']:.5g}", f"{r['dissipated']:.5g}", r["end"][:40])
+        vals = (r["config"], r["scheme"], r["triangles"], f"{r['wall']:.1f}",
+                f"{r['cpu']:.1f}", r["steps"], r["newton"], r["stagger"], r["tangents"],
+                r["factorisations"], f"{r['t_assembly']:.1f}", f"{r['t_factor']:.1f}",
+                f"{r['t_phase']:.1f}", f"{r['t_other']:.1f}", f"{r['peak_force']:.5g}",
+                f"{r['peak_disp']:.5g}", f"{r['init_disp']:.5g}", f"{r['dissipated']:.5g}",
+                r["cracked"], r["end"][:40])
         print("| " + " | ".join(str(v) for v in vals) + " |")
-    by: dict[str, dict[str, float]] = defaultdict(dict)
+    by: dict[str, dict[str, dict[str, Any]]] = defaultdict(dict)
     for r in rows:
-        by[r["config"]][r["scheme"]] = r["wall"]
+        by[r["config"]][r["scheme"]] = r
     pairs = {c: w for c, w in by.items() if "staggered" in w and "monolithic" in w}
     if pairs:
-        print("\n| config | staggered : monolithic (wall) |\n|---|---|")
+        print("\n| config | staggered : monolithic (wall) | (CPU) | peak F | u init "
+              "| dissipated | cracked |\n|---|---|---|---|---|---|---|")
         for c, w in pairs.items():
-            print(f"| {c} | {w['staggered'] / w['monolithic']:.2f} |")
+            a, b = w["staggered"], w["monolithic"]
+
+            def rel(key: str) -> str:
+                return f"{(b[key] / a[key] - 1.0) * 100.0:+.2f} %"
+
+            print(f"| {c} | {a['wall'] / b['wall']:.2f} | {a['cpu'] / b['cpu']:.2f} | "
+                  f"{rel('peak_force')} | {rel('init_disp')} | {rel('dissipated')} | "
+                  f"{a['cracked']} / {b['cracked']} |")
 
 
 def main() -> None:
@@ -180,8 +206,11 @@ def main() -> None:
             for scheme in schemes:
                 rows.append(run_one(name, scheme, args.size, timers))
                 r = rows[-1]
-                print(f"# {name} {scheme}: {r['wall']:.1f} s, {r['steps']} steps, "
-                      f"{r['newton']} Newton, {r['end']}", flush=True)
+                print(f"# {name} {scheme}: {r['wall']:.1f} s ({r['cpu']:.1f} CPU s), "
+                      f"{r['steps']} steps, {r['newton']} Newton, {r['stagger']} staggered, "
+                      f"{r['tangents']} tangents, peak {r['peak_force']:.6g}, u init "
+                      f"{r['init_disp']:.6g}, dissipated {r['dissipated']:.6g}, "
+                      f"{r['cracked']} cracked, {r['end']}", flush=True)
     finally:
         timers.remove()
     print_table(rows)

@@ -147,3 +147,43 @@ def test_notched_plate_same_answers_with_both_schemes() -> None:
     assert np.abs(x[c0, 1] - 0.5).max() <= prm["h"] and np.abs(x[c1, 1] - 0.5).max() <= prm["h"]
     assert x[c0, 0].max() > 1.0 - prm["l"] and x[c1, 0].max() > 1.0 - prm["l"]
     assert np.linalg.norm(i1.min_p_point - i0.min_p_point) <= prm["l"]
+
+
+def test_running_crack_by_pseudo_transient_continuation_reaches_the_staggered_fixed_point(
+        ) -> None:
+    """A coarse notched plate (l = 0.1, 200 triangles) just below the load at which its
+    crack runs: at the next, fixed load there is no equilibrium near the last state, so
+    the monolithic Newton fails; its pseudo-transient continuation (Monolithic._transient)
+    must reach the fixed point that the staggered iteration reaches from the same state
+    (the same cracked vertices, p within a few tol_p, the crack energy and the force
+    within 1e-3), with no staggered fallback and a fraction of the staggered iterations'
+    mechanics solves (docs/phasefield.md#the-running-crack-pseudo-transient-continuation)."""
+    from gelshell.fracture.monolithic import Monolithic
+    from gelshell.fracture.staggered import stagger
+    from gelshell.linsolve import make_solver
+    from gelshell.newton import TangentCache
+
+    model, _ = notched_plate_model(h_ratio=1.0, l=0.1)
+    opts = FractureOptions(dlam_max=0.2, scheme="monolithic", stop_when_broken=False)
+    lam0, lam = 1.1, 1.105
+    pre = run_fracture(model, lam0, n_steps=6, options=opts)
+    ok = model.can_crack(opts)
+    assert pre.completed and opts.crack_threshold < pre.state.p[ok].min() < 0.9  # damaged
+    st = pre.state
+    y0 = model.amap.reduce(st.u)
+    mono = Monolithic(opts)
+    a = mono(model, st, lam, y0, None, opts, TangentCache(make_solver("auto")), 1.0, False)
+    b = stagger(model, st, lam, y0, None, opts, TangentCache(make_solver("auto")), 1.0,
+                False)
+    assert a.status == b.status == "converged", (a.reason, b.reason)
+    assert mono.transients == 1 and mono.fallbacks == 0 and a.stagger == 0
+    assert a.running and b.running and b.stagger > 30  # the crack ran at the fixed load
+    cracked_a, cracked_b = a.p < opts.crack_threshold, b.p < opts.crack_threshold
+    assert cracked_b.sum() > 0 and np.array_equal(cracked_a, cracked_b)
+    assert np.abs(a.p - b.p).max() < 10 * opts.tol_p
+    pf = model.phasefield
+    assert pf.crack_energy(a.p) == pytest.approx(pf.crack_energy(b.p), rel=1e-3)
+    fa, fb = model.monitored_force(a.r), model.monitored_force(b.r)
+    assert fa == pytest.approx(fb, rel=1e-3)
+    assert np.all(a.H >= st.H) and np.all((a.p >= 0) & (a.p <= 1))
+    assert a.tangents < b.newton / 4  # coupled Jacobians against mechanics iterations

@@ -574,12 +574,14 @@ class Monolithic:
             k += 1
             out.newton = k
             phi_new = self._merit(pt, pt, opts)
-            # modified Newton in pseudo time: the factorised J + w keeps (and dtau with it)
-            # while a full step contracts the step's own residual as in _newton
+            # modified Newton in pseudo time: the factorised J + w (and dtau with it) is
+            # kept while a full step contracts the step's own residual as in _newton;
+            # a new one gets dtau by SER (the steady residual's decrease, at least
+            # TRANSIENT_GROW: while the crack runs the steady residual grows, and SER
+            # alone would shrink dtau to a crawl) or, after a backtracked step, alpha dtau
             if alpha < 1.0 or self._merit(pt, prev, opts, (prev.q, w)) > \
                     opts.tangent_contraction ** 2 * phi:
                 fac = None
-            if fac is None:
                 ser = np.sqrt(phi / max(phi_new, 1e-300))
                 dtau = min(dtau * (max(ser, TRANSIENT_GROW) if alpha == 1.0 else alpha),
                            TRANSIENT_DTAU_MAX)
