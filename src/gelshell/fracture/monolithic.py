@@ -56,6 +56,8 @@ TRANSIENT_DTAU0 = 1.0
 TRANSIENT_DTAU_MIN = 1e-4
 TRANSIENT_DTAU_MAX = 1e12
 TRANSIENT_GROW = 2.0
+#: pseudo-time steps with one factorised Jacobian at most
+TRANSIENT_REUSE = 4
 
 #: monolithic solves per increment with contact (Uzawa updates of the multipliers between
 #: them, gelshell.contact): two or three are typical
@@ -530,7 +532,7 @@ class Monolithic:
         fac: Factorization | None = None
         w = 2.0 * pt.diag / dtau
         fresh = False
-        k = 0
+        k = age = 0  # steps, steps since the last factorisation
         while True:
             out.E, out.r, out.rn, out.force_level = pt.E, pt.r, pt.rn, pt.level
             out.y, out.u, out.p, out.H = pt.y, pt.u, pt.p, pt.H
@@ -575,13 +577,16 @@ class Monolithic:
             out.newton = k
             phi_new = self._merit(pt, pt, opts)
             # modified Newton in pseudo time: the factorised J + w (and dtau with it) is
-            # kept while a full step contracts the step's own residual as in _newton;
+            # kept while a full step contracts the step's own residual as in _newton, for
+            # at most TRANSIENT_REUSE steps (else dtau could not grow: 68 steps with one
+            # Jacobian at dtau = 1 were measured on the coarse sheared capsule);
             # a new one gets dtau by SER (the steady residual's decrease, at least
             # TRANSIENT_GROW: while the crack runs the steady residual grows, and SER
             # alone would shrink dtau to a crawl) or, after a backtracked step, alpha dtau
-            if alpha < 1.0 or self._merit(pt, prev, opts, (prev.q, w)) > \
-                    opts.tangent_contraction ** 2 * phi:
-                fac = None
+            age += 1
+            if alpha < 1.0 or age >= TRANSIENT_REUSE or self._merit(
+                    pt, prev, opts, (prev.q, w)) > opts.tangent_contraction ** 2 * phi:
+                fac, age = None, 0
                 ser = np.sqrt(phi / max(phi_new, 1e-300))
                 dtau = min(dtau * (max(ser, TRANSIENT_GROW) if alpha == 1.0 else alpha),
                            TRANSIENT_DTAU_MAX)

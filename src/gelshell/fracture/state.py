@@ -59,7 +59,7 @@ class FractureOptions:
     #                                  the force is the break (FractureModel.unstable_drop)
     scheme: str = "staggered"     # how an increment is solved: staggered | monolithic
     max_monolithic: int = 25      # Newton iterations of one monolithic attempt
-    max_transient: int = 60       # pseudo-time steps of a running crack (0: staggered)
+    max_transient: int = 200      # pseudo-time steps of a running crack (0: staggered)
 
     def __post_init__(self) -> None:
         if self.tol_r < self.newton.rtol:
