@@ -590,6 +590,10 @@ class Monolithic:
                 ser = np.sqrt(phi / max(phi_new, 1e-300))
                 dtau = min(dtau * (max(ser, TRANSIENT_GROW) if alpha == 1.0 else alpha),
                            TRANSIENT_DTAU_MAX)
+                if dtau < TRANSIENT_DTAU_MIN:  # backtracked steps shrank it to nothing
+                    out.reason = (f"pseudo-transient continuation: dtau = {dtau:.3g} after "
+                                  f"{k} steps")
+                    return out
             fresh = False
             phi = phi_new
             log.debug("pseudo-time step %d at lam = %.6g: |R_u| = %.3e, merit %.3e, "
