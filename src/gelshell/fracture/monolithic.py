@@ -292,7 +292,10 @@ class Monolithic:
         self.fac_at: CoupledPoint | None = None  # where fac was assembled
         # where the solver analysed the current pattern: PARDISO's nonsymmetric analysis
         # (matching and scaling) depends on the values, so an exact resume redoes it there
-        self._analysed: tuple[CoupledPoint | None, np.ndarray | None] = (None, None)
+        # (the point, the pattern, the pseudo-time shift of J_pp if it was a pseudo-time
+        # step's Jacobian: Monolithic._transient)
+        self._analysed: tuple[CoupledPoint | None, np.ndarray | None,
+                              np.ndarray | None] = (None, None, None)
         self.fallbacks = 0
         self.transients = 0  # increments handed to the pseudo-transient continuation
         self.jacobians = 0
@@ -300,7 +303,8 @@ class Monolithic:
     def snapshot(self) -> dict[str, np.ndarray]:
         """The ``mono_*`` entries of an exact resume
         (:meth:`gelshell.fracture.stepping._Stepper.snapshot`): the kept Jacobian pattern
-        and where the cached Jacobian was assembled (if one is cached)."""
+        and where the cached Jacobian was assembled (if one is cached), and where (with
+        which pseudo-time shift, ``monoa_shift``) PARDISO analysed the pattern."""
         out: dict[str, np.ndarray] = {}
         if self.system is not None and self.system._keys is not None:  # noqa: SLF001
             out["mono_pattern"] = self.system._keys  # noqa: SLF001
@@ -309,6 +313,8 @@ class Monolithic:
             if pt is not None:
                 out.update({f"mono{tag}_H": pt.Hn, f"mono{tag}_lam": np.asarray(pt.lam),
                             f"mono{tag}_y": pt.y, f"mono{tag}_q": pt.q})
+        if self._analysed[0] is not None and self._analysed[2] is not None:
+            out["monoa_shift"] = self._analysed[2]
         return out
 
     def restore(self, model: FractureModel, opts: FractureOptions,
@@ -326,7 +332,9 @@ class Monolithic:
                 pt = cs.point(np.array(r[f"mono{tag}_H"], float), float(r[f"mono{tag}_lam"]),
                               np.array(r[f"mono{tag}_y"], float),
                               np.array(r[f"mono{tag}_q"], float))
-                fac = self._factorize(pt, Attempt("failed"))
+                shift = r.get("monoa_shift") if tag == "a" else None
+                fac = self._factorize(pt, Attempt("failed"),
+                                      None if shift is None else np.array(shift, float))
                 if tag == "":
                     self.fac, self.fac_at = fac, pt
 
@@ -624,7 +632,7 @@ class Monolithic:
         assert cs is not None and self.solver is not None
         J = cs.jacobian(pt, shift)
         if cs._keys is not self._analysed[1]:  # noqa: SLF001 - a new pattern: PARDISO
-            self._analysed = (pt, cs._keys)  # noqa: SLF001 - analyses J (its values too)
+            self._analysed = (pt, cs._keys, shift)  # noqa: SLF001 - analyses J (values too)
         out.tangents += 1
         self.jacobians += 1
         try:
