@@ -20,7 +20,10 @@ max), so the Jacobian is not symmetric: it is factorised by a general sparse LU
 function instead of an energy. The reasons, the alternatives and the measurements are in
 docs/phasefield.md. AT1 unknowns (bounds 0 <= p <= p_n) replace R_p by its semismooth
 active-set form (R_p where the bound is inactive, 2 diag (q - bound) where it holds q;
-docs/phasefield.md#65-the-monolithic-scheme-with-at1).
+docs/phasefield.md#65-the-monolithic-scheme-with-at1). The increment of a running crack,
+where Newton finds no nearby solution, is solved by a pseudo-transient continuation of the
+same equations (:meth:`Monolithic._transient`,
+docs/phasefield.md#the-running-crack-pseudo-transient-continuation).
 """
 
 from __future__ import annotations
@@ -280,7 +283,9 @@ class Monolithic:
     times the force level; the accepted state is (u, p*, H). Status "cut" when Newton does
     not converge (iteration limit ``max_monolithic``, failed line search, a merit that
     stagnates) or p changes by more than ``dp_cut`` above the smallest increment; at the
-    smallest increment a failure falls back to the staggered iteration for that increment
+    smallest increment (a running crack) a failure goes to the pseudo-transient
+    continuation :meth:`_transient` (``transients`` counts them; ``max_transient = 0``: not
+    tried), and if that fails too to the staggered iteration for that increment
     (``fallbacks`` counts them; the attempt then has staggered iterations > 0).
     """
 
