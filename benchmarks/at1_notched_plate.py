@@ -4,6 +4,7 @@ under mesh refinement (docs/phasefield.md#6-at1-an-elastic-threshold, section 6.
     python benchmarks/at1_notched_plate.py --caps                    # given cracks, seconds
     python benchmarks/at1_notched_plate.py --h-ratio 2 4 8           # U-notch 8 l, loaded
     python benchmarks/at1_notched_plate.py --h-ratio 4 --notch-width 0 [--precrack]
+    python benchmarks/at1_notched_plate.py --h-ratio 2 4 --irreversibility bound
 
 ``--caps``: the phase field alone (H = 0) with p = 0 on a given crack, for the slit, the
 U-notch of width 8 l and 12 l and a phase-field pre-crack: the geometric part of the
@@ -60,7 +61,8 @@ def caps() -> None:
               f"Gc t b")
 
 
-def run_one(ratio: float, notch_width: float, precrack: bool) -> dict[str, object]:
+def run_one(ratio: float, notch_width: float, precrack: bool,
+            irreversibility: str = "history") -> dict[str, object]:
     """One loaded run (see the module docstring)."""
     from gelshell.fracture import FractureOptions, run_fracture
     from gelshell.verify.fracture_cases import (bound_violation, notched_plate_checks,
@@ -68,7 +70,7 @@ def run_one(ratio: float, notch_width: float, precrack: bool) -> dict[str, objec
 
     c0, w0 = time.process_time(), time.perf_counter()
     model, prm = notched_plate_model(ratio, model="AT1", notch_width=notch_width,
-                                     precrack=precrack)
+                                     precrack=precrack, irreversibility=irreversibility)
     r1 = run_fracture(model, 0.78, n_steps=8, options=FractureOptions(dlam_max=0.1))
     r2 = run_fracture(model, 1.0, n_steps=44, options=FractureOptions(dlam_max=0.005),
                       state=r1.state)
@@ -82,6 +84,7 @@ def run_one(ratio: float, notch_width: float, precrack: bool) -> dict[str, objec
     viol = max(bound_violation(r1), bound_violation(r2),
                float(np.max(r2.states[0].p - r1.state.p, initial=0.0)))
     return dict(h_ratio=ratio, notch_width=notch_width, precrack=precrack,
+                irreversibility=irreversibility,
                 triangles=model.mesh.n_triangles, cpu_s=time.process_time() - c0,
                 wall_s=time.perf_counter() - w0, steps=len(hist) - 1,
                 staggered=r1.stagger_iterations + r2.stagger_iterations,
@@ -105,12 +108,15 @@ def main() -> None:
     ap.add_argument("--h-ratio", type=float, nargs="+", default=[2.0, 4.0, 8.0])
     ap.add_argument("--notch-width", type=float, default=8.0, help="in units of l; 0: slit")
     ap.add_argument("--precrack", action="store_true", help="phase-field pre-crack, no slit")
+    ap.add_argument("--irreversibility", choices=("history", "bound"), default="history",
+                    help="AT1: history max(H_n, W+) or the bound p <= p_prev alone")
     a = ap.parse_args()
     if a.caps:
         caps()
         return
     for ratio in a.h_ratio:
-        print(json.dumps(run_one(ratio, 0.0 if a.precrack else a.notch_width, a.precrack)),
+        print(json.dumps(run_one(ratio, 0.0 if a.precrack else a.notch_width, a.precrack,
+                                 a.irreversibility)),
               flush=True)
 
 

@@ -227,6 +227,28 @@ def test_homogeneous_tension_monolithic() -> None:
     assert all(c.passed for c in checks), checks
 
 
+def test_irreversibility_bound_drives_at1_by_the_current_energy() -> None:
+    """irreversibility "bound": AT1 vertices take the current spread W+ (below an older,
+    larger history too), AT2 vertices of the same mesh keep max(H_n, W+); "history" keeps
+    the max everywhere; a bad value is a one-line error."""
+    mesh, _ = flat_triangle_mesh(6, 6, 0.8)
+    m = mesh.n_triangles
+    model = np.where(np.arange(m) < m // 2, "AT1", "AT2")
+    rng = np.random.default_rng(1)
+    w = rng.uniform(0.5, 1.5, m)
+    Hn = np.full(mesh.n_vertices, 2.0)  # above every spread value
+    for kind in ("history", "bound"):
+        pf = PhaseField(mesh, 1.0, 0.1, 0.0, 1.0, model=model, irreversibility=kind)
+        S = pf.nodal_driving(w)
+        H = pf.update_history(Hn, w)
+        bound = pf.at1 & (kind == "bound")
+        assert pf.at1.any() and (~pf.at1 & pf.active).any()
+        assert np.array_equal(H[bound], S[bound])
+        assert np.array_equal(H[~bound], np.maximum(Hn, S)[~bound])
+    with pytest.raises(ValueError, match="irreversibility must be one of"):
+        PhaseField(mesh, 1.0, 0.1, 0.0, 1.0, irreversibility="max")
+
+
 # ----------------------------------------------------------------------------- configuration
 def test_config_model_keys() -> None:
     """[phasefield] model sets every fracturing part, a part's phasefield_model overrides
@@ -241,6 +263,13 @@ def test_config_model_keys() -> None:
     assert cfg.phasefield.model == "AT1"
     model = build_model(cfg, build_mesh(cfg))
     assert model.phasefield.at1[model.phasefield.free].all()
+    assert model.phasefield.irreversibility == "history"
+    cfg3 = parse_config(apply_overrides(raw, ["phasefield.irreversibility=bound",
+                                              "geometry.params.size=0.2",
+                                              "geometry.params.refine_size=0.1"]))
+    assert build_model(cfg3, build_mesh(cfg3)).phasefield.current_driving.any()
+    with pytest.raises(ConfigError, match="phasefield.irreversibility = 'max': must be one"):
+        parse_config(apply_overrides(raw, ["phasefield.irreversibility=max"]))
     cfg2 = parse_config(apply_overrides(raw, ["phasefield.model=AT2",
                                               "parts[0].phasefield_model=AT1"]))
     assert cfg2.parts[0].phasefield_model == "AT1"
@@ -307,18 +336,21 @@ def test_fine_versions() -> None:
     assert all(c.passed for c in checks), [c for c in checks if not c.passed]
 
 
-def test_monolithic_at1_jacobian_equals_central_differences() -> None:
+@pytest.mark.parametrize("irreversibility", ["history", "bound"])
+def test_monolithic_at1_jacobian_equals_central_differences(irreversibility: str) -> None:
     """The AT1 coupled residual (R_p replaced by 2 D (q - bound) on the unknowns that the
     bounds hold) has the assembled Jacobian as its derivative: central differences at a
     damaged, perturbed state with held and free unknowns, active and inactive history
-    (away from the kinks of the clip and of the max)."""
+    (away from the kinks of the clip and of the max); with irreversibility "bound" every
+    AT1 vertex is driven by the current S whatever H_n."""
     from test_monolithic import plate
 
     from gelshell.fracture.monolithic import CoupledSystem
 
     mesh_model = plate()
     model = type(mesh_model)(mesh_model.mesh, mesh_model.shell.sections,
-                             PhaseFieldParams(0.15, 0.1, "AT1"), mesh_model._bcs)
+                             PhaseFieldParams(0.15, 0.1, "AT1"), mesh_model._bcs,
+                             irreversibility=irreversibility)
     amap, mesh, pf = model.amap, model.mesh, model.phasefield
     rng = np.random.default_rng(0)
     lam = 1.0

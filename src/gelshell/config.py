@@ -118,6 +118,7 @@ class PhaseFieldConfig:
 
     laplacian: str = "intrinsic"
     model: str = "AT2"  # the phase-field model of parts without their own phasefield_model
+    irreversibility: str = "history"  # AT1: "history" or "bound" (phasefield.IRREVERSIBILITY)
     precrack: str | None = None
     separate: tuple[str, str] | None = None  # broken when the crack separates these sets
 
@@ -318,6 +319,7 @@ _SOLVER = {"lam_end": {"gt": 0}, "steps": {"ge": 1, "integer": True},
            "max_steps": {"ge": 1, "integer": True}}
 _PHASE = {"laplacian": {"choices": ("intrinsic", "cotangent")}, "precrack": {"kind": "str"},
           "model": {"choices": ("AT2", "AT1")},
+          "irreversibility": {"choices": ("history", "bound")},
           "separate": {"kind": "pair"}}
 # ranges of option fields beyond their type (ints >= 0, finite numbers); see _option_checks
 _OPTION_RANGES = {"tol_p": {"gt": 0, "lt": 1}, "tol_r": {"gt": 0, "lt": 1},

@@ -236,6 +236,9 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
     "phasefield": {
         "model": ("", "\"AT2\" (diffuse damage, no threshold) or \"AT1\" (elastic below "
                       "a critical stress); docs/phasefield.md, 6"),
+        "irreversibility": ("", "AT1 parts: \"history\" (driven by the largest past W+, "
+                                "with p <= p_prev) or \"bound\" (the current W+, "
+                                "p <= p_prev alone); docs/phasefield.md, 6.9"),
         "laplacian": ("", "graph Laplacian: \"intrinsic\" (Delaunay) or \"cotangent\""),
         "precrack": ("", "a vertex or edge set with p = 0 from the start"),
         "separate": ("", "two sets: broken when no uncracked path joins them (default: "

@@ -73,13 +73,20 @@ from .mesh import MeshError, SurfaceMesh
 log = logging.getLogger(__name__)
 
 __all__ = ["PhaseFieldParams", "PhaseField", "LAPLACIANS", "MODELS", "AT1_GRADIENT",
-           "cotangent_weights",
+           "IRREVERSIBILITY", "cotangent_weights",
            "cotangent_laplacian", "intrinsic_laplacian", "triangle_vertex_areas",
            "vertex_areas", "homogeneous_phase_field", "homogeneous_uniaxial_tension",
            "at1_threshold", "critical_stress", "length_from_strength",
            "hydrogel_split_modulus"]
 
 LAPLACIANS = ("intrinsic", "cotangent")
+
+#: How AT1 vertices are kept from healing (docs/phasefield.md#6-at1-an-elastic-threshold,
+#: 6.9): "history" (default) drives them, like AT2, with the history H = max(H_n, W+) on
+#: top of the bound p <= p_prev; "bound" drives them with the current spread W+ and lets
+#: the bound alone be the irreversibility (the variational AT1 of Bourdin, Francfort &
+#: Marigo 2000, Pham et al. 2011). AT2 vertices always keep the history: they have no bound.
+IRREVERSIBILITY = ("history", "bound")
 
 
 #: The phase-field models (docs/phasefield.md#6-at1-an-elastic-threshold): "AT2" (the
@@ -243,6 +250,8 @@ class PhaseField:
         the local term e_i (1 - p_i) instead of d_i (1 - p_i)^2 (``d`` is 0 there, ``e`` is
         0 on AT2 vertices), gradient coefficient c_i = 3/4 Gc l t, and the bounds
         0 <= p_i <= p_prev,i in :meth:`solve` (a bound-constrained solve, :mod:`gelshell.boxqp`).
+    irreversibility : "history" (default) or "bound" (:data:`IRREVERSIBILITY`): with
+        "bound" the AT1 vertices' H is the current spread W+ (:meth:`update_history`).
 
     Use :meth:`for_parts` to build it from sections and per-part :class:`PhaseFieldParams`.
     """
@@ -250,9 +259,13 @@ class PhaseField:
     def __init__(self, mesh: SurfaceMesh, Gc: np.ndarray, l: np.ndarray, K: np.ndarray,
                  thickness: np.ndarray, laplacian: str = "intrinsic",
                  area: str = "barycentric", precrack: np.ndarray | None = None,
-                 tied: np.ndarray | None = None, model: str | Sequence[str] = "AT2") -> None:
+                 tied: np.ndarray | None = None, model: str | Sequence[str] = "AT2",
+                 irreversibility: str = "history") -> None:
         if laplacian not in LAPLACIANS:
             raise ValueError(f"laplacian must be one of {LAPLACIANS}, got {laplacian!r}")
+        if irreversibility not in IRREVERSIBILITY:
+            raise ValueError(f"irreversibility must be one of {IRREVERSIBILITY}, "
+                             f"got {irreversibility!r}")
         m, n = mesh.n_triangles, mesh.n_vertices
         kinds = np.broadcast_to(np.asarray(model, dtype=object), (m,))
         bad = sorted({str(k) for k in kinds} - set(MODELS))
@@ -293,6 +306,9 @@ class PhaseField:
             dst[first_v] = src[active][pick]
         self.at1 = np.zeros(n, bool)  # (n,) vertices of the AT1 model
         self.at1[first_v] = at1_tri[active][pick]
+        self.irreversibility = irreversibility
+        # (n,) vertices whose H is the current driving energy (no max with H_n)
+        self.current_driving = self.at1 & (irreversibility == "bound")
         # history spreading: H_i = sum_T a_iT W_T / a_i over fracturing triangles
         rows = tri.ravel()
         cols = np.repeat(self.active_triangles, 3)
@@ -336,12 +352,13 @@ class PhaseField:
     def for_parts(cls, mesh: SurfaceMesh, sections: Mapping[int, Any],
                   fracture: PhaseFieldParams | Mapping[int, PhaseFieldParams | None],
                   laplacian: str = "intrinsic", area: str = "barycentric",
-                  precrack: Sequence[str] = (), tied: np.ndarray | None = None
-                  ) -> "PhaseField":
+                  precrack: Sequence[str] = (), tied: np.ndarray | None = None,
+                  irreversibility: str = "history") -> "PhaseField":
         """From shell sections (part id -> Section) and fracture parameters (one
         :class:`PhaseFieldParams` for every hydrogel part, or part id -> params or None).
         ``precrack`` names vertex or edge sets where p = 0; ``tied`` (k, 2) vertex pairs
-        share one p and one history (a half-turn cut, :func:`gelshell.bcs.tied_vertices`)."""
+        share one p and one history (a half-turn cut, :func:`gelshell.bcs.tied_vertices`);
+        ``irreversibility`` as for the constructor."""
 
         m = mesh.n_triangles
         Gc, ll, K, t = (np.full(m, np.nan) for _ in range(4))
@@ -364,7 +381,7 @@ class PhaseField:
         pre = [mesh.vertex_set(name) for name in precrack]
         verts = np.unique(np.concatenate(pre)) if pre else None
         return cls(mesh, Gc, ll, np.nan_to_num(K), t, laplacian=laplacian, area=area,
-                   precrack=verts, tied=tied, model=kinds)
+                   precrack=verts, tied=tied, model=kinds, irreversibility=irreversibility)
 
     def _check_tied(self, tied: np.ndarray | None) -> np.ndarray:
         if tied is None or not len(tied):
@@ -422,8 +439,12 @@ class PhaseField:
         return self._spread @ np.asarray(w_elem, float)
 
     def update_history(self, H: np.ndarray, w_elem: np.ndarray) -> np.ndarray:
-        """(n,) new history max(H, spread(Wbar+)): H never decreases (irreversibility)."""
-        return np.maximum(H, self.nodal_driving(w_elem))
+        """(n,) new history max(H, spread(Wbar+)): H never decreases (irreversibility).
+        With ``irreversibility="bound"`` the AT1 vertices take the current spread(Wbar+)
+        instead: their bound p <= p_prev is the irreversibility, and the minimiser of the
+        current energy (not of the largest past one) is the variational AT1 step."""
+        S = self.nodal_driving(w_elem)
+        return np.where(self.current_driving, S, np.maximum(H, S))
 
     def system(self, H: np.ndarray) -> tuple[sp.csr_matrix, np.ndarray]:
         """S (n, n) and rhs (n,) of the full system S p = rhs (rhs = d for AT2, e/2 for AT1;

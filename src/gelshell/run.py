@@ -96,7 +96,8 @@ def build_model(cfg: SimulationConfig, mesh: SurfaceMesh) -> Any:
     return FractureModel(mesh, sections, fracture, list(cfg.bcs), list(cfg.loads),
                          laplacian=pc.laplacian,
                          precrack=[pc.precrack] if pc.precrack else [],
-                         separate=pc.separate, obstacles=list(cfg.obstacles))
+                         separate=pc.separate, obstacles=list(cfg.obstacles),
+                         irreversibility=pc.irreversibility)
 
 
 def _options(cfg: SimulationConfig) -> Any:

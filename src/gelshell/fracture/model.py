@@ -66,6 +66,8 @@ class FractureModel:
         contact force along its reported direction (:meth:`Obstacle.direction`: its
         approach unless ``along`` is given), "the displacement" its travel along it.
     contact : keyword arguments of :class:`~gelshell.contact.Contact` (penalty, tol, rtol).
+    irreversibility : "history" (default) or "bound", how AT1 vertices stay broken
+        (:data:`gelshell.phasefield.IRREVERSIBILITY`).
     """
 
     def __init__(self, mesh: SurfaceMesh, sections: Section | Mapping[int, Section],
@@ -76,7 +78,8 @@ class FractureModel:
                  monitor: str | None = None,
                  separate: tuple[str, str] | None = None,
                  obstacles: Sequence[Obstacle] = (),
-                 contact: Mapping[str, float] | None = None) -> None:
+                 contact: Mapping[str, float] | None = None,
+                 irreversibility: str = "history") -> None:
         self.mesh = mesh
         mirror, self.amap = build_constraints(mesh, bcs)
         self.shell = ShellModel(mesh, sections, mirror_edges=mirror, variant=variant)
@@ -89,7 +92,8 @@ class FractureModel:
         self.phasefield = PhaseField.for_parts(mesh, self.shell.sections, fracture,
                                                laplacian=laplacian, area=area,
                                                precrack=precrack,
-                                               tied=tied_vertices(mesh, bcs))
+                                               tied=tied_vertices(mesh, bcs),
+                                               irreversibility=irreversibility)
         disp = [bc for bc in bcs if isinstance(bc, Displacement)]
         names = list(dict.fromkeys(bc.set for bc in disp)) if report is None else list(report)
         controlled = [bc for bc in disp if any(v not in (None, 0.0) for v in bc.scaled)]

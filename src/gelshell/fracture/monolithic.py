@@ -20,7 +20,8 @@ max), so the Jacobian is not symmetric: it is factorised by a general sparse LU
 function instead of an energy. The reasons, the alternatives and the measurements are in
 docs/phasefield.md. AT1 unknowns (bounds 0 <= p <= p_n) replace R_p by its semismooth
 active-set form (R_p where the bound is inactive, 2 diag (q - bound) where it holds q;
-docs/phasefield.md#65-the-monolithic-scheme-with-at1).
+docs/phasefield.md#65-the-monolithic-scheme-with-at1). With ``irreversibility="bound"``
+the AT1 vertices' H is S itself (no max, :meth:`PhaseField.update_history`).
 """
 
 from __future__ import annotations
@@ -199,7 +200,8 @@ class CoupledSystem:
         Juu = amap.reduce_matrix(K)
         Jup = T.T @ (element_columns(shell, ct.dgrad_dpe) @ self.Mq)
         S = pf.nodal_driving(ct.W)
-        act = S[f] > pt.Hn[f]  # the active history vertices (H = S there)
+        # the active history vertices (H = S there; all AT1 ones with irreversibility "bound")
+        act = (S[f] > pt.Hn[f]) | pf.current_driving[f]
         w = self.c * pt.p[f] * act  # (n_free_vertices,) d R_p,i / d S_i
         Wd = sp.diags(w) @ self.A   # (n_free_vertices, m)
         Jpu = self.P.T @ (Wd @ (element_columns(shell, ct.dW_dx).T @ T))

@@ -322,14 +322,14 @@ NOTCH = dict(width=1.0, height=1.0, a=0.5, t=0.01, Gc=0.01, l=0.05, delta=0.12)
 
 def notched_plate_model(h_ratio: float = 2.0, l: float | None = None,
                         laplacian: str = "intrinsic", model: str = "AT2",
-                        precrack: bool = False,
+                        precrack: bool = False, irreversibility: str = "history",
                         **overrides: float) -> tuple[FractureModel, dict[str, float]]:
     """The notched plate (:data:`NOTCH`) with element size l / h_ratio in a band of
     half-width 3 l around the ligament (gmsh, slit=True) and size 2 l elsewhere, phase-field
     ``model`` "AT2" or "AT1"; ``notch_width`` (an override, in units of l; default 0, the
     slit) > 0 for a U-notch of that width with a semicircular root whose apex is the tip;
-    ``precrack`` True: no slit, the notch is a phase-field pre-crack (p = 0 on its line).
-    Returns the model and the parameters used."""
+    ``precrack`` True: no slit, the notch is a phase-field pre-crack (p = 0 on its line);
+    ``irreversibility`` as for :class:`FractureModel`. Returns the model and the parameters used."""
     from ..geometry.plate import notched_plate as plate_mesh
 
     prm = dict(NOTCH)
@@ -349,7 +349,7 @@ def notched_plate_model(h_ratio: float = 2.0, l: float | None = None,
     model = FractureModel(mesh, Section(prm["t"], Hydrogel(1.0, 2.17, 1e-3)),
                           PhaseFieldParams(prm["Gc"], prm["l"], model), bcs,
                           laplacian=laplacian, precrack=("notch",) if precrack else (),
-                          separate=("bottom", "top"))
+                          separate=("bottom", "top"), irreversibility=irreversibility)
     return model, prm
 
 
