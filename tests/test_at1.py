@@ -311,10 +311,10 @@ def test_tip_cap_of_a_crack_through_the_ligament(width_in_l: float) -> None:
 
 
 def test_notched_plate_coarse() -> None:
-    """The notched plate with AT1 at b/l = 10, h = l/2 (the verify case): the crack starts
-    at the notch and runs straight through the ligament, no diffuse bulk damage, the
-    dissipated energy is the crack plus AT1's tip cap and core (closed forms), and the
-    bounds hold exactly in every step. (Three meshes: docs/phasefield.md.)"""
+    """The notched plate with AT1 at b/l = 10, h = l/2 (the verify case, irreversibility by
+    the bound): the crack starts at the notch and runs straight through the ligament, no
+    diffuse bulk damage, the dissipated energy within 10 % of Gc t b, and the bounds hold
+    exactly in every step. (Three meshes: docs/phasefield.md 6.9.)"""
     from gelshell.verify.fracture_cases import notched_plate_at1
 
     checks = notched_plate_at1()

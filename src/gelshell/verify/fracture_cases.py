@@ -404,35 +404,36 @@ def notched_plate_energy(model: FractureModel, res: FractureResult,
             "bulk": float(e[~near & inner].sum() / unit)}
 
 
-def notched_plate_at1(fine: bool = False, notch_width: float = 8.0) -> list[Check]:
+def notched_plate_at1(fine: bool = False, notch_width: float = 8.0,
+                      irreversibility: str = "bound") -> list[Check]:
     """The notched plate of :func:`notched_plate` with AT1 (b/l = 10, h = l/2; --fine:
-    l/4) and, by default, a U-notch of width 2 D = 8 l (semicircular root, apex at the
-    slit's tip; ``notch_width`` in units of l, 0 for the slit): the crack starts at the
-    notch, runs straight to the far edge (:func:`notched_plate_checks` without its AT2
-    energy check), no diffuse damage (the crack energy further than 6 l from the crack line
-    and from the far edge below 1 % of Gc t b, :func:`notched_plate_energy`: AT1 is elastic
-    below its threshold), the dissipated energy within 10 % of Gc t (b + cap)(1 + 3 h /
-    (16 l)) (the crack; the cap behind its start, :func:`at1_tip_cap`: 0.2025 l behind the
-    U-notch's root, pi l / 2 behind a slit's tip; the core excess of a crack one element
-    wide), and the bounds 0 <= p <= 1, p non-increasing, in every step (shown as 1 +
-    violation). Why the U-notch: behind a slit's tip the damage band wraps round the
-    crack's start in material (16 % of Gc t b at b/l = 10); a root of radius D leaves
-    almost none there. The issue's criterion, the total within 10 % of Gc t b, is still not
-    met at b/l = 10 (1.17 / 1.14 / 1.13 over h = l/2 ... l/8: the history field's process
-    zone and the damage along the root; docs/phasefield.md#6-at1-an-elastic-threshold)."""
+    l/4), a U-notch of width 2 D = 8 l by default (semicircular root, apex at the slit's
+    tip; ``notch_width`` in units of l, 0 for the slit) and the variational
+    irreversibility, the bound p <= p_prev alone (``irreversibility="bound"``,
+    :data:`gelshell.phasefield.IRREVERSIBILITY`): the crack starts at the notch, runs
+    straight to the far edge (:func:`notched_plate_checks` without its AT2 energy check),
+    no diffuse damage (the crack energy further than 6 l from the crack line and from the
+    far edge below 1 % of Gc t b, :func:`notched_plate_energy`: AT1 is elastic below its
+    threshold), the dissipated energy within 10 % of Gc t b (the issue's criterion) and
+    the bounds 0 <= p <= 1, p non-increasing, in every step (shown as 1 + violation).
+    Why the U-notch: behind a slit's tip the damage band wraps round the crack's start in
+    material (16 % of Gc t b at b/l = 10); a root of radius D leaves almost none there.
+    Why "bound": with the history field the band along the ligament is driven by the
+    largest past W+ and is wider (1.17 / 1.14 Gc t b at h = l/2 / l/4 against 1.10 / 1.08;
+    docs/phasefield.md#6-at1-an-elastic-threshold, 6.9)."""
     h_ratio = 4.0 if fine else 2.0
-    model, prm = notched_plate_model(h_ratio, model="AT1", notch_width=notch_width)
+    model, prm = notched_plate_model(h_ratio, model="AT1", notch_width=notch_width,
+                                     irreversibility=irreversibility)
     res = run_fracture(model, 1.0, n_steps=10, options=FractureOptions(dlam_max=0.1))
     name = "notched-plate-at1"
     out = [c for c in notched_plate_checks(model, res, prm, name=name)
            if c.quantity != "Gamma / length"]
     if not res.broken:
         return out
-    b, l = prm["width"] - prm["a"], prm["l"]
+    b = prm["width"] - prm["a"]
     split = notched_plate_energy(model, res, prm)
-    cap = at1_tip_cap(l, 0.5 * notch_width * l)
-    ref = prm["Gc"] * prm["t"] * (b + cap) * (1 + 3 / (16 * h_ratio))
     out += [Check(name, "1 + bulk energy / (Gc t b)", 1.0, 1.0 + split["bulk"], 0.01),
-            Check(name, "dissipated vs crack + tip cap", ref, res.dissipated, 0.10),
+            Check(name, "dissipated vs Gc t b", prm["Gc"] * prm["t"] * b, res.dissipated,
+                  0.10),
             Check(name, "1 + bound violation", 1.0, 1.0 + bound_violation(res), 0.0)]
     return out
