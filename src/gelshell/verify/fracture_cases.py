@@ -419,8 +419,8 @@ def notched_plate_at1(fine: bool = False, notch_width: float = 8.0,
     Why the U-notch: behind a slit's tip the damage band wraps round the crack's start in
     material (16 % of Gc t b at b/l = 10); a root of radius D leaves almost none there.
     Why "bound": with the history field the band along the ligament is driven by the
-    largest past W+ and is wider (1.17 / 1.14 Gc t b at h = l/2 / l/4 against 1.10 / 1.08;
-    docs/phasefield.md#6-at1-an-elastic-threshold, 6.9)."""
+    largest past W+ and is wider (1.17 / 1.13 / 1.12 Gc t b at h = l/2 / l/4 / l/8, against
+    1.10 / 1.08 / 1.06; docs/phasefield.md#6-at1-an-elastic-threshold, 6.9)."""
     h_ratio = 4.0 if fine else 2.0
     model, prm = notched_plate_model(h_ratio, model="AT1", notch_width=notch_width,
                                      irreversibility=irreversibility)
