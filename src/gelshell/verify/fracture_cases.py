@@ -242,19 +242,19 @@ def phasefield_profile_at1(fine: bool = False) -> list[Check]:
 
 def _homogeneous_strip(fine: bool, model: str, smax: float,
                        legs: tuple[tuple[float, float], ...] = ((1.0, 0.1),),
-                       scheme: str = "staggered"
+                       scheme: str = "staggered", irreversibility: str = "history"
                        ) -> tuple[FractureModel, list[FractureResult], Hydrogel,
                                   PhaseFieldParams, float, float]:
     """The strip of :func:`homogeneous_tension` (2 x 0.5 x 0.05, jittered) pulled to
     stretch ``smax`` in ``legs`` (lam_end, dlam_max) run one after the other (each from
-    the last state of the previous), tight tolerances, by ``scheme``; (model, results,
-    material, params, W, t)."""
+    the last state of the previous), tight tolerances, by ``scheme``, AT1 vertices with
+    ``irreversibility``; (model, results, material, params, W, t)."""
     L, W, t = 2.0, 0.5, 0.05
     mat, fp = Hydrogel(1.0, 2.17, 1e-3), PhaseFieldParams(0.15, 0.1, model)
     mesh = rectangle(16 if fine else 8, 4 if fine else 2, L, W, jitter=0.3, seed=1)
     bcs = [Displacement.fixed("left", "x"), Displacement.fixed("corner", "y"),
            Displacement.fixed("all", "z"), Displacement.prescribed("right", x=(smax - 1) * L)]
-    model_ = FractureModel(mesh, Section(t, mat), fp, bcs)
+    model_ = FractureModel(mesh, Section(t, mat), fp, bcs, irreversibility=irreversibility)
     out: list[FractureResult] = []
     state = None
     for lam_end, dlam_max in legs:
@@ -267,14 +267,16 @@ def _homogeneous_strip(fine: bool, model: str, smax: float,
     return model_, out, mat, fp, W, t
 
 
-def homogeneous_tension_at1(fine: bool = False, scheme: str = "staggered") -> list[Check]:
+def homogeneous_tension_at1(fine: bool = False, scheme: str = "staggered",
+                            irreversibility: str = "history") -> list[Check]:
     """Uniaxial tension of the :func:`homogeneous_tension` strip with AT1 (Gc 0.15, l 0.1)
     to stretch 1.385, past the elastic limit (W+ = H_c = 3 Gc/(32 l (1-K)) at stretch
     1.3830, where the stress peaks): p = 1 exactly at every vertex in every step below the
     limit and p < 1 beyond it, every step equal to the semi-analytic homogeneous solution
     (max error / peak stress), the sampled peak stress within 1 % of the semi-analytic one,
     and the bounds 0 <= p <= 1, p non-increasing, exactly (shown as 1 + violation).
-    ``scheme`` "monolithic": the same by Newton on (u, p) with the bounds as an active set."""
+    ``scheme`` "monolithic": the same by Newton on (u, p) with the bounds as an active set.
+    ``irreversibility`` "bound": the same problem (W+ only grows here)."""
     from scipy.optimize import brentq
 
     smax = 1.385
@@ -282,7 +284,8 @@ def homogeneous_tension_at1(fine: bool = False, scheme: str = "staggered") -> li
     # that the kinked peak is sampled; the homogeneous softening state is unstable in a
     # bar this long (L = 5 ell) and the jittered mesh localises it at stretch 1.3854
     model, legs, mat, fp, W, t = _homogeneous_strip(fine, "AT1", smax,
-                                                    ((0.96, 0.24), (1.0, 0.0025)), scheme)
+                                                    ((0.96, 0.24), (1.0, 0.0025)), scheme,
+                                                    irreversibility)
     Hc = at1_threshold(fp.Gc, fp.l, mat.K)
     s_c = brentq(lambda s: float(homogeneous_uniaxial_tension(s, mat.params(), fp.Gc, fp.l,
                                                               model="AT1")["Wplus"]) - Hc,
