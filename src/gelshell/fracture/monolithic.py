@@ -23,7 +23,9 @@ active-set form (R_p where the bound is inactive, 2 diag (q - bound) where it ho
 docs/phasefield.md#65-the-monolithic-scheme-with-at1). The increment of a running crack,
 where Newton finds no nearby solution, is solved by a pseudo-transient continuation of the
 same equations (:meth:`Monolithic._transient`,
-docs/phasefield.md#the-running-crack-pseudo-transient-continuation).
+docs/phasefield.md#the-running-crack-pseudo-transient-continuation). With
+``irreversibility="bound"`` the AT1 vertices' H is S itself (no max,
+:meth:`PhaseField.update_history`).
 """
 
 from __future__ import annotations
@@ -213,7 +215,8 @@ class CoupledSystem:
         Juu = amap.reduce_matrix(K)
         Jup = T.T @ (element_columns(shell, ct.dgrad_dpe) @ self.Mq)
         S = pf.nodal_driving(ct.W)
-        act = S[f] > pt.Hn[f]  # the active history vertices (H = S there)
+        # the active history vertices (H = S there; all AT1 ones with irreversibility "bound")
+        act = (S[f] > pt.Hn[f]) | pf.current_driving[f]
         w = self.c * pt.p[f] * act  # (n_free_vertices,) d R_p,i / d S_i
         Wd = sp.diags(w) @ self.A   # (n_free_vertices, m)
         Jpu = self.P.T @ (Wd @ (element_columns(shell, ct.dW_dx).T @ T))

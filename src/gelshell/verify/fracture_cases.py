@@ -242,19 +242,19 @@ def phasefield_profile_at1(fine: bool = False) -> list[Check]:
 
 def _homogeneous_strip(fine: bool, model: str, smax: float,
                        legs: tuple[tuple[float, float], ...] = ((1.0, 0.1),),
-                       scheme: str = "staggered"
+                       scheme: str = "staggered", irreversibility: str = "history"
                        ) -> tuple[FractureModel, list[FractureResult], Hydrogel,
                                   PhaseFieldParams, float, float]:
     """The strip of :func:`homogeneous_tension` (2 x 0.5 x 0.05, jittered) pulled to
     stretch ``smax`` in ``legs`` (lam_end, dlam_max) run one after the other (each from
-    the last state of the previous), tight tolerances, by ``scheme``; (model, results,
-    material, params, W, t)."""
+    the last state of the previous), tight tolerances, by ``scheme``, AT1 vertices with
+    ``irreversibility``; (model, results, material, params, W, t)."""
     L, W, t = 2.0, 0.5, 0.05
     mat, fp = Hydrogel(1.0, 2.17, 1e-3), PhaseFieldParams(0.15, 0.1, model)
     mesh = rectangle(16 if fine else 8, 4 if fine else 2, L, W, jitter=0.3, seed=1)
     bcs = [Displacement.fixed("left", "x"), Displacement.fixed("corner", "y"),
            Displacement.fixed("all", "z"), Displacement.prescribed("right", x=(smax - 1) * L)]
-    model_ = FractureModel(mesh, Section(t, mat), fp, bcs)
+    model_ = FractureModel(mesh, Section(t, mat), fp, bcs, irreversibility=irreversibility)
     out: list[FractureResult] = []
     state = None
     for lam_end, dlam_max in legs:
@@ -267,14 +267,16 @@ def _homogeneous_strip(fine: bool, model: str, smax: float,
     return model_, out, mat, fp, W, t
 
 
-def homogeneous_tension_at1(fine: bool = False, scheme: str = "staggered") -> list[Check]:
+def homogeneous_tension_at1(fine: bool = False, scheme: str = "staggered",
+                            irreversibility: str = "history") -> list[Check]:
     """Uniaxial tension of the :func:`homogeneous_tension` strip with AT1 (Gc 0.15, l 0.1)
     to stretch 1.385, past the elastic limit (W+ = H_c = 3 Gc/(32 l (1-K)) at stretch
     1.3830, where the stress peaks): p = 1 exactly at every vertex in every step below the
     limit and p < 1 beyond it, every step equal to the semi-analytic homogeneous solution
     (max error / peak stress), the sampled peak stress within 1 % of the semi-analytic one,
     and the bounds 0 <= p <= 1, p non-increasing, exactly (shown as 1 + violation).
-    ``scheme`` "monolithic": the same by Newton on (u, p) with the bounds as an active set."""
+    ``scheme`` "monolithic": the same by Newton on (u, p) with the bounds as an active set.
+    ``irreversibility`` "bound": the same problem (W+ only grows here)."""
     from scipy.optimize import brentq
 
     smax = 1.385
@@ -282,7 +284,8 @@ def homogeneous_tension_at1(fine: bool = False, scheme: str = "staggered") -> li
     # that the kinked peak is sampled; the homogeneous softening state is unstable in a
     # bar this long (L = 5 ell) and the jittered mesh localises it at stretch 1.3854
     model, legs, mat, fp, W, t = _homogeneous_strip(fine, "AT1", smax,
-                                                    ((0.96, 0.24), (1.0, 0.0025)), scheme)
+                                                    ((0.96, 0.24), (1.0, 0.0025)), scheme,
+                                                    irreversibility)
     Hc = at1_threshold(fp.Gc, fp.l, mat.K)
     s_c = brentq(lambda s: float(homogeneous_uniaxial_tension(s, mat.params(), fp.Gc, fp.l,
                                                               model="AT1")["Wplus"]) - Hc,
@@ -322,14 +325,14 @@ NOTCH = dict(width=1.0, height=1.0, a=0.5, t=0.01, Gc=0.01, l=0.05, delta=0.12)
 
 def notched_plate_model(h_ratio: float = 2.0, l: float | None = None,
                         laplacian: str = "intrinsic", model: str = "AT2",
-                        precrack: bool = False,
+                        precrack: bool = False, irreversibility: str = "history",
                         **overrides: float) -> tuple[FractureModel, dict[str, float]]:
     """The notched plate (:data:`NOTCH`) with element size l / h_ratio in a band of
     half-width 3 l around the ligament (gmsh, slit=True) and size 2 l elsewhere, phase-field
     ``model`` "AT2" or "AT1"; ``notch_width`` (an override, in units of l; default 0, the
     slit) > 0 for a U-notch of that width with a semicircular root whose apex is the tip;
-    ``precrack`` True: no slit, the notch is a phase-field pre-crack (p = 0 on its line).
-    Returns the model and the parameters used."""
+    ``precrack`` True: no slit, the notch is a phase-field pre-crack (p = 0 on its line);
+    ``irreversibility`` as for :class:`FractureModel`. Returns the model and the parameters used."""
     from ..geometry.plate import notched_plate as plate_mesh
 
     prm = dict(NOTCH)
@@ -349,7 +352,7 @@ def notched_plate_model(h_ratio: float = 2.0, l: float | None = None,
     model = FractureModel(mesh, Section(prm["t"], Hydrogel(1.0, 2.17, 1e-3)),
                           PhaseFieldParams(prm["Gc"], prm["l"], model), bcs,
                           laplacian=laplacian, precrack=("notch",) if precrack else (),
-                          separate=("bottom", "top"))
+                          separate=("bottom", "top"), irreversibility=irreversibility)
     return model, prm
 
 
@@ -404,35 +407,36 @@ def notched_plate_energy(model: FractureModel, res: FractureResult,
             "bulk": float(e[~near & inner].sum() / unit)}
 
 
-def notched_plate_at1(fine: bool = False, notch_width: float = 8.0) -> list[Check]:
+def notched_plate_at1(fine: bool = False, notch_width: float = 8.0,
+                      irreversibility: str = "bound") -> list[Check]:
     """The notched plate of :func:`notched_plate` with AT1 (b/l = 10, h = l/2; --fine:
-    l/4) and, by default, a U-notch of width 2 D = 8 l (semicircular root, apex at the
-    slit's tip; ``notch_width`` in units of l, 0 for the slit): the crack starts at the
-    notch, runs straight to the far edge (:func:`notched_plate_checks` without its AT2
-    energy check), no diffuse damage (the crack energy further than 6 l from the crack line
-    and from the far edge below 1 % of Gc t b, :func:`notched_plate_energy`: AT1 is elastic
-    below its threshold), the dissipated energy within 10 % of Gc t (b + cap)(1 + 3 h /
-    (16 l)) (the crack; the cap behind its start, :func:`at1_tip_cap`: 0.2025 l behind the
-    U-notch's root, pi l / 2 behind a slit's tip; the core excess of a crack one element
-    wide), and the bounds 0 <= p <= 1, p non-increasing, in every step (shown as 1 +
-    violation). Why the U-notch: behind a slit's tip the damage band wraps round the
-    crack's start in material (16 % of Gc t b at b/l = 10); a root of radius D leaves
-    almost none there. The issue's criterion, the total within 10 % of Gc t b, is still not
-    met at b/l = 10 (1.17 / 1.14 / 1.13 over h = l/2 ... l/8: the history field's process
-    zone and the damage along the root; docs/phasefield.md#6-at1-an-elastic-threshold)."""
+    l/4), a U-notch of width 2 D = 8 l by default (semicircular root, apex at the slit's
+    tip; ``notch_width`` in units of l, 0 for the slit) and the variational
+    irreversibility, the bound p <= p_prev alone (``irreversibility="bound"``,
+    :data:`gelshell.phasefield.IRREVERSIBILITY`): the crack starts at the notch, runs
+    straight to the far edge (:func:`notched_plate_checks` without its AT2 energy check),
+    no diffuse damage (the crack energy further than 6 l from the crack line and from the
+    far edge below 1 % of Gc t b, :func:`notched_plate_energy`: AT1 is elastic below its
+    threshold), the dissipated energy within 10 % of Gc t b (the issue's criterion) and
+    the bounds 0 <= p <= 1, p non-increasing, in every step (shown as 1 + violation).
+    Why the U-notch: behind a slit's tip the damage band wraps round the crack's start in
+    material (16 % of Gc t b at b/l = 10); a root of radius D leaves almost none there.
+    Why "bound": with the history field the band along the ligament is driven by the
+    largest past W+ and is wider (1.17 / 1.13 / 1.12 Gc t b at h = l/2 / l/4 / l/8, against
+    1.10 / 1.08 / 1.06; docs/phasefield.md#6-at1-an-elastic-threshold, 6.9)."""
     h_ratio = 4.0 if fine else 2.0
-    model, prm = notched_plate_model(h_ratio, model="AT1", notch_width=notch_width)
+    model, prm = notched_plate_model(h_ratio, model="AT1", notch_width=notch_width,
+                                     irreversibility=irreversibility)
     res = run_fracture(model, 1.0, n_steps=10, options=FractureOptions(dlam_max=0.1))
     name = "notched-plate-at1"
     out = [c for c in notched_plate_checks(model, res, prm, name=name)
            if c.quantity != "Gamma / length"]
     if not res.broken:
         return out
-    b, l = prm["width"] - prm["a"], prm["l"]
+    b = prm["width"] - prm["a"]
     split = notched_plate_energy(model, res, prm)
-    cap = at1_tip_cap(l, 0.5 * notch_width * l)
-    ref = prm["Gc"] * prm["t"] * (b + cap) * (1 + 3 / (16 * h_ratio))
     out += [Check(name, "1 + bulk energy / (Gc t b)", 1.0, 1.0 + split["bulk"], 0.01),
-            Check(name, "dissipated vs crack + tip cap", ref, res.dissipated, 0.10),
+            Check(name, "dissipated vs Gc t b", prm["Gc"] * prm["t"] * b, res.dissipated,
+                  0.10),
             Check(name, "1 + bound violation", 1.0, 1.0 + bound_violation(res), 0.0)]
     return out
