@@ -507,7 +507,9 @@ def cylinder_study(levels: tuple[int, ...] = (8, 16, 32, 64), radius: float = 1.
 
 def test_cylinder_bending_converges_on_irregular_mesh(record_property: Any) -> None:
     rows = cylinder_study()
-    record_property("cylinder", rows)
+    # plain floats: a report property must serialise (pytest-xdist sends reports between
+    # processes and cannot send numpy scalars)
+    record_property("cylinder", [{k: float(v) for k, v in r.items()} for r in rows])
     err = np.array([abs(r["err"]) for r in rows])
     order = np.log2(err[:-1] / err[1:])
     slope = -np.polyfit(np.log([r["n"] for r in rows]), np.log(err), 1)[0]
