@@ -52,13 +52,19 @@ def test_every_example_and_command_is_named():
         assert f"`gelshell {cmd}" in README, cmd
 
 
-@pytest.mark.xfail(strict=True, reason="the default suite is at its 5-minute budget "
-                   "(~300 s idle estimated in session 9 from CPU time); it passes again, and "
-                   "must then lose this mark, once the README can say <= 300 s")
 def test_the_readme_says_how_long_the_default_suite_takes():
     m = re.search(r"default suite[^.]*?(\d+) tests in (\d+)-(\d+) s", README)
     assert m, "README: the default suite's size and time"
     assert int(m.group(3)) <= 300  # the target of issue 19: at most 5 minutes idle
+
+
+def test_ci_runs_the_readme_test_command():
+    """.ci/run ends with exactly the README's test command (after its install)."""
+    command = re.search(r'pip install "\.\[test\]" && (python -m pytest[^\n`]*)', README)
+    assert command, "README: the test command"
+    lines = [ln.strip() for ln in (ROOT / ".ci" / "run").read_text().splitlines()
+             if ln.strip() and not ln.lstrip().startswith("#")]
+    assert lines[-1] == command.group(1).strip()
 
 
 @pytest.mark.parametrize("doc", ["README.md", "docs/config.md", "docs/seed_devices.md"])
