@@ -32,43 +32,61 @@ def _history(folder):
         return list(csv.DictReader(fh))
 
 
-def _same_run(tmp_path, x: float, steps: int) -> None:
-    """The strip pulled by x mm in ``steps`` steps, written in mm and in m: the same
-    history, scaled (lengths 1e-3, forces 1e-6 (kPa*m^2 against kPa*mm^2), energies
-    1e-9, the load factor and the phase field equal)."""
+def _runs_in_mm_and_m(tmp_path, x: float, steps: int):
+    """The strip pulled by x mm in ``steps`` steps, written in mm and in m: (mm config,
+    m config, run summaries (mm, m), histories (mm, m), the m run's manifest units)."""
     tail = '[units]\nlength = "mm"\nstress = "kPa"\n[output]\npictures = false\nvtu = false\n'
     mm = strip_config(Gc=0.003, x=x, steps=steps, tail=tail)
     m = _in_metres(mm)
-    assert m.count("e-0") == 4 and 'length = "m"' in m
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
     ra = run_config(load_config(write_strip(tmp_path / "a", mm)), tmp_path / "a" / "out",
                     quiet=True)
     rb = run_config(load_config(write_strip(tmp_path / "b", m)), tmp_path / "b" / "out",
                     quiet=True)
-    assert ra.status == rb.status
     ha, hb = _history(tmp_path / "a" / "out"), _history(tmp_path / "b" / "out")
-    assert len(ha) == len(hb) >= steps + 1
-    for col, scale in (("lam", 1.0), ("displacement", 1e-3), ("force", 1e-6),
-                       ("strain_energy", 1e-9), ("crack_energy", 1e-9),
-                       ("min_p", 1.0)):
+    units = json.loads((tmp_path / "b" / "out" / "manifest.json").read_text())["units"]
+    return m, (ra, rb), (ha, hb), units
+
+
+#: history columns and their scale from mm to m: lengths 1e-3, forces 1e-6 (kPa*m^2
+#: against kPa*mm^2), energies 1e-9, the load factor and the phase field equal
+SCALES = (("lam", 1.0), ("displacement", 1e-3), ("force", 1e-6), ("strain_energy", 1e-9),
+          ("crack_energy", 1e-9), ("min_p", 1.0))
+M_UNITS = {"length": "m", "stress": "kPa", "force": "kPa*m^2", "energy": "kPa*m^3",
+           "Gc": "kPa*m"}
+
+
+def _unscaled(ha, hb) -> list[str]:
+    """The columns of SCALES where the m history is not the mm one scaled (rtol 1e-7)."""
+    out = []
+    for col, scale in SCALES:
         a = np.array([float(r[col]) for r in ha])
         b = np.array([float(r[col]) for r in hb])
-        assert np.allclose(b, scale * a, rtol=1e-7, atol=1e-12 * scale * np.abs(a).max()), col
-    units = json.loads((tmp_path / "b" / "out" / "manifest.json").read_text())["units"]
-    assert units == {"length": "m", "stress": "kPa", "force": "kPa*m^2",
-                     "energy": "kPa*m^3", "Gc": "kPa*m"}
+        if not np.allclose(b, scale * a, rtol=1e-7, atol=1e-12 * scale * np.abs(a).max()):
+            out.append(col)
+    return out
 
 
 def test_the_same_run_in_mm_and_in_m(tmp_path):
     """One step, before the crack (the default suite's version)."""
-    _same_run(tmp_path, 0.1, 1)
+    m, (ra, rb), (ha, hb), units = _runs_in_mm_and_m(tmp_path, 0.1, 1)
+    assert m.count("e-0") == 4 and 'length = "m"' in m
+    assert ra.status == rb.status
+    assert len(ha) == len(hb) >= 2
+    assert _unscaled(ha, hb) == []
+    assert units == M_UNITS
 
 
 @pytest.mark.slow
 def test_the_same_cracking_run_in_mm_and_in_m(tmp_path):
     """Two steps to the crack: the phase field's solution scales too."""
-    _same_run(tmp_path, 0.8, 2)
+    m, (ra, rb), (ha, hb), units = _runs_in_mm_and_m(tmp_path, 0.8, 2)
+    assert m.count("e-0") == 4 and 'length = "m"' in m
+    assert ra.status == rb.status
+    assert len(ha) == len(hb) >= 3
+    assert _unscaled(ha, hb) == []
+    assert units == M_UNITS
 
 
 def test_the_pictures_and_the_progress_name_the_units():
