@@ -444,7 +444,14 @@ class PhaseField:
         instead: their bound p <= p_prev is the irreversibility, and the minimiser of the
         current energy (not of the largest past one) is the variational AT1 step."""
         S = self.nodal_driving(w_elem)
-        return np.where(self.current_driving, S, np.maximum(H, S))
+        return np.where(self.history_active(S, H), S, H)
+
+    def history_active(self, S: np.ndarray, H: np.ndarray) -> np.ndarray:
+        """(n,) bool: the vertices whose new history is the driving energy S (n,) itself
+        rather than the old history H (n,): S > H, and every AT1 vertex with
+        ``irreversibility="bound"``. The one rule for both schemes (the staggered update
+        above, the monolithic Jacobian's dH/dS)."""
+        return (np.asarray(S) > np.asarray(H)) | self.current_driving
 
     def system(self, H: np.ndarray) -> tuple[sp.csr_matrix, np.ndarray]:
         """S (n, n) and rhs (n,) of the full system S p = rhs (rhs = d for AT2, e/2 for AT1;

@@ -215,8 +215,7 @@ class CoupledSystem:
         Juu = amap.reduce_matrix(K)
         Jup = T.T @ (element_columns(shell, ct.dgrad_dpe) @ self.Mq)
         S = pf.nodal_driving(ct.W)
-        # the active history vertices (H = S there; all AT1 ones with irreversibility "bound")
-        act = (S[f] > pt.Hn[f]) | pf.current_driving[f]
+        act = pf.history_active(S, pt.Hn)[f]  # the vertices where H = S
         w = self.c * pt.p[f] * act  # (n_free_vertices,) d R_p,i / d S_i
         Wd = sp.diags(w) @ self.A   # (n_free_vertices, m)
         Jpu = self.P.T @ (Wd @ (element_columns(shell, ct.dW_dx).T @ T))
@@ -545,8 +544,7 @@ class Monolithic:
         self.fac = None  # the cached Newton Jacobian: not that of a pseudo-time step
         dtau = TRANSIENT_DTAU0
         phi = self._merit(pt, pt, opts)
-        fac: Factorization | None = None
-        w = 2.0 * pt.diag / dtau
+        fac: Factorization | None = None  # made (with w and fresh) in the first step
         fresh = False
         k = age = 0  # steps, steps since the last factorisation
         while True:
