@@ -130,18 +130,33 @@ class AffineMap:
         return bool(self.T.nnz == self.n_free and np.all(self.T.data == 1.0))
 
 
+def _segment(knots: np.ndarray, lam: float) -> tuple[np.ndarray, int]:
+    """(k, i): the knots with 0 prepended (K + 1,) and the segment [k_i, k_{i+1}) that
+    holds ``lam`` (-1 before 0, K at or beyond the last knot)."""
+    k = np.concatenate([[0.0], knots])
+    return k, int(np.searchsorted(k, lam, side="right")) - 1
+
+
 def _hats(knots: np.ndarray, lam: float) -> np.ndarray:
     """(K,) phi_j(lam): hat functions on 0 = k_0 < k_1 < ... < k_K (the zero knot's own hat
-    left out: every value there is 0), the last one held at 1 beyond k_K."""
-    k = np.concatenate([[0.0], knots])
-    return np.array([np.interp(lam, k, np.eye(len(k))[j]) for j in range(1, len(k))])
+    left out: every value there is 0), the last one held at 1 beyond k_K. At most two are
+    non-zero: those of the segment's ends."""
+    k, i = _segment(knots, lam)
+    out = np.zeros(len(knots))
+    if i >= len(knots):
+        out[-1] = 1.0
+    elif i >= 0:
+        t = (lam - k[i]) / (k[i + 1] - k[i])
+        if i >= 1:
+            out[i - 1] = 1.0 - t
+        out[i] = t
+    return out
 
 
 def _hat_slopes(knots: np.ndarray, lam: float) -> np.ndarray:
     """(K,) d phi_j / d lam on the segment that starts at or contains ``lam``."""
-    k = np.concatenate([[0.0], knots])
+    k, i = _segment(knots, lam)
     out = np.zeros(len(knots))
-    i = int(np.searchsorted(k, lam, side="right")) - 1  # segment [k_i, k_{i+1})
     if 0 <= i < len(k) - 1:
         h = k[i + 1] - k[i]
         if i >= 1:

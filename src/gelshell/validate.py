@@ -574,8 +574,8 @@ def _check_vertices(fx: _Findings, p0: np.ndarray, t0: np.ndarray, tol: float | 
     new_index = np.cumsum(keep) - 1
     old2new = np.where(keep[rep], new_index[rep], -1)
     new2old = np.nonzero(keep)[0]
-    return (p0[new2old], old2new[t0], old2new, new2old, _repeats(t_rep) & ~collapsed,
-            collapsed)
+    # bad: repeated in the input (a repeat there stays one after merging)
+    return p0[new2old], old2new[t0], old2new, new2old, rep_in, collapsed
 
 
 def _drop_collapsed(fx: _Findings, collapsed: np.ndarray, t1: np.ndarray, bad: np.ndarray,
