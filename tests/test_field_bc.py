@@ -177,6 +177,43 @@ def test_field_frames_follow_the_load_factor(tmp_path):
     assert minp[-1] <= minp[lam <= 0.25 + 1e-12].min() + 1e-12 and minp[-1] < 0.9
 
 
+def test_field_files_are_read_once_per_model_build(tmp_path, monkeypatch):
+    """A field BC's frames are asked for three times by the model build (the constraints,
+    whether it moves, the monitor's directions): its values file and its `on` mesh are
+    read once, and the constraints are those of a fresh read."""
+    import gelshell.bcs.field as field_module
+    import gelshell.io as io_module
+
+    mesh = _strip()
+    _, amap = build_constraints(mesh, [Displacement.prescribed("right", x=1.0, z=0.0)])
+    U = amap.expand(np.zeros(amap.n_free), 1.0)[:3 * mesh.n_vertices].reshape(-1, 3)
+    np.save(tmp_path / "u.npy", U)
+    write_mesh(tmp_path / "strip.obj", mesh)
+    reads = {"frames": 0, "mesh": 0}
+
+    def counted(name, reader):
+        def read(*args, **kw):
+            reads[name] += 1
+            return reader(*args, **kw)
+        return read
+
+    monkeypatch.setattr(field_module, "read_frames", counted("frames", read_frames))
+    monkeypatch.setattr(io_module, "read_mesh", counted("mesh", io_module.read_mesh))
+    bc = DisplacementField("right", str(tmp_path / "u.npy"), components="xz",
+                           on=str(tmp_path / "strip.obj"))
+    model = FractureModel(mesh, Section(T, MAT), FR, [Displacement.fixed("left"), bc])
+    assert model.monitor == "right"
+    assert reads == {"frames": 1, "mesh": 1}
+    fresh = DisplacementField("right", str(tmp_path / "u.npy"), components="xz",
+                              on=str(tmp_path / "strip.obj"))
+    _, a = build_constraints(mesh, [Displacement.fixed("left"), fresh])
+    for lam in (0.0, 0.7):
+        np.testing.assert_array_equal(model.amap.expand(np.zeros(a.n_free), lam),
+                                      a.expand(np.zeros(a.n_free), lam))
+    assert reads == {"frames": 2, "mesh": 2}
+    assert fresh == bc and hash(fresh) == hash(bc)  # the cache is not part of the value
+
+
 def test_field_npy_file_errors_are_one_line(tmp_path):
     """A missing .npy (alone or in a list of frames) and an object .npy (it would need
     pickle) are MeshErrors naming the file, not a numpy traceback."""

@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import logging
 import re
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, ClassVar, Mapping, Sequence
 
@@ -200,6 +200,11 @@ class DisplacementField(BoundaryCondition):
     scale: float = 1.0
     tol: float = 1e-3
     at: tuple[float, ...] | None = None  # the frames' load factors (None: u = lam U)
+    #: the last (mesh, frames(mesh)): the model build asks for them up to three times
+    #: (the constraints, whether it moves, the monitor's directions); no part of the
+    #: condition's value (not compared, hashed, printed or copied by ``replace``)
+    _read: list[tuple[SurfaceMesh, tuple[np.ndarray, np.ndarray]]] = field(
+        default_factory=list, init=False, repr=False, compare=False, hash=False)
 
     @classmethod
     def from_config(cls, table: Mapping[str, Any], path: str) -> "DisplacementField":
@@ -281,7 +286,21 @@ class DisplacementField(BoundaryCondition):
                                            .max(axis=1)))]
 
     def frames(self, mesh: SurfaceMesh) -> tuple[np.ndarray, np.ndarray]:
-        """(vertices (k,) of ``set``, the frames (K, k, 3) there, before ``scale``)."""
+        """(vertices (k,) of ``set``, the frames (K, k, 3) there, before ``scale``), both
+        read-only. The files are read once per mesh: a second call with the same mesh
+        object returns the first call's arrays (why: the model build needs them three
+        times, and a field of many frames or on another mesh is costly to read and
+        interpolate)."""
+        if self._read and self._read[0][0] is mesh:
+            return self._read[0][1]
+        verts, frames = self._frames(mesh)
+        verts, frames = np.array(verts), np.array(frames)  # own copies, made read-only
+        verts.flags.writeable = frames.flags.writeable = False
+        self._read[:] = [(mesh, (verts, frames))]
+        return verts, frames
+
+    def _frames(self, mesh: SurfaceMesh) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`frames`, read from the files."""
         verts = mesh.vertex_set(self.set)
         stack, source = read_frames(self.file, self.array)
         what = f"displacement field {self.file!r} on {self.set!r}"
