@@ -214,6 +214,31 @@ def test_field_files_are_read_once_per_model_build(tmp_path, monkeypatch):
     assert fresh == bc and hash(fresh) == hash(bc)  # the cache is not part of the value
 
 
+def test_frames_unloading_to_zero_converge(tmp_path):
+    """Frames out to U/10 and back to exactly zero (at lam = 0.5, 1): every step converges
+    and the strip ends undeformed (strain energy and monitored force at round-off of
+    their peaks) with its damage kept. The force level of the staggered tests is the norm
+    of the current forces, so at zero it went to round-off and the last step ran 200
+    staggered iterations without converging (staggered.LEVEL_FLOOR)."""
+    mesh = _strip()
+    _, amap = build_constraints(mesh, [Displacement.prescribed("right", x=1.0, z=0.0)])
+    U = amap.expand(np.zeros(amap.n_free), 1.0)[:3 * mesh.n_vertices].reshape(-1, 3)
+    np.save(tmp_path / "out.npy", 0.1 * U)
+    np.save(tmp_path / "zero.npy", np.zeros_like(U))
+    bc = DisplacementField("right", (str(tmp_path / "out.npy"), str(tmp_path / "zero.npy")),
+                           components="xz", at=(0.5, 1.0))
+    model = FractureModel(mesh, Section(T, MAT), FR, [Displacement.fixed("left"), bc])
+    res = run_fracture(model, 1.0, 2, FractureOptions(dlam_max=0.5))
+    assert res.completed and res.column("lam")[-1] == pytest.approx(1.0)
+    assert all(rec.converged for rec in res.history), \
+        [(rec.lam, rec.stagger_iterations) for rec in res.history]
+    energy, force = res.column("strain_energy"), res.column("force")
+    assert energy[-1] <= 1e-12 * energy.max() and abs(force[-1]) <= 1e-9 * force.max()
+    assert res.column("min_p")[-1] == res.column("min_p").min() < 1.0  # damage kept
+    np.testing.assert_array_equal(res.states[-1].u[:3 * mesh.n_vertices].reshape(-1, 3)[
+        mesh.vertex_sets["right"]][:, [0, 2]], 0.0)
+
+
 def test_field_npy_file_errors_are_one_line(tmp_path):
     """A missing .npy (alone or in a list of frames) and an object .npy (it would need
     pickle) are MeshErrors naming the file, not a numpy traceback."""

@@ -13,7 +13,9 @@ per increment lam_n -> lam_n+1 = lam_n + dlam, starting from (u_n, p_n, H_n):
 3. phase field: one SPD solve S(H) p = d (:meth:`PhaseField.solve`);
 4. repeat 1-3 until max |p_k+1 - p_k| <= ``tol_p`` *and* the mechanics residual at the
    updated p is <= ``tol_r`` times the force level (the norm of the internal-force vector,
-   reactions included) -- both fields are then consistent.
+   reactions included, and at least :data:`~gelshell.fracture.staggered.LEVEL_FLOOR` of
+   the largest level of the load path, so that unloading to zero converges) -- both
+   fields are then consistent.
 
 Adaptive increments: an increment is cut back (halved) when Newton fails, when p changes by
 more than ``dp_cut`` within it, or when the staggered iteration needs more than

@@ -347,9 +347,11 @@ class Monolithic:
 
     def __call__(self, model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
                  y_fallback: np.ndarray | None, opts: FractureOptions, tan: TangentCache,
-                 fscale: float, can_cut: bool, watch: np.ndarray | None = None) -> Attempt:
+                 fscale: float, can_cut: bool, watch: np.ndarray | None = None,
+                 peak_level: float = 0.0) -> Attempt:
         """One increment from ``st`` to ``lam`` (arguments as for
-        :func:`~gelshell.fracture.staggered.stagger`)."""
+        :func:`~gelshell.fracture.staggered.stagger`; ``peak_level`` is used by the
+        staggered fallback only)."""
         if self.system is None or self.system.model is not model:
             self.system, self.fac = CoupledSystem(model), None
         if self.solver is None:
@@ -393,7 +395,8 @@ class Monolithic:
         log.info("monolithic scheme failed at the smallest increment (lam = %.6g: %s): "
                  "staggered iteration for this increment (fallback %d)", lam, out.reason,
                  self.fallbacks)
-        att = stagger(model, st, lam, y0, y_fallback, opts, tan, fscale, can_cut, watch)
+        att = stagger(model, st, lam, y0, y_fallback, opts, tan, fscale, can_cut, watch,
+                      peak_level)
         # the failed attempts' counts are the increment's; their iterates (and any crack
         # seen in them) are not
         att.newton += newton

@@ -17,7 +17,22 @@ from .state import FractureOptions, FractureState
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Attempt", "stagger"]
+__all__ = ["Attempt", "stagger", "LEVEL_FLOOR"]
+
+#: The force level of the staggered tests (and of the inner Newton tolerance) is at least
+#: this fraction of the largest force level the load path has seen. Why: the level is the
+#: norm of the current forces, reactions included, so where the boundary conditions unload
+#: the structure to exactly zero (frames ending at zero, a load factor back at 0) it falls
+#: to the residual's round-off, and "tol_r times the level" then lies below what the solve
+#: can reach: the staggered iteration ran to its limit (200 iterations) and the increments
+#: before it were halved towards the smallest. The path's own force scale is the largest
+#: level it reached. Why 1e-6: a loaded or cracked structure keeps levels far above it
+#: (the residual stiffness K = 1e-3 alone carries ~1e-3 of the forces), so their
+#: tolerances are unchanged, while tol_r 1e-6 of the largest level stays far above the
+#: round-off floor of the soft shells modelled here (the strip of tests/test_field_bc.py:
+#: floor 3e-15, largest level 6e-2, so a floor needs more than ~5e-10; 1e-9 was measured
+#: to fail, 1e-6 and 1e-3 to converge).
+LEVEL_FLOOR = 1e-6
 
 
 def _iterations_left(hist: list[float], tol: float, window: int = 5) -> int | None:
@@ -104,7 +119,8 @@ class Attempt:
 
 def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
             y_fallback: np.ndarray | None, opts: FractureOptions, tan: TangentCache,
-            fscale: float, can_cut: bool, watch: np.ndarray | None = None) -> Attempt:
+            fscale: float, can_cut: bool, watch: np.ndarray | None = None,
+            peak_level: float = 0.0) -> Attempt:
     """The staggered iteration of one increment from the state ``st`` to load ``lam``.
 
     Iteration k: mechanics at frozen p_k -> u_k; H_k = max(H_n, spread Wbar+(u_k));
@@ -114,7 +130,9 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
     of the first mechanics solve, ``y_fallback`` (n_free,) its second start if that fails.
     ``can_cut``: False at the smallest increment (a running crack: no Anderson mixing, up
     to ``max_stagger_running`` iterations). ``watch`` (n,) bool marks the vertices whose
-    first drop below the crack threshold is crack initiation.
+    first drop below the crack threshold is crack initiation. ``peak_level``: the largest
+    force level of the load path so far; the force level of both tolerances is at least
+    :data:`LEVEL_FLOOR` times it (why: :data:`LEVEL_FLOOR`).
     """
     pf, amap = model.phasefield, model.amap
     p, y = st.p.copy(), np.array(y0, float)
@@ -134,6 +152,7 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
         problem = model.problem.with_phase(pf.element_field(p)).with_contact(cs)
         u = amap.expand(y, lam)
         E, r, level = model.forces(u, p, lam, cs)
+        level = max(level, LEVEL_FLOOR * peak_level)
         rr = amap.reduce_vector(r)
         rn = float(np.linalg.norm(rr))
         out.E, out.r, out.rn, out.force_level = E, r, rn, level

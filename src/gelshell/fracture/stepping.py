@@ -141,6 +141,7 @@ class _Stepper:
         self.dlam = float(np.clip(dlam, self.dmin, max(self.dmax, self.dmin)))
         self.new_ok = model.can_crack(opts)
         rec, self.fnorm = _start_record(model, st, opts)
+        self.fpeak = self.fnorm  # the largest force level so far (stagger's floor)
         self.st = st
         self.history: list[StepRecord] = [rec]
         self.states: list[FractureState] = [st.copy()]
@@ -162,7 +163,8 @@ class _Stepper:
         broken_by (the break rule, "" while it holds: a resumed run that had ended
         reports the same reason), lam0 / lam_end (the run's load path; a state continued
         on another path does not use the rest), prev_lam / prev_y (the step before: the secant predictor),
-        prev_smooth, fnorm (the force level), stalls (unconverged steps in a row),
+        prev_smooth, fnorm (the force level), fpeak (the largest force level of the path),
+        stalls (unconverged steps in a row),
         before_force (``rec.force``: the break test compares the next step with it),
         tan_y / tan_lam / tan_pe (where the cached mechanics tangent was assembled, if one
         is cached) and the monolithic solver's ``mono_*`` (its cached Jacobian's point).
@@ -173,7 +175,8 @@ class _Stepper:
         out: dict[str, object] = {"lam0": self.lam0, "lam_end": self.lam_end,
                                   "broken_by": self.broken_by,
                                   "prev_smooth": self.prev_smooth,
-                                  "fnorm": self.fnorm, "stalls": self.stalls,
+                                  "fnorm": self.fnorm, "fpeak": self.fpeak,
+                                  "stalls": self.stalls,
                                   "before_force": rec.force}
         if self.prev is not None:
             out["prev_lam"], out["prev_y"] = self.prev
@@ -194,6 +197,8 @@ class _Stepper:
             self.prev = (float(r["prev_lam"]), np.array(r["prev_y"], float))
         self.prev_smooth = bool(r["prev_smooth"])
         self.fnorm = float(r["fnorm"])
+        # a state saved before fpeak was kept: its own force level is the largest known
+        self.fpeak = float(r["fpeak"]) if "fpeak" in r else self.fnorm
         self.stalls = int(r["stalls"])
         # the record of the starting state stands for the step it was saved at
         rec.force = float(r["before_force"])
@@ -250,7 +255,7 @@ class _Stepper:
             guess, fallback = self._guess(lam_try)
             watch = None if (self.initiation is not None or st.initiated) else self.new_ok
             att = self.solve(self.model, st, lam_try, guess, fallback, opts, self.tan,
-                             self.fnorm, can_cut, watch)
+                             self.fnorm, can_cut, watch, peak_level=self.fpeak)
             self.step, self.lam_try = step, lam_try
             if att.status in ("converged", "broken", "stalled"):
                 return att, n_cut, t0
@@ -291,6 +296,7 @@ class _Stepper:
                     wall=time.perf_counter() - t0)
         rec = model.record(st.step, st, att.r, att.E, att.rn, info, opts)  # type: ignore[arg-type]
         self.fnorm = max(att.force_level, 1e-300)
+        self.fpeak = max(self.fpeak, att.force_level)
         if np.isfinite(rec.force) and rec.force > st.peak_force:
             st.peak_force, st.peak_lam = rec.force, st.lam
         # the rule that ended the structure (FractureModel.breaks_at; "" if it holds)
