@@ -1,6 +1,7 @@
 """Configuration files: a complete config parses; every kind of mistake is one clear line."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -266,3 +267,26 @@ def test_sweep_paths_act_on_the_raw_tables():
                                              "parts[0].mu=2.0"]))
     assert cfg.bcs[1].scaled == (None, None, -0.1) and cfg.bcs[0].normal == (0.0, 1.0, 0.0)
     assert cfg.parts[0].material.mu == 2.0
+
+
+def test_relative_file_names_are_the_configuration_files(tmp_path, monkeypatch):
+    """[geometry] file, a [[patch]] file and a field BC's files and `on` mesh, given
+    relative, are relative to the configuration file's folder (also when that is given
+    relative to the working directory), made absolute; absolute names stay as given."""
+    from gelshell.run import mesh_path
+
+    monkeypatch.chdir(tmp_path)
+    elsewhere = str(tmp_path.resolve() / "data" / "d2.npy")
+    raw = {"geometry": {"file": "m.vtu"}, "parts": [{"thickness": 0.1}],
+           "patch": [{"name": "s", "shape": "file", "file": "p.obj",
+                      "centre": [0, 0, 0]}],
+           "bc": [{"type": "field", "set": "all", "file": "d.npy", "on": "m.obj"},
+                  {"type": "field", "set": "all", "file": ["d.npy", elsewhere],
+                   "at": [0.5, 1.0]}]}
+    cfg = parse_config(raw, source="sub/c.toml")
+    folder = tmp_path.resolve() / "sub"
+    assert mesh_path(cfg) == folder / "m.vtu"
+    assert cfg.patches[0].file == str(folder / "p.obj")
+    assert (cfg.bcs[0].file, cfg.bcs[0].on) == (str(folder / "d.npy"), str(folder / "m.obj"))
+    assert cfg.bcs[1].file == (str(folder / "d.npy"), elsewhere)
+    assert mesh_path(parse_config(raw)) == Path("m.vtu")  # no file: as given

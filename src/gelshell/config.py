@@ -534,11 +534,9 @@ def parse_config(raw: Mapping[str, Any], source: str | None = None) -> Simulatio
 
 
 def _relative(bc: BoundaryCondition, source: str | None) -> BoundaryCondition:
-    """``bc`` with the data files it names relative to the configuration file's folder (a
-    condition that reads files has ``relative_to``), as [geometry] file is."""
-    if source is None or not hasattr(bc, "relative_to"):
-        return bc
-    return bc.relative_to(Path(source).parent)  # type: ignore[attr-defined]
+    """``bc`` with the data files it names relative to the configuration file's folder
+    (:meth:`BoundaryCondition.relative_to`), as [geometry] file is."""
+    return bc if source is None else bc.relative_to(Path(source).parent)
 
 
 def check_sets(cfg: SimulationConfig, mesh: Any) -> None:

@@ -61,7 +61,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .mesh import MeshError, SurfaceMesh
-from .schema import ConfigError, _keys, _num, _str, _table, _unique_names, _vec3
+from .schema import (ConfigError, _keys, _num, _str, _table, _unique_names, _vec3,
+                     config_relative)
 
 __all__ = ["PatchConfig", "patches_from_config", "flat_patch", "place_patches",
            "refine_near"]
@@ -156,10 +157,10 @@ class PatchConfig:
 
     def relative_to(self, folder: str | Path) -> "PatchConfig":
         """The patch with a relative ``file`` made absolute, relative to ``folder`` (the
-        configuration's; absolute so that the manifest's copy names the same file)."""
-        if self.file is None or Path(self.file).is_absolute():
+        configuration's; :func:`gelshell.schema.config_relative`)."""
+        if self.file is None:
             return self
-        return replace(self, file=str(Path(folder).resolve() / self.file))
+        return replace(self, file=config_relative(self.file, folder))
 
 
 def patches_from_config(raw: Any, source: str | None = None) -> tuple[PatchConfig, ...]:

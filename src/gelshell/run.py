@@ -30,6 +30,7 @@ import numpy as np
 from .config import ConfigError, SimulationConfig
 from .mesh import MeshError, SurfaceMesh
 from .results import to_json
+from .schema import config_relative
 
 log = logging.getLogger(__name__)
 
@@ -62,11 +63,10 @@ def build_mesh(cfg: SimulationConfig) -> SurfaceMesh:
 
 
 def mesh_path(cfg: SimulationConfig) -> Path:
-    """The mesh file of a configuration (a relative path is relative to the TOML file)."""
-    path = Path(cfg.geometry.file)  # type: ignore[arg-type]
-    if not path.is_absolute() and cfg.source:
-        path = Path(cfg.source).parent / path
-    return path
+    """The mesh file of a configuration (a relative path is relative to the TOML file:
+    :func:`gelshell.schema.config_relative`)."""
+    name: str = cfg.geometry.file  # type: ignore[assignment]
+    return Path(config_relative(name, Path(cfg.source).parent) if cfg.source else name)
 
 
 def read_checked(path: Path) -> SurfaceMesh:

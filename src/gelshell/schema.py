@@ -8,9 +8,10 @@ validate them here without importing :mod:`gelshell.config`.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-__all__ = ["ConfigError"]
+__all__ = ["ConfigError", "config_relative"]
 
 
 class ConfigError(ValueError):
@@ -77,3 +78,15 @@ def _unique_names(key: str, names: Sequence[str]) -> None:
     for i, n in enumerate(names):
         if n in names[:i]:
             raise ConfigError(f"{key}[{i}].name = {n!r}: given twice")
+
+
+# --------------------------------------------------------------------------- file names
+def config_relative(name: str, folder: str | Path) -> str:
+    """The file ``name`` of a configuration in ``folder``: an absolute name as given, a
+    relative one relative to ``folder`` (the configuration file's), made absolute. Why one
+    rule for every file a configuration names ([geometry] file, [[patch]] file, a field
+    BC's files): the run's manifest records the configuration, and a copy of it read from
+    another folder must still name the same files."""
+    if Path(name).is_absolute():
+        return name
+    return str(Path(folder).resolve() / name)

@@ -19,6 +19,7 @@ agree.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, ClassVar, Mapping, Sequence
 
 import numpy as np
@@ -88,6 +89,12 @@ class BoundaryCondition:
     def apply(self, ctx: ConstraintContext) -> None:
         """Add its constraints (and edge slots) to ``ctx``."""
         raise NotImplementedError
+
+    def relative_to(self, folder: str | Path) -> "BoundaryCondition":
+        """The condition with the relative names of the files it reads made absolute,
+        relative to ``folder`` (the configuration file's:
+        :func:`gelshell.schema.config_relative`); itself if it reads none."""
+        return self
 
     def tied_pairs(self, mesh: SurfaceMesh) -> np.ndarray | None:
         """(k, 2) vertex pairs whose scalar fields (phase field, history) are equal, or

@@ -48,7 +48,7 @@ from typing import Any, ClassVar, Mapping, Sequence
 import numpy as np
 
 from ..mesh import MeshError, SurfaceMesh
-from ..schema import ConfigError, _num, _str
+from ..schema import ConfigError, _num, _str, config_relative
 from .base import BoundaryCondition, ConstraintContext
 
 __all__ = ["DisplacementField", "read_field", "read_frames", "field_on_vertices"]
@@ -266,17 +266,11 @@ class DisplacementField(BoundaryCondition):
 
     def relative_to(self, folder: str | Path) -> "DisplacementField":
         """The condition with its relative file names made absolute, relative to
-        ``folder`` (the configuration file's). Why absolute: the run's manifest records
-        the configuration, and a copy of it read from another folder must still name the
-        same file."""
-        def rebase(name: str | None) -> str | None:
-            if name is None or Path(name).is_absolute():
-                return name
-            return str(Path(folder).resolve() / name)
-
-        files = tuple(rebase(x) for x in self.file) if isinstance(self.file, tuple) \
-            else rebase(self.file)
-        return replace(self, file=files, on=rebase(self.on))
+        ``folder`` (the configuration file's; :func:`gelshell.schema.config_relative`)."""
+        files = tuple(config_relative(x, folder) for x in self.file) \
+            if isinstance(self.file, tuple) else config_relative(self.file, folder)
+        on = None if self.on is None else config_relative(self.on, folder)
+        return replace(self, file=files, on=on)
 
     def values(self, mesh: SurfaceMesh) -> tuple[np.ndarray, np.ndarray]:
         """(vertices (k,) of ``set``, U (k, 3) there, before ``scale``): the frame of the
