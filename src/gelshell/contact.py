@@ -421,7 +421,7 @@ class Contact:
     def in_contact(self, cs: ContactState) -> np.ndarray:
         """(k,) bool: the pair presses on its obstacle (positive normal force) or is
         bonded to it (a bonded pair stays in contact, pulling or pressing)."""
-        return (cs.lam_n > 0) | (self.bonded & cs.stuck)
+        return (cs.lam_n > 0) | self._bound(cs)
 
     # ------------------------------------------------------------------ geometry
     def _geometry(self, u: np.ndarray, lam: float
@@ -479,8 +479,8 @@ class Contact:
         no normal term: its anchor term Phi_t with P = I holds all three directions."""
         x, g, n, H, T = self._geometry(u, lam)
         rho = self.rho
-        free = ~(self.bonded & cs.stuck)
-        q = np.maximum(cs.lam_n - rho * g, 0.0) * free
+        free = ~self._bound(cs)
+        q = self._normal(g, cs)
         E = float(np.sum(((q * q - cs.lam_n ** 2) / (2.0 * rho))[free]))
         s, P = self._slip(x, T, n, cs)
         if self.sticky.any():
@@ -513,9 +513,8 @@ class Contact:
         (anchored on the contact face) and is never released: its multiplier mu_t is
         its whole force, lam_n records the force's normal part (negative: it pulls)."""
         x, g, n, H, T = self._geometry(u, lam)
-        rho = self.rho
-        bound = self.bonded & cs.stuck
-        q = np.maximum(cs.lam_n - rho * g, 0.0) * ~bound
+        bound = self._bound(cs)
+        q = self._normal(g, cs)
         s, P = self._slip(x, T, n, cs)
         new = cs.copy()
         mu = self._tangential(P, s, cs)
@@ -551,9 +550,19 @@ class Contact:
         """(k, 3) the force of each pair on the shell, as the frozen state applies it at u
         (at the Uzawa fixed point: the multipliers)."""
         x, g, n, H, T = self._geometry(u, lam)
-        q = np.maximum(cs.lam_n - self.rho * g, 0.0) * ~(self.bonded & cs.stuck)
+        q = self._normal(g, cs)
         s, P = self._slip(x, T, n, cs)
         return q[:, None] * n + self._tangential(P, s, cs)
+
+    def _bound(self, cs: ContactState) -> np.ndarray:
+        """(k,) bool: the bonded pairs that are stuck (their anchor term holds all three
+        directions, so they have no normal term)."""
+        return self.bonded & cs.stuck
+
+    def _normal(self, g: np.ndarray, cs: ContactState) -> np.ndarray:
+        """(k,) the normal force magnitude q = max(lam_n - rho g, 0) on the shell at the
+        normal gaps g (k,), 0 on the stuck bonded pairs (:meth:`_bound`)."""
+        return np.maximum(cs.lam_n - self.rho * g, 0.0) * ~self._bound(cs)
 
     def _tangential(self, P: np.ndarray, s: np.ndarray, cs: ContactState) -> np.ndarray:
         """(k, 3) the tangential force on the shell, P (mu_t - rho s) on the stuck pairs
