@@ -77,12 +77,10 @@ def read_checked(path: Path) -> SurfaceMesh:
 
     raw = read_mesh(path)  # its errors name the file
     try:
-        checked, report = validate(raw)
+        checked, report = validate(raw, raise_on_error=False)
+        report.raise_if_error(file=str(path))
     except MeshError as exc:  # one line naming the entity: name the file too
-        from .validate import REPORT_HINT
-
-        text = str(exc).replace(REPORT_HINT, REPORT_HINT.replace("FILE", str(path)))
-        raise MeshError(f"{path}: {text}") from None
+        raise MeshError(f"{path}: {exc}") from None
     for f in report.repairs:
         log.warning("mesh %s: %s", path, f.message)
     assert checked is not None

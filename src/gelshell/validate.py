@@ -59,9 +59,9 @@ COORDINATE_MAX = 1e60
 
 Severity = Literal["error", "repaired", "warning"]
 
-#: where the one-line error points for the whole report; a caller that knows the file
-#: replaces ``FILE`` by its path (gelshell.run.read_checked)
-REPORT_HINT = "`gelshell info FILE`"
+#: where the one-line error points for the whole report, FILE the mesh file (a caller
+#: that knows it passes its path: gelshell.run.read_checked)
+REPORT_HINT = "`gelshell info {file}`"
 
 #: Quality at or below which a triangle counts as having zero area (rather than as a needle):
 #: the floating-point noise of the area of collinear points is O(eps * l^2).
@@ -132,19 +132,22 @@ class ValidationReport:
         """The kinds of the findings (of one severity)."""
         return [f.kind for f in self.findings if severity is None or f.severity == severity]
 
-    def first_error_line(self) -> str | None:
-        """One line: the first error's message, plus how many further problems exist."""
+    def first_error_line(self, file: str = "FILE") -> str | None:
+        """One line: the first error's message, plus how many further problems exist and
+        the command that shows them (:data:`REPORT_HINT` for the mesh file ``file``)."""
         errs = self.errors
         if not errs:
             return None
         more = len(errs) - 1
+        hint = REPORT_HINT.format(file=file)
         return errs[0].message + (f" (and {more} more error{'s' * (more > 1)}; "
-                                  f"{REPORT_HINT} shows the full validation report)"
+                                  f"{hint} shows the full validation report)"
                                   if more else "")
 
-    def raise_if_error(self) -> None:
-        """Raise MeshError with one line naming the first offending entity, if any error."""
-        line = self.first_error_line()
+    def raise_if_error(self, file: str = "FILE") -> None:
+        """Raise MeshError with one line naming the first offending entity, if any error
+        (``file``: the mesh file, for the hint of :meth:`first_error_line`)."""
+        line = self.first_error_line(file)
         if line is not None:
             exc = MeshError(line)
             exc.report = self  # type: ignore[attr-defined]
