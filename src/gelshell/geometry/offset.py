@@ -68,11 +68,10 @@ def vertex_thickness(mesh: SurfaceMesh, thickness: Mapping[int, float]) -> np.nd
     thickness of each part id (parts without one are left out; a vertex of none gets 0)."""
     t_tri = np.array([thickness.get(int(p), np.nan) for p in mesh.part], float)
     w = np.where(np.isfinite(t_tri), mesh.triangle_areas, 0.0)
-    num = np.zeros(mesh.n_vertices)
-    den = np.zeros(mesh.n_vertices)
-    for j in range(3):
-        np.add.at(num, mesh.triangles[:, j], w * np.nan_to_num(t_tri))
-        np.add.at(den, mesh.triangles[:, j], w)
+    corners = mesh.triangles.reshape(-1)  # each triangle's weight to its three corners
+    num = np.bincount(corners, weights=np.repeat(w * np.nan_to_num(t_tri), 3),
+                      minlength=mesh.n_vertices)
+    den = np.bincount(corners, weights=np.repeat(w, 3), minlength=mesh.n_vertices)
     return np.divide(num, den, out=np.zeros_like(num), where=den > 0)
 
 
