@@ -548,7 +548,7 @@ def check_sets(cfg: SimulationConfig, mesh: Any) -> None:
     then name the table the user wrote (``bc[2].set``) and the file, which the constraint
     builder, seeing only a set name, cannot (issue 19 item 6). Whether a set is of the
     right kind (an edge set for a symmetry plane) is checked by the condition itself."""
-    known = set(mesh.vertex_sets) | set(mesh.edge_sets) | set(mesh.triangle_sets)
+    known = mesh.all_set_names
     uses: list[tuple[str, Any]] = []
     for key, items in (("bc", cfg.bcs), ("load", cfg.loads)):
         for i, item in enumerate(items):

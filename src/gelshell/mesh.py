@@ -385,6 +385,13 @@ class SurfaceMesh:
         known = sorted(set(self.vertex_sets) | set(self.edge_sets))
         raise MeshError(f"no vertex or edge set named {name!r}; the mesh has: {', '.join(known)}")
 
+    @property
+    def all_set_names(self) -> frozenset[str]:
+        """The names of its sets of every kind (vertex, edge and triangle sets): what a
+        name given for "a set" may be."""
+        return frozenset(self.vertex_sets) | frozenset(self.edge_sets) | \
+            frozenset(self.triangle_sets)
+
     def set_names(self) -> dict[str, list[str]]:
         return {"vertex": sorted(self.vertex_sets), "edge": sorted(self.edge_sets),
                 "triangle": sorted(self.triangle_sets)}

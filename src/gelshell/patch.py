@@ -319,7 +319,7 @@ def _centre(host: SurfaceMesh, cfg: PatchConfig) -> np.ndarray:
     if cfg.centre is not None:
         return np.asarray(cfg.centre, float)
     name = cfg.centre_set
-    known = set(host.vertex_sets) | set(host.edge_sets) | set(host.triangle_sets)
+    known = host.all_set_names
     if name not in known:
         raise MeshError(f"patch {cfg.name!r}: centre_set {name!r}: the mesh has no set "
                         f"{name!r} (sets: {', '.join(sorted(known)) or 'none'})")
@@ -474,7 +474,7 @@ def place_patches(mesh: SurfaceMesh, patches: Sequence[PatchConfig]) -> SurfaceM
 
     if not patches:
         return mesh
-    taken = set(mesh.vertex_sets) | set(mesh.edge_sets) | set(mesh.triangle_sets)
+    taken = mesh.all_set_names
     own = sorted(int(p) for p in np.unique(mesh.part))
     parts: list[int] = []
     for cfg in patches:
@@ -514,9 +514,9 @@ def place_patches(mesh: SurfaceMesh, patches: Sequence[PatchConfig]) -> SurfaceM
                       edge_sets=host_sets(joined.edge_sets),
                       triangle_sets={**host_sets(joined.triangle_sets), **sites},
                       part=np.concatenate([p.part for _, p in pieces]))
-    for cfg in patches:
+    for cfg, part in zip(patches, parts):
         out = snap_to_master(out, cfg.name, f"{cfg.name}{SEPARATOR}site", tol=cfg.snap_tol)
         log.info("patch %r: %d triangles (part %d) on %d host triangles", cfg.name,
-                 len(out.triangle_sets[cfg.name]), parts[patches.index(cfg)],
+                 len(out.triangle_sets[cfg.name]), part,
                  len(sites[f"{cfg.name}{SEPARATOR}site"]))
     return out

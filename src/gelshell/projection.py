@@ -190,7 +190,7 @@ def slave_vertices(mesh: SurfaceMesh, slave: str | int) -> np.ndarray:
         return mesh.edge_set_vertices(slave)
     if slave in mesh.triangle_sets:
         return np.unique(mesh.triangles[mesh.triangle_sets[slave]])
-    known = sorted(set(mesh.vertex_sets) | set(mesh.edge_sets) | set(mesh.triangle_sets))
+    known = sorted(mesh.all_set_names)
     raise TieError(f"tie: no vertex, edge or triangle set named {slave!r} for the slave; "
                    f"the mesh has: {', '.join(known) or 'none'}")
 

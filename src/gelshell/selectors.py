@@ -299,7 +299,7 @@ def _operand(mesh: Any, name: str, on: str, d: SetDefinition) -> np.ndarray:
     to the triangles its vertices span)."""
     kinds = _kind_of(mesh, name)
     if not kinds:
-        known = sorted(set(mesh.vertex_sets) | set(mesh.edge_sets) | set(mesh.triangle_sets))
+        known = sorted(mesh.all_set_names)
         raise ConfigError(f"{d.where}.of: no set named {name!r} (the mesh and the sets "
                           f"above have: {', '.join(known) or 'none'})")
     n = mesh.n_vertices
