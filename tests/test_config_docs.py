@@ -91,32 +91,52 @@ def _newcomer(tmp_path: Path, fine: bool = False):
     return cfg, summary
 
 
-def _check_newcomer(cfg, summary) -> None:
+def _newcomer_outcome(cfg, summary) -> dict:
+    """What the tube tests check of a newcomer run: its status and reason, the
+    initiation point (None: no initiation) and its distance from the hole's rim (hole
+    radius 0.3 around (1, 0, 2) on the x = 1 side), the part's l, the steps from the
+    initiation to the last row, and the last row's load factor."""
     import csv
 
-    assert summary.status == "broken", summary.reason
     ini = summary.initiation
-    assert ini is not None
-    # on the hole's rim (hole radius 0.3 around (1, 0, 2) on the x = 1 side), within l
-    x = np.array(ini["point"])
-    l = cfg.parts[0].l
-    dist = np.hypot(x[1], x[2] - 2.0)
-    assert x[0] > 0.8 and abs(dist - 0.3) < l
-    # at the side of the hole (Kirsch: the stress peaks where the rim runs along the load)
-    assert abs(x[1]) > 0.2
-    # the run stops at the break, within a few increments of the initiation
     rows = list(csv.DictReader(open(summary.folder / "history.csv")))
-    assert int(rows[-1]["step"]) - ini["step"] <= 3
-    assert float(rows[-1]["lam"]) < 0.5 * cfg.solver.lam_end
+    x = None if ini is None else np.array(ini["point"])
+    return {"status": summary.status, "reason": summary.reason, "point": x,
+            "rim": None if x is None else abs(np.hypot(x[1], x[2] - 2.0) - 0.3),
+            "l": cfg.parts[0].l,
+            "after": None if ini is None else int(rows[-1]["step"]) - ini["step"],
+            "lam": float(rows[-1]["lam"])}
 
 
 def test_newcomer_path_tube_with_a_hole(tmp_path):
-    _check_newcomer(*_newcomer(tmp_path))
+    cfg, summary = _newcomer(tmp_path)
+    out = _newcomer_outcome(cfg, summary)
+    assert out["status"] == "broken", out["reason"]
+    x = out["point"]
+    assert x is not None
+    # on the hole's rim, within l
+    assert x[0] > 0.8 and out["rim"] < out["l"]
+    # at the side of the hole (Kirsch: the stress peaks where the rim runs along the load)
+    assert abs(x[1]) > 0.2
+    # the run stops at the break, within a few increments of the initiation
+    assert out["after"] <= 3
+    assert out["lam"] < 0.5 * cfg.solver.lam_end
 
 
 @pytest.mark.slow
 def test_newcomer_path_tube_with_a_hole_fine(tmp_path):
-    _check_newcomer(*_newcomer(tmp_path, fine=True))
+    cfg, summary = _newcomer(tmp_path, fine=True)
+    out = _newcomer_outcome(cfg, summary)
+    assert out["status"] == "broken", out["reason"]
+    x = out["point"]
+    assert x is not None
+    # on the hole's rim, within l
+    assert x[0] > 0.8 and out["rim"] < out["l"]
+    # at the side of the hole (Kirsch: the stress peaks where the rim runs along the load)
+    assert abs(x[1]) > 0.2
+    # the run stops at the break, within a few increments of the initiation
+    assert out["after"] <= 3
+    assert out["lam"] < 0.5 * cfg.solver.lam_end
 
 
 def _examples() -> list[str]:
