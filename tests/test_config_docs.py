@@ -108,24 +108,12 @@ def _newcomer_outcome(cfg, summary) -> dict:
             "lam": float(rows[-1]["lam"])}
 
 
-def test_newcomer_path_tube_with_a_hole(tmp_path):
-    cfg, summary = _newcomer(tmp_path)
-    out = _newcomer_outcome(cfg, summary)
-    assert out["status"] == "broken", out["reason"]
-    x = out["point"]
-    assert x is not None
-    # on the hole's rim, within l
-    assert x[0] > 0.8 and out["rim"] < out["l"]
-    # at the side of the hole (Kirsch: the stress peaks where the rim runs along the load)
-    assert abs(x[1]) > 0.2
-    # the run stops at the break, within a few increments of the initiation
-    assert out["after"] <= 3
-    assert out["lam"] < 0.5 * cfg.solver.lam_end
-
-
-@pytest.mark.slow
-def test_newcomer_path_tube_with_a_hole_fine(tmp_path):
-    cfg, summary = _newcomer(tmp_path, fine=True)
+@pytest.mark.parametrize("fine", [pytest.param(False, id="coarse"),
+                                  pytest.param(True, id="fine", marks=pytest.mark.slow)])
+def test_newcomer_path_tube_with_a_hole(tmp_path, fine):
+    """The guide's first device run as a newcomer would (the default suite's at the
+    guide's mesh, the slow one finer): it breaks from a crack at the hole's side."""
+    cfg, summary = _newcomer(tmp_path, fine=fine)
     out = _newcomer_outcome(cfg, summary)
     assert out["status"] == "broken", out["reason"]
     x = out["point"]
