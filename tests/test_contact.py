@@ -275,6 +275,34 @@ def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
     np.testing.assert_allclose(again.column("force")[1:], f[2:], rtol=1e-4)
 
 
+def test_capsule_plates_run_continued_from_its_last_state_is_bit_for_bit():
+    """A run stopped by max_steps and continued from its last state (restart entries
+    included, as a checkpoint holds them) takes the uninterrupted run's steps bit for bit:
+    the cached tangent is rebuilt at the contact multipliers it was assembled at
+    (restart ``tan_contact_*``; rebuilt without them the coarse capsule's resumed run
+    went to another branch, docs/results.md#exact-resume) (~10 s)."""
+    from gelshell.config import load_config
+    from gelshell.examples import example_path
+    from gelshell.fracture import FractureState, run_fracture
+    from gelshell.run import _options, build_mesh, build_model
+
+    cfg = load_config(example_path("capsule-compression"),
+                      ["geometry.params.size=0.1", "solver.lam_end=0.1125",
+                       "solver.steps=3", "solver.dlam_max=0.0375"])
+    model = build_model(cfg, build_mesh(cfg))
+    opts = _options(cfg)
+    full = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts)
+    cut = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts, max_steps=2)
+    ck = {k: np.asarray(v) for k, v in cut.state.to_arrays().items()}
+    assert any(k.startswith("restart.tan_contact_") for k in ck)
+    more = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts,
+                        state=FractureState.from_arrays(ck))
+    assert [r.step for r in more.history] == [2, 3]
+    # (rebuilt without the multipliers: step 3's force 8.691347e-6 instead of 8.691277e-6)
+    np.testing.assert_array_equal(more.column("force"), full.column("force")[2:])
+    np.testing.assert_array_equal(more.state.u, full.state.u)
+
+
 @pytest.mark.parametrize("size", [0.14])
 def test_monolithic_scheme_updates_the_multipliers_as_the_staggered_one(size):
     """The monolithic scheme with contact (Uzawa updates between its Newton solves)

@@ -12,6 +12,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..contact import ContactState
 from ..linsolve import make_solver
 from ..newton import TangentCache
 from .model import FractureModel
@@ -165,7 +166,11 @@ class _Stepper:
         prev_smooth, fnorm (the force level), stalls (unconverged steps in a row),
         before_force (``rec.force``: the break test compares the next step with it),
         tan_y / tan_lam / tan_pe (where the cached mechanics tangent was assembled, if one
-        is cached) and the monolithic solver's ``mono_*`` (its cached Jacobian's point).
+        is cached; with obstacles also tan_contact_* the multipliers it was assembled at:
+        the contact blocks of the tangent depend on them, and a tangent rebuilt at other
+        multipliers sent the resumed coarse capsule-compression to another branch, force
+        3.85e-5 instead of 5.84e-5 one step after the resume) and the monolithic solver's
+        ``mono_*`` (its cached Jacobian's point).
 
         Why: a run continued from a state without these starts with another predictor and
         another tangent, so its Newton iterations and its last digits differ from the
@@ -183,6 +188,9 @@ class _Stepper:
             pe = getattr(org[0], "p_elem", None)
             if pe is not None:
                 out["tan_pe"] = pe
+            cs = getattr(org[0], "contact_state", None)
+            if cs is not None and getattr(org[0], "contact", None) is not None:
+                out.update({f"tan_{k}": v for k, v in cs.to_arrays().items()})
         if isinstance(self.solve, Monolithic):
             out.update(self.solve.snapshot())
         # references, not copies: none of these arrays is changed in place later
@@ -205,6 +213,10 @@ class _Stepper:
         if "tan_y" in r:
             pe = np.array(r["tan_pe"], float) if "tan_pe" in r else None
             problem = model.problem.with_phase(pe)
+            cs = ContactState.from_arrays({k[len("tan_"):]: v for k, v in r.items()
+                                           if k.startswith("tan_contact_")})
+            if cs is not None:  # the multipliers the tangent was assembled at
+                problem = problem.with_contact(cs)
             y, lam = np.array(r["tan_y"], float), float(r["tan_lam"])
             _, _, K = problem.energy_gradient_hessian(model.amap.expand(y, lam), lam)
             self.tan.factorize(model.amap, K, origin=(problem, y, lam))
