@@ -174,6 +174,41 @@ def test_inertia_correction_finds_a_minimum_where_newton_finds_the_saddle(solver
     assert fixed.shifts >= 1 and plain.shifts == 0
 
 
+class Ridge:
+    """E = -y0^2 / 2 + y1^2 / 2 + y0 y1 / 10: no minimum at all near the start (negative
+    curvature in y0 everywhere): the shifted Newton descends at every iteration while its
+    residual grows, as past the end of an equilibrium branch."""
+
+    def energy(self, u, lam=0.0):
+        return float(-u[0] ** 2 / 2 + u[1] ** 2 / 2 + u[0] * u[1] / 10)
+
+    def energy_gradient(self, u, lam=0.0):
+        return self.energy(u), np.array([-u[0] + u[1] / 10, u[1] + u[0] / 10])
+
+    def energy_gradient_hessian(self, u, lam=0.0):
+        K = sp.csr_matrix(np.array([[-1.0, 0.1], [0.1, 1.0]]))
+        return (*self.energy_gradient(u), K)
+
+
+def test_stagnating_shifted_newton_gives_up_after_the_window():
+    """With every tangent shifted and no iteration below the smallest residual (the
+    start's), Newton with the inertia correction stops after ``stagnation`` iterations
+    (default 15) instead of walking on; 0 switches the test off. The double
+    well's shifted Newton, which converges, is not affected (test above)."""
+    prob, amap = Ridge(), ConstraintBuilder(2).build()
+    y0 = np.array([0.1, 0.0])
+    opts = NewtonOptions(inertia_correction=True, max_iter=30, linear_solver="superlu")
+    short = newton(prob, amap, y0, 0.0, opts)
+    full = newton(prob, amap, y0, 0.0, dataclasses.replace(opts, stagnation=0))
+    assert not short.converged and not full.converged
+    assert short.reason.startswith("stagnated") and short.iterations == 15
+    assert short.shifts == 15 and min(short.residuals) == short.residuals[0]
+    # without the test it walks on until the residual has grown 1e8-fold (divergence)
+    assert full.iterations > 20 and full.reason.startswith("diverged")
+    assert prob.energy(short.y) < prob.energy(y0)  # it descended all along
+    np.testing.assert_array_equal(short.residuals, full.residuals[:16])
+
+
 def test_inertia_correction_leaves_a_convex_problem_alone():
     """On a positive definite problem (the spring chain at small stretch) the corrected
     Newton takes exactly the plain iterates: no shift."""

@@ -294,6 +294,8 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
         "inertia_correction": ("", "shift an indefinite tangent (minimisation only)"),
         "roundoff": ("-", "multiple of the estimated round-off floor that counts as "
                           "converged (0: no floor)"),
+        "stagnation": ("-", "shifted iterations in a row without a smaller residual "
+                            "after which Newton gives up (0: never)"),
     },
     "phasefield": {
         "model": ("", "\"AT2\" (diffuse damage, no threshold) or \"AT1\" (elastic below "

@@ -102,6 +102,9 @@ class NewtonOptions:
     #: unstable equilibria are wanted
     inertia_correction: bool = False
     roundoff: float = 1.0
+    #: with the inertia correction: fail after this many shifted iterations in a row that
+    #: do not lower the smallest residual (0: never; see :func:`_stagnates`)
+    stagnation: int = 15
 
 
 def round_off_floor(problem: EnergyProblem, amap: AffineMap, K: sp.spmatrix,
@@ -162,6 +165,7 @@ def newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam: float,
     tol = tol_base = options.atol + options.rtol * r_ref
     e0: float | None = None
     sigma = 0.0  # the last nonzero shift of the inertia correction (the next one's start)
+    shifted: list[bool] = []  # per iteration: its tangent was shifted
     if not np.isfinite(rn):
         res.reason = "non-finite residual at the start of the increment"
         return res
@@ -189,10 +193,12 @@ def newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam: float,
             res.reason = f"linear solve failed: {exc}"
             break
         res.inertia = fac.inertia
+        shifted.append(False)
         if options.inertia_correction and _indefinite(fac, r, dy):
             try:
                 dy, sigma = _shifted_direction(solver, Kr, r, sigma)
                 res.shifts += 1
+                shifted[-1] = True
                 log.debug("newton it %d: indefinite tangent shifted by %.3g |diag K|", it,
                           sigma)
             except Exception as exc:  # noqa: BLE001 - no shift worked: the plain step
@@ -230,11 +236,35 @@ def newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam: float,
         if alpha == 1.0 and e_norm <= options.etol * e0 and rn < 1e3 * tol:
             res.converged, res.reason = True, "energy"
             break
+        if _stagnates(res, shifted, options.stagnation):
+            res.reason = (f"stagnated: {options.stagnation} shifted iterations without a "
+                          f"smaller residual (|r| = {rn:.3e}, smallest "
+                          f"{min(res.residuals[1:]):.3e}, tolerance {tol:.3e})")
+            break
     else:
         res.reason = f"no convergence in {options.max_iter} iterations (|r| = {rn:.3e}, " \
                      f"tolerance {tol:.3e})"
     res.y, res.energy = y, float(E)
     return res
+
+
+def _stagnates(res: NewtonResult, shifted: list[bool], window: int) -> bool:
+    """The last ``window`` iterations (> 0) all had a shifted tangent and none of them
+    lowered the residual below the smallest one reached before them.
+
+    Why: past the end of an equilibrium branch (a limit point at frozen p: a shell that
+    snaps) the shifted Newton descends the energy towards a far minimiser in steps of a
+    damped gradient method while the residual grows; on the coarse capsule-compression
+    every such solve ran to max_iter (30 iterations, two factorisations each) and failed
+    there, its smallest residual reached at iteration 3-7 and never again (docs/
+    phasefield.md, "The end of an equilibrium branch"). The window (default 15) must be
+    longer than the walks of a shifted Newton that does converge: on the coarse notched
+    plate one left its smallest residual for 13 iterations, then converged (quadratically)
+    at iteration 22; a window of 5 or 10 cut that increment back and changed its path."""
+    if window <= 0 or len(shifted) < window or not all(shifted[-window:]):
+        return False
+    rs = res.residuals  # [start, after iteration 1, ...]
+    return min(rs[len(rs) - window:]) >= min(rs[:len(rs) - window])
 
 
 def _indefinite(fac: object, r: np.ndarray, dy: np.ndarray) -> bool:
