@@ -77,6 +77,53 @@ def test_coupled_jacobian_equals_central_differences() -> None:
     assert np.abs(J - J.T).max() > 1e-3 * np.abs(J).max()
 
 
+def _blocks_by_scipy(cs: CoupledSystem, pt, shift: np.ndarray) -> np.ndarray:
+    """The coupled Jacobian by SciPy's sparse products of its blocks (the formulas of
+    CoupledSystem's docstring), dense: the reference for the layout's filled data."""
+    import scipy.sparse as sp
+
+    from gelshell.shell.coupling import element_columns
+
+    model, pf, f = cs.model, cs.pf, cs.free
+    shell, T = model.shell, model.amap.T
+    _, _, K = model.problem.with_phase(pt.pe).energy_gradient_hessian(pt.u, pt.lam)
+    ct = coupling_terms(shell, pt.u, pt.pe)
+    w = cs.c * pt.p[f] * pf.history_active(pf.nodal_driving(ct.W), pt.Hn)[f]
+    Wd = sp.diags(w) @ cs.A
+    Juu = T.T @ K @ T
+    Jup = T.T @ (element_columns(shell, ct.dgrad_dpe) @ cs.Mq)
+    Jpu = cs.P.T @ (Wd @ (element_columns(shell, ct.dW_dx).T @ T))
+    Jpp = (cs.P.T @ ((sp.diags(2.0 * (pf.d[f] + 0.5 * cs.c * pt.H[f])) + 2.0 * cs.Lff) @ cs.P)
+           + cs.P.T @ (Wd @ (sp.diags(ct.dW_dpe) @ cs.Mq)) + sp.diags(shift))
+    return sp.bmat([[Juu, Jup], [Jpu, Jpp]]).toarray()
+
+
+def test_jacobian_layout_equals_the_block_products_and_keeps_its_pattern() -> None:
+    """The Jacobian filled through the layout's maps equals SciPy's products of the
+    blocks to round-off (a pseudo-time shift included), and two Jacobians at different
+    states (other active vertices) have one and the same CSR structure (PARDISO keeps
+    its analysis)."""
+    model = plate()
+    amap, mesh, pf = model.amap, model.mesh, model.phasefield
+    rng = np.random.default_rng(3)
+    cs = CoupledSystem(model)
+    structures = []
+    for frac in (0.3, 0.8):
+        y = 0.05 * rng.standard_normal(amap.n_free)
+        p = rng.uniform(0.3, 1.0, mesh.n_vertices)
+        u = amap.expand(y, 1.0)
+        S = pf.nodal_driving(model.shell.driving_energy(u, pf.element_field(p)))
+        Hn = S * np.where(rng.random(len(S)) < frac, 0.5, 1.5)
+        pt = cs.point(Hn, 1.0, y, cs.q_of(p))
+        shift = rng.uniform(0.0, 1.0, cs.n_q)
+        J = cs.jacobian(pt, shift)
+        ref = _blocks_by_scipy(cs, pt, shift)
+        assert np.abs(J.toarray() - ref).max() <= 1e-12 * np.abs(ref).max()
+        structures.append((J.indptr.copy(), J.indices.copy()))
+    assert np.array_equal(structures[0][0], structures[1][0])
+    assert np.array_equal(structures[0][1], structures[1][1])
+
+
 def test_one_increment_matches_the_staggered_solution() -> None:
     """From a converged, damaged staggered state, one increment solved by each scheme gives
     the same state: both solve the same equations, and each is accepted by the same test,

@@ -15,7 +15,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["SparsePattern", "assemble_vector"]
+__all__ = ["SparsePattern", "assemble_vector", "product_map"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,3 +79,41 @@ def assemble_vector(element_dofs: np.ndarray, element_vectors: np.ndarray, n: in
     """Sum (m, k) element vectors into an (n,) global vector through (m, k) DOF indices."""
     return np.bincount(np.asarray(element_dofs).reshape(-1),
                        weights=np.asarray(element_vectors).reshape(-1), minlength=n)
+
+
+def product_map(L: sp.spmatrix, rows: np.ndarray, cols: np.ndarray, R: sp.spmatrix
+                ) -> tuple[np.ndarray, np.ndarray, sp.csr_matrix]:
+    """The sparse product L V R as a linear map of V's values, for a V whose structure
+    is fixed: entries v_k at (rows[k], cols[k]) (k < K; repeated positions are summed).
+
+    Returns (out_rows, out_cols, M): the entries of L V R are ``M @ v`` at (out_rows,
+    out_cols) (unique positions in row-major order; M is (n_out, K) CSR). Every entry
+    L_ia R_bj of every v_k at (a, b) is kept, zero or not, so the structure does not
+    depend on the values.
+
+    Why: a Newton iteration that assembles T^T K T or a coupled Jacobian from the same
+    structures every time pays SciPy's sparse products (index checks, symbolic passes,
+    sorting) on every call, a cost that does not shrink with the mesh; with the map built
+    once a call is one sparse matrix-vector product."""
+    L, R = sp.csc_matrix(L), sp.csr_matrix(R)
+    rows, cols = np.asarray(rows, np.int64), np.asarray(cols, np.int64)
+    k = np.arange(len(rows), dtype=np.int64)
+
+    def expand(ptr: np.ndarray, idx: np.ndarray, at: np.ndarray, k: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """(positions in idx, owner) of every stored entry of the lines ``at`` (one line per
+        k): line at[j] contributes ptr[at[j]]..ptr[at[j] + 1] - 1, each owned by k[j]."""
+        cnt = ptr[at + 1] - ptr[at]
+        owner = np.repeat(np.arange(len(at)), cnt)
+        start = np.repeat(ptr[at] - (np.cumsum(cnt) - cnt), cnt)
+        return start + np.arange(len(owner)), owner
+
+    pos_l, own = expand(L.indptr.astype(np.int64), L.indices, rows, k)  # column a of L
+    i, cl, k1 = L.indices[pos_l].astype(np.int64), L.data[pos_l], k[own]
+    pos_r, own2 = expand(R.indptr.astype(np.int64), R.indices, cols[k1], k1)  # row b of R
+    j = R.indices[pos_r].astype(np.int64)
+    coef = cl[own2] * R.data[pos_r]
+    n_cols = R.shape[1]
+    uniq, inv = np.unique(i[own2] * n_cols + j, return_inverse=True)
+    M = sp.csr_matrix((coef, (inv.reshape(-1), k1[own2])), shape=(len(uniq), len(rows)))
+    return uniq // n_cols, uniq % n_cols, M

@@ -37,6 +37,7 @@ from typing import Mapping
 import numpy as np
 import scipy.sparse as sp
 
+from ..assembly import product_map
 from ..linsolve import Factorization, LinearSolver, make_general_solver
 from ..newton import TangentCache
 from ..shell.coupling import coupling_terms, element_columns
@@ -130,8 +131,10 @@ class CoupledSystem:
         self.Lff = pf.Lc[f][:, f].tocsr()
         self._keys: np.ndarray | None = None  # the kept pattern of the Jacobian (sorted)
         self._pattern: tuple[np.ndarray, np.ndarray] | None = None
-        # (indptr, indices) of the last assembled J and its entries' positions in the pattern
-        self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        # the layout of the Jacobian's blocks (built at the first call) and the positions
+        # of its entries in the kept pattern
+        self._layout: _JacobianLayout | None = None
+        self._last: tuple[_JacobianLayout, np.ndarray] | None = None
         self.bounded = pf.has_bounds  # AT1 vertices: bounds 0 <= p <= p_n on q
         self.Lc_diag = self.Lff.diagonal()  # (n_free_vertices,)
         # the frozen contact multipliers of the current Newton solve (None: no obstacles);
@@ -205,61 +208,125 @@ class CoupledSystem:
     def jacobian(self, pt: CoupledPoint, shift: np.ndarray | None = None) -> sp.csr_matrix:
         """The coupled Jacobian (n_y + n_q square, CSR) at ``pt``, in a pattern kept across
         calls so that PARDISO keeps its symbolic analysis; ``shift`` (n_q,) is added to the
-        diagonal of J_pp (the pseudo-time term of :meth:`Monolithic._transient`)."""
+        diagonal of J_pp (the pseudo-time term of :meth:`Monolithic._transient`).
+
+        The blocks are filled through linear maps built once (:class:`_JacobianLayout`):
+        each block is a product of fixed sparse matrices with one factor whose values
+        change, so its entries are one sparse matrix-vector product of those values
+        (SciPy's block products cost ~10 ms per call at 1,000 triangles whatever the
+        mesh size, as much as the tangent itself there; benchmarks/iteration_cost.py)."""
         model, pf, f = self.model, self.pf, self.free
-        amap, shell = model.amap, model.shell
         problem = model.problem.with_phase(pt.pe).with_contact(self.contact_state)
         _, _, K = problem.energy_gradient_hessian(pt.u, pt.lam)
-        ct = coupling_terms(shell, pt.u, pt.pe)
-        T = amap.T
-        Juu = amap.reduce_matrix(K)
-        Jup = T.T @ (element_columns(shell, ct.dgrad_dpe) @ self.Mq)
+        ct = coupling_terms(model.shell, pt.u, pt.pe)
+        Juu = model.amap.reduce_matrix(K)
+        lay = self._layout
+        if lay is None or not lay.fits(Juu):
+            lay = self._layout = _JacobianLayout(self, Juu)
+        if self._keys is None or not lay.within(self._keys):
+            # the kept pattern: the structure of every block (a resumed run's kept keys
+            # are a part of it); PARDISO analyses it once
+            self.keep_pattern(lay.keys if self._keys is None
+                              else np.union1d(self._keys, lay.keys))
+        if self._last is None or self._last[0] is not lay:
+            self._last = (lay, np.searchsorted(self._keys, lay.keys))  # type: ignore[assignment]
         S = pf.nodal_driving(ct.W)
         act = pf.history_active(S, pt.Hn)[f]  # the vertices where H = S
         w = self.c * pt.p[f] * act  # (n_free_vertices,) d R_p,i / d S_i
-        Wd = sp.diags(w) @ self.A   # (n_free_vertices, m)
-        Jpu = self.P.T @ (Wd @ (element_columns(shell, ct.dW_dx).T @ T))
-        Jpp = (self.P.T @ ((sp.diags(2.0 * (pf.d[f] + 0.5 * self.c * pt.H[f])) + 2.0 * self.Lff)
-                           @ self.P)
-               + self.P.T @ (Wd @ (sp.diags(ct.dW_dpe) @ self.Mq)))
+        diag = 2.0 * (pf.d[f] + 0.5 * self.c * pt.H[f])
+        data = lay.values(Juu.data, ct.dgrad_dpe, w, ct.dW_dx, diag, ct.dW_dpe)
+        qdiag = np.zeros(self.n_q)
         if pt.at_bound is not None:  # rows of q held at a bound: d(2 diag (q - bound))/dq
-            free_rows = sp.diags((~pt.at_bound).astype(float))
-            Jpu = free_rows @ Jpu
-            Jpp = free_rows @ Jpp + sp.diags(np.where(pt.at_bound, 2.0 * pt.diag, 0.0))
+            data[lay.q_rows] *= (~pt.at_bound)[lay.q_row_of]
+            qdiag += np.where(pt.at_bound, 2.0 * pt.diag, 0.0)
         if shift is not None:
-            Jpp = Jpp + sp.diags(shift)
-        J = sp.bmat([[Juu, Jup], [Jpu, Jpp]], format="csr")
-        return self._kept(J)
-
-    def _kept(self, J: sp.csr_matrix) -> sp.csr_matrix:
-        """J in the union of the patterns seen so far (explicit zeros kept): SciPy drops
-        entries that come out zero (compressed elements have dW/du = 0, inactive history
-        vertices zero rows), and a changing pattern would make PARDISO redo its analysis.
-        The positions of J's entries in the kept pattern are cached while J's own
-        structure repeats (the common case: one np.array_equal instead of a search)."""
-        J = sp.csr_matrix(J)
-        J.sum_duplicates()
-        J.sort_indices()
-        last = self._last
-        if last is None or not (np.array_equal(J.indptr, last[0])
-                                and np.array_equal(J.indices, last[1])):
-            n = J.shape[1]
-            rows = np.repeat(np.arange(J.shape[0], dtype=np.int64), np.diff(J.indptr))
-            keys = rows * n + J.indices
-            pos = None
-            if self._keys is not None:
-                pos = np.minimum(np.searchsorted(self._keys, keys), len(self._keys) - 1)
-                if not np.array_equal(self._keys[pos], keys):
-                    pos = None
-            if pos is None:  # new entries: grow the kept pattern (PARDISO re-analyses once)
-                self.keep_pattern(keys if self._keys is None else np.union1d(self._keys, keys))
-                pos = np.searchsorted(self._keys, keys)  # type: ignore[arg-type]
-            self._last = (J.indptr.copy(), J.indices.copy(), pos)
-            last = self._last
-        data = np.zeros(len(self._keys))  # type: ignore[arg-type]
-        data[last[2]] = J.data
+            qdiag += shift
+        data[lay.q_diag] += qdiag
+        out = np.zeros(len(self._keys))  # type: ignore[arg-type]
+        out[self._last[1]] = data  # type: ignore[index]
         indptr, indices = self._pattern  # type: ignore[misc]
-        return sp.csr_matrix((data, indices, indptr), shape=J.shape)
+        n = self.n_y + self.n_q
+        return sp.csr_matrix((out, indices, indptr), shape=(n, n), copy=False)
+
+
+class _JacobianLayout:
+    """The structure of the coupled Jacobian of a :class:`CoupledSystem` and the linear
+    maps that fill it (docs/phasefield.md#5-the-monolithic-scheme for the blocks):
+
+    * J_uu = T^T K T: the reduced tangent's entries (its pattern fixed while K's is);
+    * J_up = T^T G M P: linear in the element values d grad_e / d p_e (m, 21);
+    * J_pu = P^T W A D T: linear in w_i A_ie d Wbar+_e / d x_k over the entries (i, e)
+      of the spread A and the element's DOFs k;
+    * J_pp = P^T diag(2 (d + (1 - K) a t H)) P + 2 P^T L_c P + P^T W A diag(dW/dp_e) M P:
+      linear in the diagonal, constant, and linear in w_i A_ie dW/dp_e.
+
+    Every block keeps all its structural entries (zero or not), so the pattern is the
+    same at every call (built by :func:`gelshell.assembly.product_map`, which does the
+    sparse products once)."""
+
+    def __init__(self, cs: CoupledSystem, Juu: sp.csr_matrix) -> None:
+        shell, T, P = cs.model.shell, cs.model.amap.T.tocsr(), cs.P
+        n_y, n = cs.n_y, cs.n_y + cs.n_q
+        self.n_y = n_y
+        self.uu = (Juu.shape, Juu.indptr, Juu.indices)
+        dmap = np.asarray(shell.dof_map, np.int64)  # (m, 21)
+        m, k = dmap.shape
+        A = cs.A.tocoo()  # (n_free_vertices, m) spread
+        self.a_row, self.a_col, self.a_val = A.row.astype(np.int64), A.col.astype(np.int64), A.data
+        Pt = P.T.tocsr()
+        blocks: list[tuple[np.ndarray, np.ndarray, sp.csr_matrix | None]] = []
+        uu_rows = np.repeat(np.arange(Juu.shape[0], dtype=np.int64), np.diff(Juu.indptr))
+        blocks.append((uu_rows, Juu.indices.astype(np.int64), None))
+        # J_up: V = G (n_dof, m), entry (e, k) at (dmap[e, k], e)
+        r, c, self.M_up = product_map(T.T, dmap.reshape(-1), np.repeat(np.arange(m), k),
+                                      cs.Mq)
+        blocks.append((r, c + n_y, self.M_up))
+        # J_pu: V = W A D (n_free_vertices, n_dof), entry (a, k) at (a_row, dmap[a_col, k])
+        r, c, self.M_pu = product_map(Pt, np.repeat(self.a_row, k),
+                                      dmap[self.a_col].reshape(-1), T)
+        blocks.append((r + n_y, c, self.M_pu))
+        # J_pp: the diagonal term, the Laplacian term and the coupling term
+        nf = len(cs.free)
+        r, c, self.M_d = product_map(Pt, np.arange(nf), np.arange(nf), P)
+        blocks.append((r + n_y, c + n_y, self.M_d))
+        Lq = (Pt @ (2.0 * cs.Lff) @ P).tocoo()
+        blocks.append((Lq.row.astype(np.int64) + n_y, Lq.col.astype(np.int64) + n_y, None))
+        r, c, self.M_pp = product_map(Pt, self.a_row, self.a_col, cs.Mq)
+        blocks.append((r + n_y, c + n_y, self.M_pp))
+        diag = np.arange(cs.n_q, dtype=np.int64) + n_y
+        blocks.append((diag, diag, None))
+        self.keys = np.unique(np.concatenate([rr * n + cc for rr, cc, _ in blocks]))
+        self.pos = [np.searchsorted(self.keys, rr * n + cc) for rr, cc, _ in blocks]
+        self.L_data = Lq.data
+        self.q_diag = self.pos[-1]
+        rows = self.keys // n
+        self.q_rows = np.nonzero(rows >= n_y)[0]
+        self.q_row_of = rows[self.q_rows] - n_y
+
+    def fits(self, Juu: sp.csr_matrix) -> bool:
+        """True when J_uu has the structure this layout was built for."""
+        shape, indptr, indices = self.uu
+        return Juu.shape == shape and ((Juu.indptr is indptr and Juu.indices is indices) or (
+            np.array_equal(Juu.indptr, indptr) and np.array_equal(Juu.indices, indices)))
+
+    def within(self, keys: np.ndarray) -> bool:
+        """True when every entry of this layout is in the sorted pattern ``keys``."""
+        pos = np.minimum(np.searchsorted(keys, self.keys), len(keys) - 1)
+        return bool(np.array_equal(keys[pos], self.keys))
+
+    def values(self, uu: np.ndarray, dgrad_dpe: np.ndarray, w: np.ndarray,
+               dW_dx: np.ndarray, diag: np.ndarray, dW_dpe: np.ndarray) -> np.ndarray:
+        """(len(keys),) the Jacobian's entries in this layout's order: J_uu's data ``uu``,
+        the coupling values of :func:`gelshell.shell.coupling.coupling_terms`, the weights
+        w (n_free_vertices,) and the diagonal 2 (d + (1 - K) a t H) (n_free_vertices,)."""
+        wa = w[self.a_row] * self.a_val  # (nnz A,) w_i A_ie
+        parts = (uu, self.M_up @ np.asarray(dgrad_dpe).reshape(-1),
+                 self.M_pu @ (wa[:, None] * np.asarray(dW_dx)[self.a_col]).reshape(-1),
+                 self.M_d @ diag, self.L_data, self.M_pp @ (wa * np.asarray(dW_dpe)[self.a_col]))
+        data = np.zeros(len(self.keys))
+        for pos, v in zip(self.pos, parts):  # positions unique within a block
+            data[pos] += v
+        return data
 
 
 class Monolithic:
