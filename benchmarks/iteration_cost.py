@@ -25,8 +25,8 @@ state. At each size, after a compiling warm-up of every part, each part is timed
 
 and two sums: a staggered Newton iteration (gradient + tangent + reduce + factor+solve +
 energy: one line-search trial) and a monolithic iteration (point + jacobian + LU+solve).
-Each column is fitted by least squares with t = a + b N; the table gives a (the fixed
-cost per call), b N at 1,000 and the share a / t(1000). The timed part also counts what JAX
+Each column is fitted with t = a + b N^k (:func:`fit`); the table gives a (the fixed
+cost per call), k, b N^k at 1,000 and the share a / t(1000). The timed part also counts what JAX
 traces and compiles (``jax.monitoring`` events) and the numba signatures added: with a
 warm cache both must be 0.
 
@@ -175,11 +175,24 @@ def measure(triangles: float, repeat: int) -> tuple[dict[str, Any], Counter[str]
     return row, cc.counts
 
 
-def fit(n: np.ndarray, t: np.ndarray) -> tuple[float, float]:
-    """Least-squares (a, b) of t = a + b N."""
-    A = np.column_stack([np.ones_like(n), n])
-    a, b = np.linalg.lstsq(A, t, rcond=None)[0]
-    return float(a), float(b)
+def fit(n: np.ndarray, t: np.ndarray) -> tuple[float, float, float]:
+    """(a, b, k) of t = a + b N^k, a >= 0, least squares in relative error (each size
+    weighs the same: an absolute fit is ruled by the largest sizes, whose growth is
+    faster than N, and gives a < 0). Falls back to k = 1 (linear, relative) if the
+    three-parameter fit fails (fewer than 4 sizes, say)."""
+    from scipy.optimize import curve_fit
+
+    if len(n) >= 4:
+        try:
+            (a, b, k), _ = curve_fit(lambda x, a, b, k: a + b * x ** k, n, t, sigma=t,
+                                     p0=(0.5 * t[0], t[-1] / n[-1], 1.0),
+                                     bounds=([0.0, 0.0, 0.5], [np.inf, np.inf, 2.5]))
+            return float(a), float(b), float(k)
+        except (RuntimeError, ValueError):
+            pass
+    A = np.column_stack([np.ones_like(n), n]) / t[:, None]
+    a, b = np.linalg.lstsq(A, np.ones_like(t), rcond=None)[0]
+    return float(a), float(b), 1.0
 
 
 def profile(triangles: float, repeat: int, top: int = 30) -> None:
@@ -244,12 +257,14 @@ def main() -> None:
               + " | ".join(f"{r[k]:.4f}" for k in cols) + " |")
     if len(rows) >= 2:
         n = np.array([r["triangles"] for r in rows], float)
-        print("\nfit t = a + b N over all sizes\n\n| part | a (fixed) s | b N at 1,000 s | "
-              "t(1000) s | a / t(1000) |\n|---|---|---|---|---|")
-        for k in cols:
-            a, b = fit(n, np.array([r[k] for r in rows]))
-            t1k = a + b * 1000.0
-            print(f"| {k} | {a:.4f} | {b * 1000.0:.4f} | {t1k:.4f} | {a / t1k:.0%} |")
+        print("\nfit t = a + b N^k over all sizes (relative least squares, a >= 0)\n\n"
+              "| part | a (fixed) s | k | b N^k at 1,000 s | t(1000) s | a / t(1000) |\n"
+              "|---|---|---|---|---|---|")
+        for c in cols:
+            a, b, k = fit(n, np.array([r[c] for r in rows]))
+            var = b * 1000.0 ** k
+            print(f"| {c} | {a:.4f} | {k:.2f} | {var:.4f} | {a + var:.4f} | "
+                  f"{a / (a + var):.0%} |")
     print(f"\nJAX traces / compilations and numba signatures in the timed parts: "
           f"{dict(compiled) or 'none'}")
 

@@ -51,7 +51,8 @@ class AffineMap:
     # of its masters: the order in which forces on dependents pass down to their masters
     transfers: tuple[tuple[int, np.ndarray, np.ndarray], ...] = ()
     # what is derived from T once: reduce_matrix's linear map from K.data to
-    # (T^T K T).data for K's pattern ("map"), and |T|^T for reduce_abs ("abs_T")
+    # (T^T K T).data for K's pattern ("map"), |T|^T for reduce_abs ("abs_T") and T^T
+    # for reduce_vector ("T_t")
     _reduction: dict = field(default_factory=dict, repr=False, compare=False)
     knots: np.ndarray = field(default_factory=lambda: np.zeros(0))
     G: np.ndarray | None = None
@@ -87,7 +88,12 @@ class AffineMap:
         return np.asarray(u)[self.free]
 
     def reduce_vector(self, r: np.ndarray) -> np.ndarray:
-        return self.T.T @ r
+        """T^T r (n_free,) of a full vector r (n,) (T^T is built once: SciPy's ``.T``
+        makes a new matrix on every call, ~10x the product itself)."""
+        Tt = self._reduction.get("T_t")
+        if Tt is None:
+            Tt = self._reduction["T_t"] = self.T.T.tocsr()
+        return Tt @ r
 
     def reduce_abs(self, v: np.ndarray) -> np.ndarray:
         """|T|^T v (n_free,) of a non-negative full vector v (n,): an upper bound of how

@@ -120,6 +120,7 @@ class CoupledSystem:
         self.model = model
         self.pf = pf
         self.P = pf._P.tocsr()  # noqa: SLF001 - (n_free_vertices, n_q) tied-pair reduction
+        self.Pt = self.P.T.tocsr()  # built once: SciPy's .T makes a new matrix per call
         self.free = pf.free
         self.n_q = int(self.P.shape[1])
         self.n_y = model.amap.n_free
@@ -128,7 +129,8 @@ class CoupledSystem:
         self.A = pf._spread[self.free].tocsr()  # noqa: SLF001 - (n_free_vertices, m)
         f = self.free
         self.c = 2.0 * (1.0 - pf.K[f]) * pf.a[f] * pf.t[f]  # (n_free_vertices,)
-        self.Lff = pf.Lc[f][:, f].tocsr()
+        self.Lf = pf.Lc[f].tocsr()  # (n_free_vertices, n): a row slice costs ~0.5 ms a call
+        self.Lff = self.Lf[:, f].tocsr()
         self._keys: np.ndarray | None = None  # the kept pattern of the Jacobian (sorted)
         self._pattern: tuple[np.ndarray, np.ndarray] | None = None
         # the layout of the Jacobian's blocks (built at the first call) and the positions
@@ -179,10 +181,10 @@ class CoupledSystem:
         pf, f = self.pf, self.free
         H = pf.update_history(Hn, W)
         half_diag = pf.d[f] + 0.5 * self.c * H[f]
-        Rp_f = 2.0 * (half_diag * p[f] - pf.rhs[f] + pf.Lc[f] @ p)
+        Rp_f = 2.0 * (half_diag * p[f] - pf.rhs[f] + self.Lf @ p)
         if self.bounded:  # AT1 has no d: scale its rows by the whole diagonal of S(H)
             half_diag = np.where(pf.at1[f], half_diag + self.Lc_diag, half_diag)
-        Rp, dg = self.P.T @ Rp_f, self.P.T @ half_diag
+        Rp, dg = self.Pt @ Rp_f, self.Pt @ half_diag
         at_bound = None
         if self.bounded:
             # AT1: the complementarity conditions of the bounds as the semismooth equation
@@ -265,7 +267,7 @@ class _JacobianLayout:
     sparse products once)."""
 
     def __init__(self, cs: CoupledSystem, Juu: sp.csr_matrix) -> None:
-        shell, T, P = cs.model.shell, cs.model.amap.T.tocsr(), cs.P
+        shell, T, P, Pt = cs.model.shell, cs.model.amap.T.tocsr(), cs.P, cs.Pt
         n_y, n = cs.n_y, cs.n_y + cs.n_q
         self.n_y = n_y
         self.uu = (Juu.shape, Juu.indptr, Juu.indices)
@@ -273,7 +275,6 @@ class _JacobianLayout:
         m, k = dmap.shape
         A = cs.A.tocoo()  # (n_free_vertices, m) spread
         self.a_row, self.a_col, self.a_val = A.row.astype(np.int64), A.col.astype(np.int64), A.data
-        Pt = P.T.tocsr()
         blocks: list[tuple[np.ndarray, np.ndarray, sp.csr_matrix | None]] = []
         uu_rows = np.repeat(np.arange(Juu.shape[0], dtype=np.int64), np.diff(Juu.indptr))
         blocks.append((uu_rows, Juu.indices.astype(np.int64), None))
