@@ -225,12 +225,12 @@ class CoupledSystem:
         lay = self._layout
         if lay is None or not lay.fits(Juu):
             lay = self._layout = _JacobianLayout(self, Juu)
-        if self._keys is None or not lay.within(self._keys):
-            # the kept pattern: the structure of every block (a resumed run's kept keys
-            # are a part of it); PARDISO analyses it once
-            self.keep_pattern(lay.keys if self._keys is None
-                              else np.union1d(self._keys, lay.keys))
-        if self._last is None or self._last[0] is not lay:
+        if self._last is None or self._last[0] is not lay:  # a new layout or kept pattern
+            if self._keys is None or not lay.within(self._keys):
+                # the kept pattern: the structure of every block (a resumed run's kept
+                # keys are a part of it); PARDISO analyses it once
+                self.keep_pattern(lay.keys if self._keys is None
+                                  else np.union1d(self._keys, lay.keys))
             self._last = (lay, np.searchsorted(self._keys, lay.keys))  # type: ignore[assignment]
         S = pf.nodal_driving(ct.W)
         act = pf.history_active(S, pt.Hn)[f]  # the vertices where H = S

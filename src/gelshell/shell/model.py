@@ -187,6 +187,21 @@ def _kernels(material: type[Material], n_gauss: int, variant: str) -> dict[str, 
     return _KERNELS[key]
 
 
+_REFERENCE_KERNELS: dict[str, Any] = {}
+
+
+def _reference_kernel(variant: str) -> Any:
+    """The reference fundamental forms (abar, bbar) of a padded batch of elements, one
+    jitted function per variant for every model: a function made per model is traced and
+    compiled again by each new model (tests/test_warm_cache.py), and a batch padded to
+    :func:`_bucket` lets meshes of similar size share the executable."""
+    if variant not in _REFERENCE_KERNELS:
+        jax = jax_x64()
+        _REFERENCE_KERNELS[variant] = jax.jit(jax.vmap(
+            lambda q, s, k, pp, pn: kin.reference_forms(q, s, k, pp, pn, variant)))
+    return _REFERENCE_KERNELS[variant]
+
+
 _MATERIAL_KERNELS: dict[tuple[type[Material], int], dict[str, Any]] = {}
 
 
@@ -393,14 +408,14 @@ class ShellModel:
         self.sections_params = params
 
     def _reference_forms(self) -> None:
-        jax = jax_x64()
         st = self.stencils
-        f = jax.jit(jax.vmap(lambda q, s, k, pp, pn: kin.reference_forms(
-            q, s, k, pp, pn, self.variant)))
-        abar, bbar = f(self._X, st.edge_sign.astype(float), st.slot_kind, st.plane_point,
-                       st.plane_normal)
-        self.abar = np.asarray(abar)
-        self.bbar = np.asarray(bbar)
+        m = self.mesh.n_triangles
+        pad = np.concatenate([np.arange(m), np.zeros(_bucket(m) - m, np.int64)])
+        abar, bbar = _reference_kernel(self.variant)(
+            self._X[pad], st.edge_sign[pad].astype(float), st.slot_kind[pad],
+            st.plane_point[pad], st.plane_normal[pad])
+        self.abar = np.asarray(abar)[:m]
+        self.bbar = np.asarray(bbar)[:m]
         a, b = self.abar, self.bbar
         self._fbar = np.stack([a[:, 0, 0], a[:, 0, 1], a[:, 1, 1], b[:, 0, 0], b[:, 0, 1],
                                b[:, 1, 1]], axis=-1)  # (m, 6) reference forms
