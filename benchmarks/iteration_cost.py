@@ -25,8 +25,9 @@ state. At each size, after a compiling warm-up of every part, each part is timed
 
 and two sums: a staggered Newton iteration (gradient + tangent + reduce + factor+solve +
 energy: one line-search trial) and a monolithic iteration (point + jacobian + LU+solve).
-Each column is fitted with t = a + b N^k (:func:`fit`); the table gives a (the fixed
-cost per call), k, b N^k at 1,000 and the share a / t(1000). The timed part also counts what JAX
+Each column is fitted with t = a + b N on the sizes up to 2,500 triangles (:func:`fit`
+says why); the table gives a (the fixed cost per call), b N at 1,000, the share
+a / t(1000), and the growth exponent k of t ~ N^k over all sizes. The timed part also counts what JAX
 traces and compiles (``jax.monitoring`` events) and the numba signatures added: with a
 warm cache both must be 0.
 
@@ -175,24 +176,43 @@ def measure(triangles: float, repeat: int) -> tuple[dict[str, Any], Counter[str]
     return row, cc.counts
 
 
-def fit(n: np.ndarray, t: np.ndarray) -> tuple[float, float, float]:
-    """(a, b, k) of t = a + b N^k, a >= 0, least squares in relative error (each size
-    weighs the same: an absolute fit is ruled by the largest sizes, whose growth is
-    faster than N, and gives a < 0). Falls back to k = 1 (linear, relative) if the
-    three-parameter fit fails (fewer than 4 sizes, say)."""
-    from scipy.optimize import curve_fit
+#: the fixed part is fitted on the sizes up to this many triangles (see :func:`fit`)
+FIT_UP_TO = 2500
 
-    if len(n) >= 4:
-        try:
-            (a, b, k), _ = curve_fit(lambda x, a, b, k: a + b * x ** k, n, t, sigma=t,
-                                     p0=(0.5 * t[0], t[-1] / n[-1], 1.0),
-                                     bounds=([0.0, 0.0, 0.5], [np.inf, np.inf, 2.5]))
-            return float(a), float(b), float(k)
-        except (RuntimeError, ValueError):
-            pass
-    A = np.column_stack([np.ones_like(n), n]) / t[:, None]
-    a, b = np.linalg.lstsq(A, np.ones_like(t), rcond=None)[0]
-    return float(a), float(b), 1.0
+
+def fit(n: np.ndarray, t: np.ndarray) -> tuple[float, float]:
+    """(a, b) of t = a + b N by least squares in relative error over the sizes N <=
+    FIT_UP_TO (each size weighs the same). Why not all sizes, or a + b N^k: above a few
+    thousand triangles the factorisations grow faster than N and the element loops leave
+    the caches, and a fit through those sizes puts that growth into k and a (a three-
+    parameter fit gave k = 1.2 to 1.5 and a 2x apart on two runs of the same code); the
+    fixed part is what remains as N -> 0, which the small sizes measure."""
+    sel = n <= FIT_UP_TO
+    if sel.sum() < 2:
+        sel = np.ones_like(n, bool)
+    A = np.column_stack([np.ones(sel.sum()), n[sel]]) / t[sel, None]
+    a, b = np.linalg.lstsq(A, np.ones(sel.sum()), rcond=None)[0]
+    return float(a), float(b)
+
+
+def exponent(n: np.ndarray, t: np.ndarray) -> float:
+    """Least-squares slope of log t against log N over all sizes."""
+    return float(np.polyfit(np.log(n), np.log(t), 1)[0])
+
+
+def read_table(path: str) -> list[dict[str, Any]]:
+    """The rows of a table this script printed (for ``--refit``)."""
+    lines = [ln for ln in open(path) if ln.startswith("| ")]
+    head = [h.strip() for h in lines[0].strip().strip("|").split("|")]
+    out = []
+    for ln in lines[1:]:
+        vals = [v.strip().replace(",", "") for v in ln.strip().strip("|").split("|")]
+        if len(vals) != len(head) or not vals[0].isdigit():
+            break
+        row = dict(zip(head, map(float, vals)))
+        row["triangles"], row["dofs"] = int(row["triangles"]), int(row.pop("DOFs"))
+        out.append(row)
+    return out
 
 
 def profile(triangles: float, repeat: int, top: int = 30) -> None:
@@ -223,6 +243,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--profile", type=float, help="cProfile at this triangle count instead")
     ap.add_argument("--wall", action="store_true", help="time the wall clock, XLA threaded")
+    ap.add_argument("--refit", metavar="FILE", help="refit the table printed to FILE")
     args = ap.parse_args()
     import os
 
@@ -241,7 +262,9 @@ def main() -> None:
         profile(args.profile, args.repeat)
         return
     rows, compiled = [], Counter()
-    for n in args.triangles:
+    if args.refit:
+        rows, compiled = read_table(args.refit), Counter({"not measured (--refit)": 1})
+    for n in [] if args.refit else args.triangles:
         row, cc = measure(n, args.repeat)
         rows.append(row)
         compiled.update(cc)
@@ -257,14 +280,15 @@ def main() -> None:
               + " | ".join(f"{r[k]:.4f}" for k in cols) + " |")
     if len(rows) >= 2:
         n = np.array([r["triangles"] for r in rows], float)
-        print("\nfit t = a + b N^k over all sizes (relative least squares, a >= 0)\n\n"
-              "| part | a (fixed) s | k | b N^k at 1,000 s | t(1000) s | a / t(1000) |\n"
-              "|---|---|---|---|---|---|")
+        print(f"\nfit t = a + b N (relative least squares, N <= {FIT_UP_TO:,}); k: the "
+              f"growth exponent over all sizes (t ~ N^k)\n\n| part | a (fixed) s | b N at "
+              f"1,000 s | t(1000) s | a / t(1000) | k |\n|---|---|---|---|---|---|")
         for c in cols:
-            a, b, k = fit(n, np.array([r[c] for r in rows]))
-            var = b * 1000.0 ** k
-            print(f"| {c} | {a:.4f} | {k:.2f} | {var:.4f} | {a + var:.4f} | "
-                  f"{a / (a + var):.0%} |")
+            t = np.array([r[c] for r in rows])
+            a, b = fit(n, t)
+            t1k = a + b * 1000.0
+            print(f"| {c} | {a:.4f} | {b * 1000.0:.4f} | {t1k:.4f} | {a / t1k:.0%} | "
+                  f"{exponent(n, t):.2f} |")
     print(f"\nJAX traces / compilations and numba signatures in the timed parts: "
           f"{dict(compiled) or 'none'}")
 
