@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from gelshell.assembly import SparsePattern, assemble_vector
+from gelshell.assembly import SparsePattern, assemble_vector, product_map
 from gelshell.constraints import ConstraintBuilder, ConstraintError
 
 
@@ -25,6 +25,26 @@ def test_pattern_assembly_matches_coo():
     ref_v = np.zeros(n)
     np.add.at(ref_v, dofs.ravel(), fe.ravel())
     np.testing.assert_allclose(assemble_vector(dofs, fe, n), ref_v, atol=1e-13)
+
+
+def test_product_map_gives_the_sparse_product_for_any_values():
+    """product_map's M @ v equals SciPy's L V R for random values of a fixed structure
+    with repeated positions (summed), and keeps entries whose values are 0."""
+    rng = np.random.default_rng(2)
+    L = sp.random(7, 9, 0.3, random_state=1, format="csr")
+    R = sp.random(6, 5, 0.4, random_state=2, format="csr")
+    rows, cols = rng.integers(0, 9, 25), rng.integers(0, 6, 25)
+    rows[1], cols[1] = rows[0], cols[0]  # a repeated position
+    r, c, M = product_map(L, rows, cols, R)
+    assert np.all(np.diff(r * 5 + c) > 0)  # unique, row-major
+    for v in (rng.normal(size=25), np.zeros(25)):
+        out = np.zeros((7, 5))
+        out[r, c] = M @ v
+        ref = (L @ sp.csr_matrix((v, (rows, cols)), shape=(9, 6)) @ R).toarray()
+        assert np.abs(out - ref).max() <= 1e-14 * max(np.abs(ref).max(), 1.0)
+    # the structure: every position any values could reach
+    ones = (abs(L) @ sp.csr_matrix((np.ones(25), (rows, cols)), shape=(9, 6)) @ abs(R))
+    assert len(r) == ones.nnz
 
 
 def test_affine_map_fix_relate_and_chain():

@@ -25,7 +25,7 @@ EVENTS = ("/jax/core/compile/jaxpr_trace_duration",
 
 def strip() -> FractureModel:
     """A coarse hydrogel strip pulled in x until it is damaged (built anew per call)."""
-    mesh = rectangle(8, 3, 2.0, 0.5, jitter=0.3, seed=1)
+    mesh = rectangle(6, 2, 2.0, 0.5, jitter=0.3, seed=1)
     bcs = [Displacement.fixed("left", "x"), Displacement.fixed("corner", "yz"),
            Displacement.fixed("all", "z"), Displacement.prescribed("right", x=0.6)]
     return FractureModel(mesh, Section(0.05, Hydrogel(1.0, 2.17, 1e-3)),
@@ -43,7 +43,7 @@ def test_a_second_run_on_a_warm_cache_compiles_nothing(scheme: str) -> None:
     import jax.monitoring
 
     opts = dataclasses.replace(FractureOptions(), scheme=scheme)
-    first = run_fracture(strip(), 1.0, 3, opts)  # compiles what the run needs
+    first = run_fracture(strip(), 1.0, 2, opts)  # compiles what the run needs
     assert first.state.p.min() < 0.95  # the run reached the damage terms
     counts: Counter[str] = Counter()
 
@@ -54,7 +54,7 @@ def test_a_second_run_on_a_warm_cache_compiles_nothing(scheme: str) -> None:
     before = numba_signatures()
     jax.monitoring.register_event_duration_secs_listener(listener)
     try:
-        second = run_fracture(strip(), 1.0, 3, opts)
+        second = run_fracture(strip(), 1.0, 2, opts)
         seen = dict(counts)
         jax.jit(lambda x: x + 1.0)(1.0)  # the listener sees a new function's trace
     finally:

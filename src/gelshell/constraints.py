@@ -31,6 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+from .assembly import product_map
+
 __all__ = ["AffineMap", "ConstraintBuilder", "ConstraintError"]
 
 
@@ -181,34 +183,16 @@ def _same_pattern(A: sp.csr_matrix, B: sp.csr_matrix) -> bool:
 def _reduction_map(T: sp.csr_matrix, K: sp.csr_matrix
                    ) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]:
     """(M, indices, indptr) with (T^T K T).data = M @ K.data for every K of K's pattern:
-    entry k = (i, j) of K contributes T_ia T_jb to the reduced entry (a, b)."""
+    entry k = (i, j) of K contributes T_ia T_jb to the reduced entry (a, b)
+    (:func:`gelshell.assembly.product_map`)."""
     nf = T.shape[1]
     rows = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
-    cols = K.indices.astype(np.int64)
-    k = np.arange(K.nnz)
-    cnt = np.diff(T.indptr)
-    # expand over T's entries in row i (the reduced row a), then in row j (column b)
-    rep_i = cnt[rows]
-    k1 = np.repeat(k, rep_i)
-    pos_i = np.repeat(T.indptr[rows], rep_i) + (np.arange(len(k1)) - np.repeat(
-        np.cumsum(rep_i) - rep_i, rep_i))
-    a, ca = T.indices[pos_i].astype(np.int64), T.data[pos_i]
-    j1 = cols[k1]
-    rep_j = cnt[j1]
-    k2 = np.repeat(k1, rep_j)
-    a2, c2 = np.repeat(a, rep_j), np.repeat(ca, rep_j)
-    pos_j = np.repeat(T.indptr[j1], rep_j) + (np.arange(len(k2)) - np.repeat(
-        np.cumsum(rep_j) - rep_j, rep_j))
-    b2, c2 = T.indices[pos_j].astype(np.int64), c2 * T.data[pos_j]
-    key = a2 * nf + b2
-    uniq, inv = np.unique(key, return_inverse=True)
-    M = sp.csr_matrix((c2, (inv.reshape(-1), k2)), shape=(len(uniq), K.nnz))
-    r = uniq // nf
+    r, c, M = product_map(T.T, rows, K.indices, T)
     indptr = np.zeros(nf + 1, np.int64)
     np.add.at(indptr, r + 1, 1)
     indptr = np.cumsum(indptr)
-    dtype = np.int32 if max(len(uniq), nf) < 2 ** 31 - 1 else np.int64
-    return M, (uniq % nf).astype(dtype), indptr.astype(dtype)
+    dtype = np.int32 if max(len(r), nf) < 2 ** 31 - 1 else np.int64
+    return M, c.astype(dtype), indptr.astype(dtype)
 
 
 @dataclass
