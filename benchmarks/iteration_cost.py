@@ -31,10 +31,11 @@ a / t(1000), and the growth exponent k of t ~ N^k over all sizes. The timed part
 traces and compiles (``jax.monitoring`` events) and the numba signatures added: with a
 warm cache both must be 0.
 
-Clock: CPU seconds of this process (``time.process_time``) with every library on one
-thread (numba and PARDISO are by default; XLA is held to one by ``XLA_FLAGS`` set before
-JAX starts), so that a machine loaded by other processes changes the numbers little
-(a wall clock on the shared 2-core machine varied 3x between runs); ``--wall`` times the
+Clock: CPU seconds of this process (``time.process_time``: all its threads), with
+numba and PARDISO on one thread (their defaults) and XLA asked for one by ``XLA_FLAGS``
+set before JAX starts, so that a machine loaded by other processes changes the numbers
+little (a wall clock on the shared 2-core machine varied 3x between runs; three CPU-time
+runs of the same code agreed within ~15 % per part); ``--wall`` times the
 wall clock instead (then XLA keeps its threads). The profile at ``--profile`` says where
 the fixed part goes.
 """
