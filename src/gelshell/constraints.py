@@ -31,6 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+from .assembly import product_map
+
 __all__ = ["AffineMap", "ConstraintBuilder", "ConstraintError"]
 
 
@@ -51,7 +53,8 @@ class AffineMap:
     # of its masters: the order in which forces on dependents pass down to their masters
     transfers: tuple[tuple[int, np.ndarray, np.ndarray], ...] = ()
     # what is derived from T once: reduce_matrix's linear map from K.data to
-    # (T^T K T).data for K's pattern ("map"), and |T|^T for reduce_abs ("abs_T")
+    # (T^T K T).data for K's pattern ("map"), |T|^T for reduce_abs ("abs_T") and T^T
+    # for reduce_vector ("T_t")
     _reduction: dict = field(default_factory=dict, repr=False, compare=False)
     knots: np.ndarray = field(default_factory=lambda: np.zeros(0))
     G: np.ndarray | None = None
@@ -87,7 +90,12 @@ class AffineMap:
         return np.asarray(u)[self.free]
 
     def reduce_vector(self, r: np.ndarray) -> np.ndarray:
-        return self.T.T @ r
+        """T^T r (n_free,) of a full vector r (n,) (T^T is built once: SciPy's ``.T``
+        makes a new matrix on every call, ~10x the product itself)."""
+        Tt = self._reduction.get("T_t")
+        if Tt is None:
+            Tt = self._reduction["T_t"] = self.T.T.tocsr()
+        return Tt @ r
 
     def reduce_abs(self, v: np.ndarray) -> np.ndarray:
         """|T|^T v (n_free,) of a non-negative full vector v (n,): an upper bound of how
@@ -175,34 +183,16 @@ def _same_pattern(A: sp.csr_matrix, B: sp.csr_matrix) -> bool:
 def _reduction_map(T: sp.csr_matrix, K: sp.csr_matrix
                    ) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]:
     """(M, indices, indptr) with (T^T K T).data = M @ K.data for every K of K's pattern:
-    entry k = (i, j) of K contributes T_ia T_jb to the reduced entry (a, b)."""
+    entry k = (i, j) of K contributes T_ia T_jb to the reduced entry (a, b)
+    (:func:`gelshell.assembly.product_map`)."""
     nf = T.shape[1]
     rows = np.repeat(np.arange(K.shape[0]), np.diff(K.indptr))
-    cols = K.indices.astype(np.int64)
-    k = np.arange(K.nnz)
-    cnt = np.diff(T.indptr)
-    # expand over T's entries in row i (the reduced row a), then in row j (column b)
-    rep_i = cnt[rows]
-    k1 = np.repeat(k, rep_i)
-    pos_i = np.repeat(T.indptr[rows], rep_i) + (np.arange(len(k1)) - np.repeat(
-        np.cumsum(rep_i) - rep_i, rep_i))
-    a, ca = T.indices[pos_i].astype(np.int64), T.data[pos_i]
-    j1 = cols[k1]
-    rep_j = cnt[j1]
-    k2 = np.repeat(k1, rep_j)
-    a2, c2 = np.repeat(a, rep_j), np.repeat(ca, rep_j)
-    pos_j = np.repeat(T.indptr[j1], rep_j) + (np.arange(len(k2)) - np.repeat(
-        np.cumsum(rep_j) - rep_j, rep_j))
-    b2, c2 = T.indices[pos_j].astype(np.int64), c2 * T.data[pos_j]
-    key = a2 * nf + b2
-    uniq, inv = np.unique(key, return_inverse=True)
-    M = sp.csr_matrix((c2, (inv.reshape(-1), k2)), shape=(len(uniq), K.nnz))
-    r = uniq // nf
+    r, c, M = product_map(T.T, rows, K.indices, T)
     indptr = np.zeros(nf + 1, np.int64)
     np.add.at(indptr, r + 1, 1)
     indptr = np.cumsum(indptr)
-    dtype = np.int32 if max(len(uniq), nf) < 2 ** 31 - 1 else np.int64
-    return M, (uniq % nf).astype(dtype), indptr.astype(dtype)
+    dtype = np.int32 if max(len(r), nf) < 2 ** 31 - 1 else np.int64
+    return M, c.astype(dtype), indptr.astype(dtype)
 
 
 @dataclass
