@@ -280,6 +280,8 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
         "max_monolithic": ("-", "Newton iterations of one monolithic attempt"),
         "max_transient": ("-", "pseudo-time steps of a monolithic running-crack increment "
                                "(0: staggered iteration)"),
+        "initiation_rtol": ("-", "crack initiation located between steps to this share of "
+                                 "the load path (0: at the first cracked step's load)"),
     },
     "solver.newton": {
         "rtol": ("-", "residual relative to the larger of the first one and the load scale"),

@@ -361,8 +361,18 @@ def _row(rec: Any) -> dict[str, Any]:
 
 
 def _initiation_dict(ini: Any) -> dict[str, Any]:
+    """The manifest's ``initiation``: the :class:`~gelshell.fracture.Initiation` as plain
+    data (``lam`` and ``displacement`` located between steps, ``located`` says how;
+    ``step_lam`` / ``step_displacement`` the first cracked step's; NaN as None)."""
+
+    def num(v: float) -> float | None:
+        return float(v) if np.isfinite(v) else None
+
     return {"step": int(ini.step), "lam": float(ini.lam), "vertex": int(ini.vertex),
             "point": [float(c) for c in ini.point], "p": float(ini.p),
+            "displacement": num(ini.displacement), "located": str(ini.located),
+            "lam_tolerance": num(ini.lam_tolerance), "step_lam": num(ini.step_lam),
+            "step_displacement": num(ini.step_displacement), "probes": int(ini.probes),
             "driving_vertex": int(ini.driving_vertex),
             "driving_point": (None if ini.driving_point is None
                               else [float(c) for c in ini.driving_point]),

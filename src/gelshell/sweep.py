@@ -84,8 +84,8 @@ class Task:
 
 def summary_row(summary: Any) -> dict[str, Any]:
     """Plain numbers of a :class:`~gelshell.run.RunSummary` for the summary table; the
-    initiation displacement is the monitored displacement of the history row of the
-    initiation step."""
+    initiation displacement is the located one of the manifest's initiation (an older
+    manifest without it: the monitored displacement of the initiation step's row)."""
     from .results import read_history
 
     nan = float("nan")
@@ -98,7 +98,8 @@ def summary_row(summary: Any) -> dict[str, Any]:
     ini = summary.initiation
     if ini:
         step = int(ini["step"])
-        disp = [float(r["displacement"]) for r in rows if int(r["step"]) == step]
+        disp = [float(ini["displacement"])] if ini.get("displacement") is not None else \
+            [float(r["displacement"]) for r in rows if int(r["step"]) == step]
         pt = list(ini["point"])
         row.update(initiation_step=step, initiation_lam=float(ini["lam"]),
                    initiation_displacement=disp[0] if disp else nan,

@@ -54,8 +54,7 @@ def run(args: argparse.Namespace) -> int:
           f"{summary.peak_displacement:.6g}")
     if ini:
         pt = ", ".join(f"{v:.4g}" for v in ini["point"])
-        print(f"  crack initiation at step {ini['step']} (load factor {ini['lam']:.4g}) "
-              f"at ({pt})")
+        print(f"  {initiation_line(ini)} at ({pt})")
     else:
         print("  no crack initiation")
     if summary.unconverged:
@@ -75,6 +74,21 @@ def exit_status(summary: Any) -> int:
     if summary.status not in ("completed", "broken"):
         return 1
     return EXIT_UNCONVERGED if summary.unconverged else 0
+
+
+def initiation_line(ini: dict[str, Any]) -> str:
+    """"crack initiation at load factor L, displacement U (located ...; step k)" of a
+    manifest's initiation (an older manifest without the located values: the step's)."""
+    u = ini.get("displacement")
+    at = f"load factor {ini['lam']:.6g}" + (f", displacement {u:.6g}" if u is not None
+                                             else "")
+    if ini.get("located") == "cut back":
+        how = (f"located to {ini['lam_tolerance']:.2g} in load factor between steps "
+               f"{ini['step'] - 1} and {ini['step']}, {ini.get('probes', 0)} extra "
+               f"increments")
+    else:
+        how = f"at step {ini['step']}"
+    return f"crack initiation at {at} ({how})"
 
 
 def summary_line(name: str, summary: Any) -> str:

@@ -60,6 +60,8 @@ class FractureOptions:
     scheme: str = "staggered"     # how an increment is solved: staggered | monolithic
     max_monolithic: int = 25      # Newton iterations of one monolithic attempt
     max_transient: int = 200      # pseudo-time steps of a running crack (0: staggered)
+    initiation_rtol: float = 1e-3  # initiation located to this share of |lam_end - lam0|
+    #                                (gelshell.fracture.initiation; 0: the step's load)
 
     def __post_init__(self) -> None:
         if self.tol_r < self.newton.rtol:
@@ -83,6 +85,9 @@ class FractureOptions:
         if self.max_transient < 0:
             raise ValueError("FractureOptions: max_transient must be >= 0 (0: the "
                              "staggered iteration for a running crack)")
+        if not self.initiation_rtol >= 0.0:
+            raise ValueError("FractureOptions: initiation_rtol must be >= 0 (0: the "
+                             "initiation at the step's load, not located)")
         if self.scheme not in SCHEMES:
             raise ValueError(f"FractureOptions: scheme must be one of "
                              f"{' | '.join(SCHEMES)}, got {self.scheme!r}")
@@ -180,6 +185,14 @@ class StepRecord:
 
 @dataclass(frozen=True)
 class Initiation:
+    """Where and when the crack started. ``step`` is the first step with a cracked vertex;
+    ``lam`` and ``displacement`` (the monitored one) are where the crack threshold was
+    crossed: located between the step before and this one to ``lam_tolerance`` when
+    ``located`` is "cut back" (:mod:`gelshell.fracture.initiation`), else ("step") this
+    step's own values. ``step_lam`` / ``step_displacement`` are the step's values either
+    way; ``vertex``, ``point`` and ``p`` the first cracked vertex (in the probe just above
+    the located load when located); ``probes`` the extra increments the location solved."""
+
     step: int
     lam: float
     vertex: int
@@ -188,6 +201,12 @@ class Initiation:
     driving_vertex: int = -1  # vertex of the largest H (pre-cracked excluded) at this step
     driving_point: np.ndarray | None = None  # (3,) its reference coordinates
     driving_H: float = float("nan")
+    displacement: float = float("nan")
+    located: str = "step"         # step | cut back
+    lam_tolerance: float = float("nan")  # width of the final bracket in lam (located)
+    step_lam: float = float("nan")
+    step_displacement: float = float("nan")
+    probes: int = 0
 
 
 @dataclass

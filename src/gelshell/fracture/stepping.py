@@ -14,6 +14,7 @@ import numpy as np
 
 from ..linsolve import make_solver
 from ..newton import TangentCache
+from .initiation import locate_initiation
 from .model import FractureModel
 from .monolithic import Monolithic
 from .staggered import Attempt, stagger
@@ -81,6 +82,11 @@ def run_fracture(model: FractureModel, lam_end: float = 1.0, n_steps: int = 20,
                           run.reason)
 
 
+def _increment_solver(opts: FractureOptions) -> Callable[..., Attempt]:
+    """A new increment solver of ``opts.scheme`` (both return an Attempt)."""
+    return Monolithic(opts) if opts.scheme == "monolithic" else stagger
+
+
 def _linear_predictor(model: FractureModel, st: FractureState, tan: TangentCache
                       ) -> np.ndarray | None:
     """dy1 (n_free,): the consistent linear predictor per unit load factor at ``st``,
@@ -119,7 +125,7 @@ class _Stepper:
         self.model, self.opts, self.lam_end = model, opts, lam_end
         self.tan = TangentCache(make_solver(opts.newton.linear_solver))
         # the increment solver (FractureOptions.scheme); both return an Attempt
-        self.solve = Monolithic(opts) if opts.scheme == "monolithic" else stagger
+        self.solve = _increment_solver(opts)
         st = model.initial_state() if state is None else state.copy()
         # the stepping's state saved with st: continued only along the same load path (a
         # state taken on to another lam_end, e.g. unloading, starts a new path from it)
@@ -276,6 +282,7 @@ class _Stepper:
         """Make the attempt the new state; its record (initiation and broken included),
         and the next increment size."""
         model, opts, old = self.model, self.opts, self.st
+        fnorm_old, y_old = self.fnorm, self.y  # the uncracked end of a located initiation
         self.cuts = 0
         self.prev = (old.lam, self.y)
         self.prev_smooth = not att.running and att.dp <= opts.dp_target * 2
@@ -298,7 +305,7 @@ class _Stepper:
             model.breaks_at(rec, self.history[-1], st, opts, u=att.u)
         rec.broken = bool(self.broken_by)
         if self.initiation is None and not st.initiated and att.first_crack is not None:
-            self._initiate(st, rec, att.first_crack)
+            self._initiate(st, rec, att, (old, y_old, fnorm_old))
         st.dlam = self.sign * self._next_size(att)
         # unconverged steps in a row (stop_after ends the run after max_unconverged)
         self.stalls = 0 if rec.broken or att.status != "stalled" else self.stalls + 1
@@ -318,19 +325,40 @@ class _Stepper:
                  " (crack running)" if rec.running else "")
         return rec
 
-    def _initiate(self, st: FractureState, rec: StepRecord,
-                  first_crack: tuple[int, float, int]) -> None:
+    def _initiate(self, st: FractureState, rec: StepRecord, att: Attempt,
+                  below: tuple[FractureState, np.ndarray, float]) -> None:
         """Crack initiation at this step: where the first vertex cracked, and where H
-        peaks."""
-        v, pv, _ = first_crack
+        peaks; its load and monitored displacement located between the step before
+        (``below``: its state, y and force level) and this one to ``initiation_rtol`` of
+        the load path (:func:`~gelshell.fracture.initiation.locate_initiation`; its time is
+        added to the step's wall, its iterations are not the step's)."""
+        assert att.first_crack is not None
+        v, pv, _ = att.first_crack
         pts = self.model.mesh.points
         hv = int(np.argmax(np.where(self.new_ok, st.H, -np.inf)))
-        self.initiation = Initiation(st.step, st.lam, v, pts[v].copy(), pv, hv,
-                                     pts[hv].copy(), float(st.H[hv]))
+        lam, disp, how, width, probes = st.lam, rec.displacement_monitor, "step", \
+            float("nan"), 0
+        tol = self.opts.initiation_rtol * abs(self.span)
+        if tol > 0.0:
+            old, y_old, fnorm_old = below
+            loc = locate_initiation(
+                self.model, self.opts, _increment_solver(self.opts), old, y_old,
+                self.history[-1].displacement_monitor, fnorm_old, st.lam, att,
+                rec.displacement_monitor, self.new_ok, tol)
+            lam, disp, how = loc.lam, loc.displacement, "cut back"
+            width, probes = abs(loc.lam_above - loc.lam_below), loc.probes
+            if loc.vertex is not None:
+                v, pv = loc.vertex, loc.p
+            rec.wall += loc.wall
+        self.initiation = Initiation(st.step, lam, v, pts[v].copy(), pv, hv,
+                                     pts[hv].copy(), float(st.H[hv]), displacement=disp,
+                                     located=how, lam_tolerance=width, step_lam=st.lam,
+                                     step_displacement=rec.displacement_monitor,
+                                     probes=probes)
         st.initiated = True
         rec.initiation = self.initiation
-        log.info("crack initiation at step %d, lam = %.6g, vertex %d at %s",
-                 st.step, st.lam, v, np.round(self.initiation.point, 6).tolist())
+        log.info("crack initiation at step %d, lam = %.6g (step lam %.6g), vertex %d at %s",
+                 st.step, lam, st.lam, v, np.round(self.initiation.point, 6).tolist())
 
     def _next_size(self, att: Attempt) -> float:
         """The next increment (> 0): from how fast p changed and how hard Newton worked."""

@@ -1,0 +1,191 @@
+"""Crack initiation located between two steps: :func:`locate_initiation` narrows the load
+interval between the last accepted step without a cracked vertex and the first one with
+one, by solving extra increments from the uncracked end, until it is no wider than a stated
+tolerance in the load factor (docs/phasefield.md#definitions).
+
+Why a cut-back and not an interpolation between the two steps: the quantity that decides
+(the smallest p of the watched vertices) is smooth in lam only while the damage is diffuse;
+at the step where the first vertex cracks the crack has often run (an unstable branch ends
+within the increment), so the two steps' values say little about where the threshold was
+crossed, and an interpolation would still depend on where the steps fell. The cut-back
+answers the question the step-based definition asks ("the first load at which a vertex is
+cracked") on a grid as fine as the tolerance, whatever the step sizes were, at the price of
+a few increments (the probes are placed by a safeguarded regula falsi on min p, so a smooth
+crossing costs two or three, a kinked or running one a bisection's log2(dlam / tol)).
+
+Each probe is an ordinary increment (the run's own increment solver, a fresh instance, and
+a fresh tangent cache), started from the uncracked end of the bracket, so that (a) the
+probes follow the loading path as a run with finer steps would (H = max over the path), and
+(b) the run's own steps, its cached tangents and its restart state are exactly those of a
+run without locating: history.csv and the checkpoints do not change, and a resumed run
+locates the same initiation from the same states.
+
+A probe counts as cracked when a watched vertex fell below the crack threshold in it, and
+also when it did not converge at all ("cut"/"failed"): above the smallest increment that is
+the stepping's sign of an equilibrium branch that ends within the increment (a crack about
+to run), so the initiation lies below that load.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..linsolve import make_solver
+from ..newton import TangentCache
+from .model import FractureModel
+from .staggered import Attempt
+from .state import FractureOptions, FractureState
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Located", "locate_initiation"]
+
+#: the probes of one location at most (a bisection from a bracket of the whole load path to
+#: 1e-3 of it needs 10)
+MAX_PROBES = 16
+
+Solver = Callable[..., Attempt]
+
+
+@dataclass(frozen=True)
+class Located:
+    """Where the threshold was crossed: load factor ``lam`` and monitored displacement
+    ``displacement`` there (both interpolated in the final bracket [lam_below, lam_above]
+    on min p), the first cracked vertex and its p in the probe at ``lam_above`` (None: the
+    step's own), and the cost of the probes."""
+
+    lam: float
+    displacement: float
+    lam_below: float
+    lam_above: float
+    vertex: int | None
+    p: float
+    probes: int
+    newton: int
+    stagger: int
+    wall: float
+
+
+@dataclass
+class _End:
+    """One end of the bracket: its load, g = min watched p - threshold (NaN: unknown),
+    monitored displacement, and (uncracked end only) the state and y to continue from."""
+
+    lam: float
+    g: float
+    disp: float
+    state: FractureState | None = None
+    y: np.ndarray | None = None
+    fnorm: float = 1.0
+    vertex: int | None = None
+    p: float = float("nan")
+
+
+def _g(p: np.ndarray | None, watch: np.ndarray, thr: float) -> float:
+    return float(np.min(p[watch])) - thr if p is not None and watch.any() else float("nan")
+
+
+def _interp(lo: _End, hi: _End, g_lo: float, g_hi: float) -> float | None:
+    """The zero of the line through (lo.lam, g_lo) and (hi.lam, g_hi), None if undefined."""
+    if not (np.isfinite(g_lo) and np.isfinite(g_hi)) or g_lo <= 0.0 or g_hi > 0.0 \
+            or g_lo == g_hi:
+        return None
+    return lo.lam + (hi.lam - lo.lam) * g_lo / (g_lo - g_hi)
+
+
+def locate_initiation(model: FractureModel, opts: FractureOptions, solve: Solver,
+                      below: FractureState, y_below: np.ndarray, disp_below: float,
+                      fnorm_below: float, above_lam: float, above: Attempt,
+                      disp_above: float, watch: np.ndarray, tol: float) -> Located:
+    """Narrow [below.lam, above_lam] (the last uncracked step's state, y (n_free,), monitored
+    displacement and force level; the first cracked step's load, attempt and displacement)
+    to a width <= ``tol`` (> 0) in lam by probe increments of ``solve`` (a fresh increment
+    solver of the run's scheme) from the uncracked end; ``watch`` (n,) the vertices that
+    count. See the module docstring for the rules."""
+    t0 = time.perf_counter()
+    thr = opts.crack_threshold
+    tan = TangentCache(make_solver(opts.newton.linear_solver))
+    lo = _End(below.lam, _g(below.p, watch, thr), disp_below, below, y_below, fnorm_below)
+    hi = _End(above_lam, _g(above.p, watch, thr), disp_above)
+    y_hi = above.y if not above.running else None  # a crack that ran: no guess from it
+    lo_prev: _End | None = None
+    probes = newton = stagger = 0
+    g_lo, g_hi = lo.g, hi.g  # Illinois-weighted copies of lo.g, hi.g
+    side = 0                 # which end the last probe moved: -1 lo, +1 hi
+    widths: list[float] = []  # the bracket's width before each probe
+    while abs(hi.lam - lo.lam) > tol and probes < MAX_PROBES:
+        width = abs(hi.lam - lo.lam)
+        widths.append(width)
+        x = _interp(lo, hi, g_lo, g_hi)
+        if x is None or (len(widths) > 2 and width > 0.5 * widths[-3]):
+            # no usable line, or the last two probes did not halve the bracket: bisect
+            x = 0.5 * (lo.lam + hi.lam)
+        # at least tol/2 inside either end: every probe shrinks the bracket by >= tol/2,
+        # and a probe just past an accurate estimate closes it
+        s = 1.0 if hi.lam > lo.lam else -1.0
+        x = lo.lam + s * float(np.clip(s * (x - lo.lam), 0.5 * tol, width - 0.5 * tol))
+        # the start: secant through the last two uncracked ends, else towards a smooth
+        # cracked end, else the uncracked end itself
+        assert lo.y is not None and lo.state is not None
+        if lo_prev is not None and lo_prev.y is not None and lo_prev.lam != lo.lam:
+            guess = lo.y + (lo.y - lo_prev.y) * ((x - lo.lam) / (lo.lam - lo_prev.lam))
+        elif y_hi is not None and hi.lam != lo.lam:
+            guess = lo.y + (y_hi - lo.y) * ((x - lo.lam) / (hi.lam - lo.lam))
+        else:
+            guess = lo.y
+        att = solve(model, lo.state, x, guess, lo.y, opts, tan, lo.fnorm, True, watch)
+        probes += 1
+        newton += att.newton
+        stagger += att.stagger
+        cracked = att.first_crack is not None or att.status != "converged"
+        if cracked:
+            disp = _disp(model, att, x, opts)
+            v, pv = (att.first_crack[0], att.first_crack[1]) if att.first_crack else \
+                (None, float("nan"))
+            hi = _End(x, _g(att.p, watch, thr) if att.first_crack else float("nan"), disp,
+                      vertex=v, p=pv)
+            y_hi = att.y if att.status == "converged" and not att.running else None
+            g_hi = hi.g
+            if side == 1:
+                g_lo *= 0.5  # Illinois: the other end has not moved twice in a row
+            side = 1
+        else:
+            st = FractureState(lam=x, u=att.u, p=att.p, H=att.H,  # type: ignore[arg-type]
+                               contact=att.contact)  # type: ignore[arg-type]
+            lo_prev = lo
+            lo = _End(x, _g(att.p, watch, thr), _disp(model, att, x, opts), st, att.y,
+                      max(att.force_level, 1e-300))
+            g_lo = lo.g
+            if side == -1:
+                g_hi *= 0.5
+            side = -1
+        log.debug("initiation probe %d at lam = %.8g: %s (min p - threshold %.3g)",
+                  probes, x, "cracked" if cracked else "intact",
+                  _g(att.p, watch, thr))
+    x = _interp(lo, hi, lo.g, hi.g)
+    if x is None:
+        x = hi.lam
+    t = (x - lo.lam) / (hi.lam - lo.lam) if hi.lam != lo.lam else 1.0
+    disp = lo.disp + t * (hi.disp - lo.disp) if np.isfinite(hi.disp) else lo.disp
+    out = Located(float(x), float(disp), lo.lam, hi.lam, hi.vertex, hi.p, probes, newton,
+                  stagger, time.perf_counter() - t0)
+    log.info("crack initiation located in [%.8g, %.8g] (lam = %.8g) by %d probe "
+             "increments (%d Newton, %d staggered iterations, %.2f s)", lo.lam, hi.lam,
+             out.lam, probes, newton, stagger, out.wall)
+    return out
+
+
+def _disp(model: FractureModel, att: Attempt, lam: float, opts: FractureOptions) -> float:
+    """The monitored displacement of an attempt's last iterate (NaN without one)."""
+    if att.u is None or att.r is None or att.p is None or att.H is None:
+        return float("nan")
+    st = FractureState(lam=lam, u=att.u, p=att.p, H=att.H,
+                       contact=att.contact)  # type: ignore[arg-type]
+    info = dict(newton_iterations=0, tangents=0, stagger_iterations=0, cutbacks=0, dp=0.0,
+                running=False, converged=True, broken=False, wall=0.0)
+    return float(model.record(0, st, att.r, att.E, att.rn, info, opts).displacement_monitor)

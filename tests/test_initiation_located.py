@@ -1,0 +1,93 @@
+"""Crack initiation located between steps (gelshell.fracture.initiation,
+docs/phasefield.md#definitions): on the homogeneous strip, whose AT2 phase field p(stretch)
+is known in closed form (gelshell.phasefield.homogeneous_uniaxial_tension), the located
+initiation load is the closed form's to the stated tolerance whatever the step count, while
+the first cracked step's load is not."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from gelshell.bcs import Displacement
+from gelshell.fracture import FractureModel, FractureOptions, run_fracture
+from gelshell.geometry.simple import rectangle
+from gelshell.materials import Hydrogel
+from gelshell.newton import NewtonOptions
+from gelshell.phasefield import PhaseFieldParams, homogeneous_uniaxial_tension
+from gelshell.shell.model import Section
+
+L, W, T = 2.0, 0.5, 0.05
+MAT = Hydrogel(1.0, 2.17, 1e-3)
+FP = PhaseFieldParams(0.15, 0.1)
+SMAX = 1.4
+#: the crack threshold of these runs: p = 0.85 is crossed at stretch ~1.25, on the
+#: stable rising branch of the homogeneous strip (its stress peaks at p ~ 3/4), so the
+#: homogeneous solution is the only one (no localisation) and p(lam) is smooth
+THRESHOLD = 0.85
+RTOL = 1e-3
+
+
+def strip() -> FractureModel:
+    """The 4 x 1 strip of tests/test_fracture.py pulled to stretch SMAX at lam = 1."""
+    mesh = rectangle(4, 1, L, W)
+    bcs = [Displacement.fixed("left", "x"), Displacement.fixed("corner", "y"),
+           Displacement.fixed("all", "z"),
+           Displacement.prescribed("right", x=(SMAX - 1.0) * L)]
+    return FractureModel(mesh, Section(T, MAT), FP, bcs)
+
+
+def options(rtol: float, scheme: str = "staggered") -> FractureOptions:
+    return FractureOptions(newton=NewtonOptions(rtol=1e-11), tol_p=1e-9, tol_r=1e-9,
+                           crack_threshold=THRESHOLD, initiation_rtol=rtol, scheme=scheme)
+
+
+def closed_form_lam() -> float:
+    """The load factor at which the homogeneous AT2 solution has p = THRESHOLD."""
+    s = brentq(lambda s: float(homogeneous_uniaxial_tension(
+        s, MAT.params(), FP.Gc, FP.l)["p"]) - THRESHOLD, 1.0 + 1e-9, SMAX)
+    return (s - 1.0) / (SMAX - 1.0)
+
+
+@pytest.mark.parametrize("scheme", ["staggered", "monolithic"])
+def test_located_initiation_is_the_closed_form_for_any_step_count(scheme: str) -> None:
+    """4 and 17 first increments: the step-based initiation loads (the first cracked steps)
+    differ from the closed form by ~0.1 and from each other (by 0.007-0.02); the located ones agree with
+    the closed form and with each other within the tolerance RTOL |lam_end - lam0|, and
+    the monitored displacement at initiation is the prescribed one at that load."""
+    model, lam_c = strip(), closed_form_lam()
+    located, stepped = [], []
+    for n in (4, 17):
+        res = run_fracture(model, 1.0, n_steps=n, options=options(RTOL, scheme))
+        ini = res.initiation
+        assert ini is not None and ini.located == "cut back"
+        # the step-based values are kept and are the step's
+        rec = res.history[ini.step]
+        assert ini.step_lam == rec.lam and ini.step_displacement == rec.displacement_monitor
+        assert res.history[ini.step - 1].min_p >= THRESHOLD > rec.min_p
+        assert ini.lam_tolerance <= RTOL
+        assert abs(ini.lam - lam_c) <= RTOL
+        assert abs(ini.displacement - ini.lam * (SMAX - 1.0) * L) <= 1e-9 * L
+        located.append(ini.lam)
+        stepped.append(ini.step_lam)
+    assert abs(located[0] - located[1]) <= RTOL
+    # what locating fixes: the steps' own loads are far off (more than 10 tolerances)
+    # and differ between the two runs by more than the located ones may
+    assert min(abs(s - lam_c) for s in stepped) > 10 * RTOL
+    assert abs(stepped[0] - stepped[1]) > 2 * RTOL
+
+
+def test_initiation_not_located_with_zero_tolerance_and_steps_unchanged() -> None:
+    """initiation_rtol = 0: the initiation is the first cracked step's load (the behaviour
+    before locating); locating changes no step of the run (its probes are side solves)."""
+    model = strip()
+    plain = run_fracture(model, 1.0, n_steps=4, options=options(0.0))
+    loc = run_fracture(model, 1.0, n_steps=4, options=options(RTOL))
+    a, b = plain.initiation, loc.initiation
+    assert a is not None and b is not None
+    assert a.located == "step" and a.probes == 0 and a.lam == a.step_lam
+    assert b.probes > 0 and b.step == a.step and b.step_lam == a.lam
+    assert [r.lam for r in plain.history] == [r.lam for r in loc.history]
+    for s, t in zip(plain.states, loc.states):
+        assert np.array_equal(s.u, t.u) and np.array_equal(s.p, t.p)
