@@ -139,7 +139,8 @@ def run_one(name: str, scheme: str, size: str, timers: Timers) -> dict[str, Any]
     h = res.history
     peak = res.peak
     ini = res.initiation
-    ini_disp = h[ini.step].displacement_monitor if ini is not None else np.nan
+    # the located initiation (docs/phasefield.md#locating-the-initiation)
+    ini_disp = ini.displacement if ini is not None else np.nan
     row = dict(config=name, scheme=scheme, triangles=mesh.n_triangles,
                dofs=model.amap.n_free, wall=wall, cpu=cpu, steps=len(h) - 1,
                newton=res.newton_iterations, stagger=res.stagger_iterations,

@@ -91,3 +91,17 @@ def test_initiation_not_located_with_zero_tolerance_and_steps_unchanged() -> Non
     assert [r.lam for r in plain.history] == [r.lam for r in loc.history]
     for s, t in zip(plain.states, loc.states):
         assert np.array_equal(s.u, t.u) and np.array_equal(s.p, t.p)
+
+
+def test_summary_line_says_how_the_initiation_was_obtained() -> None:
+    """`gelshell run` prints the located load and displacement and the bracket, and a
+    manifest written before locating (no displacement, no "located") as before."""
+    from gelshell.cli.run import initiation_line
+
+    new = {"step": 5, "lam": 0.630824, "displacement": 0.504659, "located": "cut back",
+           "lam_tolerance": 5e-4, "probes": 3}
+    line = initiation_line(new)
+    assert "load factor 0.630824, displacement 0.504659" in line
+    assert "between steps 4 and 5" in line and "3 extra increments" in line
+    old = {"step": 5, "lam": 0.727941}
+    assert initiation_line(old) == "crack initiation at load factor 0.727941 (at step 5)"

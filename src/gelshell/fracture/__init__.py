@@ -41,8 +41,11 @@ Definitions (documented in docs/phasefield.md):
 * crack initiation: the first step at which a vertex that was not cracked in the unloaded
   state (pre-crack profile at H = 0) is cracked; its location is the first such vertex
   within the staggered iterations of that step (the one with the smallest p when it
-  happens), so a crack that runs through in one step is located where it started. The
-  initiation also records where the driving energy H peaks at that step (``driving_*``):
+  happens), so a crack that runs through in one step is located where it started. Its
+  load and monitored displacement are located between that step and the one before to
+  ``initiation_rtol`` of the load path by extra increments
+  (:mod:`~gelshell.fracture.initiation`), so that they do not depend on the step sizes
+  (the step's own values are kept beside them). The initiation also records where the driving energy H peaks at that step (``driving_*``):
   where p is nearly flat over a region (damage that is diffuse on the scale of l, e.g. a
   glued sensor whose strain is imposed by its substrate) the smallest p can sit anywhere
   in it, and the peak of H says where the driving force concentrates;
@@ -68,7 +71,8 @@ Modules: :mod:`~gelshell.fracture.state` (options, state, records, result),
 :mod:`~gelshell.fracture.model` (:class:`FractureModel`: the model, its monitor and what it
 reports), :mod:`~gelshell.fracture.staggered` (the staggered iteration of one increment),
 :mod:`~gelshell.fracture.monolithic` (Newton on (u, p) for one increment),
-:mod:`~gelshell.fracture.stepping` (:func:`run_fracture`).
+:mod:`~gelshell.fracture.stepping` (:func:`run_fracture`),
+:mod:`~gelshell.fracture.initiation` (the initiation located between two steps).
 """
 
 
