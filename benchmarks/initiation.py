@@ -3,6 +3,7 @@ load and monitored displacement against the located ones, and what locating cost
 
     python benchmarks/initiation.py                      # biosensor-gc0.6 and notched plate
     python benchmarks/initiation.py notched-plate --schemes staggered
+    python benchmarks/initiation.py biosensor-gc0.6 --size seed   # the seed's own mesh
 
 Each configuration is built once (``gelshell.run.build_mesh`` / ``build_model`` /
 ``_options``, as ``gelshell run`` builds it, with the coarse overrides of ``COARSE``) and
@@ -30,8 +31,8 @@ COARSE = {"biosensor-gc0.6": ["geometry.params.heart_size=2.5",
           "notched-plate": []}
 
 
-def run_one(name: str, schemes: list[str]) -> list[dict[str, Any]]:
-    """One row per scheme of config ``name``."""
+def run_one(name: str, schemes: list[str], size: str = "coarse") -> list[dict[str, Any]]:
+    """One row per scheme of config ``name`` (``size`` "seed": without the overrides)."""
     import gelshell.fracture.stepping as stepping
     from gelshell.config import load_config
     from gelshell.examples import example_path
@@ -48,7 +49,7 @@ def run_one(name: str, schemes: list[str]) -> list[dict[str, Any]]:
                           loc=out))
         return out
 
-    cfg = load_config(example_path(name), COARSE.get(name, []))
+    cfg = load_config(example_path(name), COARSE.get(name, []) if size == "coarse" else [])
     mesh = build_mesh(cfg)
     model = build_model(cfg, mesh)
     base = _options(cfg)
@@ -115,10 +116,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("configs", nargs="*", default=list(COARSE))
     ap.add_argument("--schemes", nargs="+", default=["staggered", "monolithic"])
+    ap.add_argument("--size", choices=["coarse", "seed"], default="coarse")
     args = ap.parse_args()
     rows = []
     for name in args.configs:
-        rows += run_one(name, args.schemes)
+        rows += run_one(name, args.schemes, args.size)
     print_table(rows)
 
 

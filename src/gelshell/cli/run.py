@@ -77,8 +77,9 @@ def exit_status(summary: Any) -> int:
 
 
 def initiation_line(ini: dict[str, Any]) -> str:
-    """"crack initiation at load factor L, displacement U (located ...; step k)" of a
-    manifest's initiation (an older manifest without the located values: the step's)."""
+    """"crack initiation at load factor L, displacement U (located to TOL in load factor
+    between steps k-1 and k, N extra increments)" of a manifest's initiation; "(at step
+    k)" when it was not located (an older manifest has no displacement: left out)."""
     u = ini.get("displacement")
     at = f"load factor {ini['lam']:.6g}" + (f", displacement {u:.6g}" if u is not None
                                              else "")
