@@ -20,6 +20,13 @@ probes follow the loading path as a run with finer steps would (H = max over the
 run without locating: history.csv and the checkpoints do not change, and a resumed run
 locates the same initiation from the same states.
 
+The default tolerance (``FractureOptions.initiation_rtol`` = 2e-3 of the load path) is
+twice the default smallest increment: an initiation in an increment that the stepping had
+already cut to (or just above) its smallest, as at a crack that runs, is not probed again,
+since a probe there costs a running crack's iterations (up to ``max_stagger``) to gain one
+smallest increment; 2e-3 of the path is 0.2 % of the displacement at an initiation at the
+end of the path, well inside the 2 % to which two schemes must agree (issue 14).
+
 A probe counts as cracked when a watched vertex fell below the crack threshold in it, and
 also when it did not converge at all ("cut"/"failed"): above the smallest increment that is
 the stepping's sign of an equilibrium branch that ends within the increment (a crack about

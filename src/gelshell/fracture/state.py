@@ -60,7 +60,7 @@ class FractureOptions:
     scheme: str = "staggered"     # how an increment is solved: staggered | monolithic
     max_monolithic: int = 25      # Newton iterations of one monolithic attempt
     max_transient: int = 200      # pseudo-time steps of a running crack (0: staggered)
-    initiation_rtol: float = 1e-3  # initiation located to this share of |lam_end - lam0|
+    initiation_rtol: float = 2e-3  # initiation located to this share of |lam_end - lam0|
     #                                (gelshell.fracture.initiation; 0: the step's load)
 
     def __post_init__(self) -> None:
