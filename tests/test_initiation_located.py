@@ -80,7 +80,8 @@ def test_located_initiation_is_the_closed_form_for_any_step_count(scheme: str) -
 
 def test_initiation_not_located_with_zero_tolerance_and_steps_unchanged() -> None:
     """initiation_rtol = 0: the initiation is the first cracked step's load (the behaviour
-    before locating); locating changes no step of the run (its probes are side solves)."""
+    before locating); locating changes no step of the run (its probes are side solves);
+    a tolerance wider than the increment needs no probe."""
     model = strip()
     plain = run_fracture(model, 1.0, n_steps=4, options=options(0.0))
     loc = run_fracture(model, 1.0, n_steps=4, options=options(RTOL))
@@ -91,6 +92,13 @@ def test_initiation_not_located_with_zero_tolerance_and_steps_unchanged() -> Non
     assert [r.lam for r in plain.history] == [r.lam for r in loc.history]
     for s, t in zip(plain.states, loc.states):
         assert np.array_equal(s.u, t.u) and np.array_equal(s.p, t.p)
+    # a tolerance wider than the step's increment: no probe, min p's zero on the line
+    # between the two steps (inside the increment, nearer the closed form than the step)
+    wide = run_fracture(model, 1.0, n_steps=4, options=options(0.5)).initiation
+    assert wide is not None and wide.located == "interpolated" and wide.probes == 0
+    below = plain.history[a.step - 1].lam
+    assert below < wide.lam < a.lam and wide.lam_tolerance == a.lam - below
+    assert abs(wide.lam - closed_form_lam()) < abs(a.lam - closed_form_lam())
 
 
 def test_summary_line_says_how_the_initiation_was_obtained() -> None:
@@ -103,5 +111,7 @@ def test_summary_line_says_how_the_initiation_was_obtained() -> None:
     line = initiation_line(new)
     assert "load factor 0.630824, displacement 0.504659" in line
     assert "between steps 4 and 5" in line and "3 extra increments" in line
+    inside = dict(new, located="interpolated", probes=0)
+    assert "interpolated in step 5's increment of 0.0005" in initiation_line(inside)
     old = {"step": 5, "lam": 0.727941}
     assert initiation_line(old) == "crack initiation at load factor 0.727941 (at step 5)"

@@ -362,7 +362,8 @@ def _row(rec: Any) -> dict[str, Any]:
 
 def _initiation_dict(ini: Any) -> dict[str, Any]:
     """The manifest's ``initiation``: the :class:`~gelshell.fracture.Initiation` as plain
-    data (``lam`` and ``displacement`` located between steps, ``located`` says how;
+    data (``lam`` and ``displacement`` located between steps, ``located`` says how: "cut
+    back" | "interpolated" | "step";
     ``step_lam`` / ``step_displacement`` the first cracked step's; NaN as None)."""
 
     def num(v: float) -> float | None:

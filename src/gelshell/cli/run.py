@@ -87,6 +87,9 @@ def initiation_line(ini: dict[str, Any]) -> str:
         how = (f"located to {ini['lam_tolerance']:.2g} in load factor between steps "
                f"{ini['step'] - 1} and {ini['step']}, {ini.get('probes', 0)} extra "
                f"increments")
+    elif ini.get("located") == "interpolated":
+        how = (f"interpolated in step {ini['step']}'s increment of "
+               f"{ini['lam_tolerance']:.2g} in load factor")
     else:
         how = f"at step {ini['step']}"
     return f"crack initiation at {at} ({how})"

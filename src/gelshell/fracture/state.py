@@ -188,8 +188,10 @@ class Initiation:
     """Where and when the crack started. ``step`` is the first step with a cracked vertex;
     ``lam`` and ``displacement`` (the monitored one) are where the crack threshold was
     crossed: located between the step before and this one to ``lam_tolerance`` when
-    ``located`` is "cut back" (:mod:`gelshell.fracture.initiation`), else ("step") this
-    step's own values. ``step_lam`` / ``step_displacement`` are the step's values either
+    ``located`` is "cut back" (by probe increments, :mod:`gelshell.fracture.initiation`)
+    or "interpolated" (the step's increment was already no wider than the tolerance: min
+    p's zero on the line between the two steps), else ("step", locating off) this step's
+    own values. ``step_lam`` / ``step_displacement`` are the step's values either
     way; ``vertex``, ``point`` and ``p`` the first cracked vertex (in the probe just above
     the located load when located); ``probes`` the extra increments the location solved."""
 
@@ -202,7 +204,7 @@ class Initiation:
     driving_point: np.ndarray | None = None  # (3,) its reference coordinates
     driving_H: float = float("nan")
     displacement: float = float("nan")
-    located: str = "step"         # step | cut back
+    located: str = "step"         # step | cut back | interpolated
     lam_tolerance: float = float("nan")  # width of the final bracket in lam (located)
     step_lam: float = float("nan")
     step_displacement: float = float("nan")

@@ -345,7 +345,9 @@ class _Stepper:
                 self.model, self.opts, _increment_solver(self.opts), old, y_old,
                 self.history[-1].displacement_monitor, fnorm_old, st.lam, att,
                 rec.displacement_monitor, self.new_ok, tol)
-            lam, disp, how = loc.lam, loc.displacement, "cut back"
+            # no probe: the step's increment was already within the tolerance
+            lam, disp = loc.lam, loc.displacement
+            how = "cut back" if loc.probes else "interpolated"
             width, probes = abs(loc.lam_above - loc.lam_below), loc.probes
             if loc.vertex is not None:
                 v, pv = loc.vertex, loc.p
