@@ -82,6 +82,11 @@ def test_interrupted_run_keeps_its_crack_initiation(strip_config_file, tmp_path)
     assert man["initiation"]["step"] == k
     assert man["initiation"]["vertex"] == full.initiation["vertex"]
     assert part.initiation == man["initiation"]
+    # the located load and displacement too (docs/phasefield.md#locating-the-initiation)
+    for key in ("lam", "displacement", "located", "step_lam", "step_displacement"):
+        assert man["initiation"][key] == full.initiation[key], key
+    assert full.initiation["located"] in ("cut back", "interpolated")
+    assert full.initiation["lam"] <= full.initiation["step_lam"]
 
 
 def test_series_stress_is_divided_by_each_parts_mu(tmp_path):
