@@ -10,8 +10,13 @@ within the increment), so the two steps' values say little about where the thres
 crossed, and an interpolation would still depend on where the steps fell. The cut-back
 answers the question the step-based definition asks ("the first load at which a vertex is
 cracked") on a grid as fine as the tolerance, whatever the step sizes were, at the price of
-a few increments (the probes are placed by a safeguarded regula falsi on min p, so a smooth
-crossing costs two or three, a kinked or running one a bisection's log2(dlam / tol)).
+a few increments. The probes are placed on g(lam) = min p - threshold: an inverse
+quadratic estimate through an earlier uncracked point and the bracket's ends (the step
+before, then the previous uncracked probe), else the Illinois-weighted line through the
+ends, moved past the estimate away from the end the last probe moved (by tol/2, doubled
+per further probe on that side) so that a good estimate closes the bracket at once, and
+bisection when three probes did not halve the bracket: a smooth crossing costs two to
+four probes, a kinked or running one about a bisection's log2(dlam / tol).
 
 Each probe is an ordinary increment (the run's own increment solver, a fresh instance, and
 a fresh tangent cache), started from the uncracked end of the bracket, so that (a) the
@@ -97,6 +102,23 @@ def _g(p: np.ndarray | None, watch: np.ndarray, thr: float) -> float:
     return float(np.min(p[watch])) - thr if p is not None and watch.any() else float("nan")
 
 
+def _quadratic(pp: tuple[float, float] | None, lo: _End, hi: _End) -> float | None:
+    """Inverse quadratic interpolation (lam as a quadratic in g, at g = 0) through an
+    earlier uncracked point ``pp`` = (lam, g), the uncracked end and the cracked end; None
+    unless the three g are finite and ordered as an ascending load makes them (g_pp > g_lo
+    > 0 >= g_hi) and the zero lies inside the bracket. Why: min p bends (convex in lam
+    for AT2), so the line through the bracket's ends approaches its zero from one side;
+    the quadratic through three points follows the bend (Brent's method does the same)."""
+    if pp is None:
+        return None
+    (l0, g0), (l1, g1), (l2, g2) = pp, (lo.lam, lo.g), (hi.lam, hi.g)
+    if not all(np.isfinite(v) for v in (g0, g1, g2)) or not g0 > g1 > 0.0 >= g2:
+        return None
+    x = (l0 * g1 * g2 / ((g0 - g1) * (g0 - g2)) + l1 * g0 * g2 / ((g1 - g0) * (g1 - g2))
+         + l2 * g0 * g1 / ((g2 - g0) * (g2 - g1)))
+    return x if min(lo.lam, hi.lam) < x < max(lo.lam, hi.lam) else None
+
+
 def _interp(lo: _End, hi: _End, g_lo: float, g_hi: float) -> float | None:
     """The zero of the line through (lo.lam, g_lo) and (hi.lam, g_hi), None if undefined."""
     if not (np.isfinite(g_lo) and np.isfinite(g_hi)) or g_lo <= 0.0 or g_hi > 0.0 \
@@ -108,12 +130,15 @@ def _interp(lo: _End, hi: _End, g_lo: float, g_hi: float) -> float | None:
 def locate_initiation(model: FractureModel, opts: FractureOptions, solve: Solver,
                       below: FractureState, y_below: np.ndarray, disp_below: float,
                       fnorm_below: float, above_lam: float, above: Attempt,
-                      disp_above: float, watch: np.ndarray, tol: float) -> Located:
+                      disp_above: float, watch: np.ndarray, tol: float,
+                      before: tuple[float, float] | None = None) -> Located:
     """Narrow [below.lam, above_lam] (the last uncracked step's state, y (n_free,), monitored
     displacement and force level; the first cracked step's load, attempt and displacement)
     to a width <= ``tol`` (> 0) in lam by probe increments of ``solve`` (a fresh increment
     solver of the run's scheme) from the uncracked end; ``watch`` (n,) the vertices that
-    count. See the module docstring for the rules."""
+    count; ``before`` (lam, min watched p - threshold) of the step before ``below`` (None:
+    unknown), for the first probe's quadratic estimate. See the module docstring for the
+    rules."""
     t0 = time.perf_counter()
     thr = opts.crack_threshold
     tan = TangentCache(make_solver(opts.newton.linear_solver))
@@ -124,17 +149,26 @@ def locate_initiation(model: FractureModel, opts: FractureOptions, solve: Solver
     probes = newton = stagger = 0
     g_lo, g_hi = lo.g, hi.g  # Illinois-weighted copies of lo.g, hi.g
     side = 0                 # which end the last probe moved: -1 lo, +1 hi
+    same = 0                 # probes in a row that moved that end
     widths: list[float] = []  # the bracket's width before each probe
     while abs(hi.lam - lo.lam) > tol and probes < MAX_PROBES:
         width = abs(hi.lam - lo.lam)
         widths.append(width)
-        x = _interp(lo, hi, g_lo, g_hi)
-        if x is None or (len(widths) > 2 and width > 0.5 * widths[-3]):
-            # no usable line, or the last two probes did not halve the bracket: bisect
+        s = 1.0 if hi.lam > lo.lam else -1.0
+        pp = (lo_prev.lam, lo_prev.g) if lo_prev is not None else before
+        x = _quadratic(pp, lo, hi)
+        if x is None:
+            x = _interp(lo, hi, g_lo, g_hi)
+        if x is not None and side != 0:
+            # past the estimate, away from the end the last probes moved (by tol/2, doubled
+            # for each further probe on that side): an estimate within tol/2 of the zero
+            # then closes the bracket with this probe
+            x -= side * s * 0.5 * tol * 2.0 ** (same - 1)
+        if x is None or (len(widths) > 3 and width > 0.5 * widths[-4]):
+            # no usable estimate, or three probes did not halve the bracket: bisect
             x = 0.5 * (lo.lam + hi.lam)
         # at least tol/2 inside either end: every probe shrinks the bracket by >= tol/2,
         # and a probe just past an accurate estimate closes it
-        s = 1.0 if hi.lam > lo.lam else -1.0
         x = lo.lam + s * float(np.clip(s * (x - lo.lam), 0.5 * tol, width - 0.5 * tol))
         # the start: secant through the last two uncracked ends, else towards a smooth
         # cracked end, else the uncracked end itself
@@ -160,6 +194,7 @@ def locate_initiation(model: FractureModel, opts: FractureOptions, solve: Solver
             g_hi = hi.g
             if side == 1:
                 g_lo *= 0.5  # Illinois: the other end has not moved twice in a row
+            same = same + 1 if side == 1 else 1
             side = 1
         else:
             st = FractureState(lam=x, u=att.u, p=att.p, H=att.H,  # type: ignore[arg-type]
@@ -170,6 +205,7 @@ def locate_initiation(model: FractureModel, opts: FractureOptions, solve: Solver
             g_lo = lo.g
             if side == -1:
                 g_hi *= 0.5
+            same = same + 1 if side == -1 else 1
             side = -1
         log.debug("initiation probe %d at lam = %.8g: %s (min p - threshold %.3g)",
                   probes, x, "cracked" if cracked else "intact",

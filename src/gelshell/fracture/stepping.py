@@ -341,10 +341,14 @@ class _Stepper:
         tol = self.opts.initiation_rtol * abs(self.span)
         if tol > 0.0:
             old, y_old, fnorm_old = below
+            # the step before ``old`` (kept states only), for the first probe's estimate
+            prior = self.states[-2] if len(self.states) >= 2 and self.new_ok.any() else None
+            before = None if prior is None else \
+                (prior.lam, float(np.min(prior.p[self.new_ok])) - self.opts.crack_threshold)
             loc = locate_initiation(
                 self.model, self.opts, _increment_solver(self.opts), old, y_old,
                 self.history[-1].displacement_monitor, fnorm_old, st.lam, att,
-                rec.displacement_monitor, self.new_ok, tol)
+                rec.displacement_monitor, self.new_ok, tol, before)
             # no probe: the step's increment was already within the tolerance
             lam, disp = loc.lam, loc.displacement
             how = "cut back" if loc.probes else "interpolated"
