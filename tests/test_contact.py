@@ -247,8 +247,8 @@ def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
     from gelshell.run import _options, _row, build_mesh, build_model
 
     cfg = load_config(example_path("capsule-compression"),
-                      ["geometry.params.size=0.1", "solver.lam_end=0.1125",
-                       "solver.steps=3", "solver.dlam_max=0.0375"])
+                      ["geometry.params.size=0.1", "solver.lam_end=0.05625",
+                       "solver.steps=3", "solver.dlam_max=0.01875"])
     mesh = build_mesh(cfg)
     model = build_model(cfg, mesh)
     opts = _options(cfg)
@@ -265,7 +265,7 @@ def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
     assert row["obstacle_plate_force"] == pytest.approx(f[-1])
     assert row["obstacle_plate_normal"] == pytest.approx(f[-1])  # pressing along -z
     assert row["obstacle_plate_tangential"] <= 1e-9 * f[-1]
-    assert row["obstacle_plate_travel"] == pytest.approx(0.15 * res.history[-1].lam)
+    assert row["obstacle_plate_travel"] == pytest.approx(0.3 * res.history[-1].lam)
     ck = {k: np.asarray(v) for k, v in res.states[1].to_arrays().items()}
     again = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts,
                          state=FractureState.from_arrays(ck))
@@ -287,8 +287,8 @@ def test_capsule_plates_run_continued_from_its_last_state_is_bit_for_bit():
     from gelshell.run import _options, build_mesh, build_model
 
     cfg = load_config(example_path("capsule-compression"),
-                      ["geometry.params.size=0.1", "solver.lam_end=0.1125",
-                       "solver.steps=3", "solver.dlam_max=0.0375"])
+                      ["geometry.params.size=0.1", "solver.lam_end=0.05625",
+                       "solver.steps=3", "solver.dlam_max=0.01875"])
     model = build_model(cfg, build_mesh(cfg))
     opts = _options(cfg)
     full = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts)
@@ -316,7 +316,7 @@ def test_monolithic_scheme_updates_the_multipliers_as_the_staggered_one(size):
     out = {}
     for scheme in ("staggered", "monolithic"):
         cfg = load_config(example_path("capsule-compression"),
-                          [f"geometry.params.size={size}", "solver.lam_end=0.05",
+                          [f"geometry.params.size={size}", "solver.lam_end=0.025",
                            "solver.steps=1", f"solver.scheme={scheme}"])
         mesh = build_mesh(cfg)
         model = build_model(cfg, mesh)
@@ -352,7 +352,7 @@ def _rim_distance(mesh, x) -> float:
 #: capsule-compression with the session-8 thickness t/R = 0.03 (plate at R + t/2, travel
 #: 0.13 R): the case that cracks under the plate (docs/seed_devices.md)
 THICK = ["parts[0].thickness=0.03", "obstacle[0].point=[0, 0, 1.015]",
-         "obstacle[0].path=[[0, 0, -0.13]]"]
+         "obstacle[0].path=[[0, 0, -0.13]]", "solver.steps=30"]
 
 
 @pytest.mark.slow

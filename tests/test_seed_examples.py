@@ -78,7 +78,7 @@ def test_config_builds_its_model_coarse(name):
         assert o.friction == "frictionless"
         u0 = model.amap.expand(np.zeros(model.amap.n_free), 0.0)
         assert model.contact.gaps(u0, 0.0).min() == pytest.approx(0.0, abs=1e-12)
-        np.testing.assert_allclose(o.translation(1.0), [0, 0, -0.15])
+        np.testing.assert_allclose(o.translation(1.0), [0, 0, -0.3])
         assert o.point[2] == pytest.approx(1.0 + t / 2)
     elif name == "capsule-shear":
         (o,) = model.contact.obstacles
