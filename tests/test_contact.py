@@ -327,6 +327,11 @@ THICK = ["parts[0].thickness=0.03", "obstacle[0].point=[0, 0, 1.015]",
          "obstacle[0].path=[[0, 0, -0.13]]"]
 
 
+#: capsule-shear with the session-9 squeeze of 0.05 R (up to lam = 0.2) before the 0.2 R
+#: slide: the case that cracks at the edge of the bonded region (docs/seed_devices.md)
+SHALLOW = ["obstacle[0].path=[[0, 0, -0.05], [0.2, 0, -0.05]]", "obstacle[0].at=[0.2, 1.0]"]
+
+
 @pytest.mark.slow
 def test_capsule_compression_coarse_run_cracks_at_a_hole():
     """The whole coarse capsule-compression run (plates, t/R = 0.02, h = 0.05 R; ~5 min
@@ -368,12 +373,13 @@ def test_capsule_compression_thicker_cracks_in_the_contact_region():
 
 
 def test_capsule_shear_bonded_plates_drag_the_capsule():
-    """capsule-shear (bonded plates) on a coarse quarter (h = 0.14 R), squeezed and slid
-    a little (lam = 0.35: slide 0.0375 R): the bonded patch grows during the squeeze and
-    never loses a vertex, every bonded vertex stays at its anchor (all three directions,
-    1e-6 t) and none penetrates, and the plate's force along the slide is positive and
-    grows with it (~5 s CPU)."""
-    res, mesh, cfg, model = _capsule_run("capsule-shear", [
+    """capsule-shear (bonded plates) on a coarse quarter (h = 0.14 R), squeezed by a
+    shallow 0.05 R (SHALLOW: up to lam = 0.2, the bonding mechanics without the deep
+    squeeze's damage) and slid a little (lam = 0.35: slide 0.0375 R): the bonded patch
+    grows during the squeeze and never loses a vertex, every bonded vertex stays at its
+    anchor (all three directions, 1e-6 t) and none penetrates, and the plate's force
+    along the slide is positive and grows with it (~5 s CPU)."""
+    res, mesh, cfg, model = _capsule_run("capsule-shear", SHALLOW + [
         "geometry.params.size=0.14", "solver.lam_end=0.35", "solver.steps=4",
         "solver.dlam_max=0.1"])
     assert res.completed
@@ -399,14 +405,16 @@ def test_capsule_shear_bonded_plates_drag_the_capsule():
 
 
 @pytest.mark.slow
-def test_capsule_shear_coarse_run_cracks_at_the_bonded_patch_edge():
-    """The whole coarse capsule-shear run (bonded plates, h = 0.06 R, ~1 min CPU): the
+def test_capsule_shear_shallow_squeeze_cracks_at_the_bonded_patch_edge():
+    """The whole coarse capsule-shear run with the session-9 squeeze of 0.05 R (SHALLOW;
+    bonded plates, h = 0.06 R, ~1.5 min CPU): the
     force along the slide rises to a peak (measured 4.2e-5 at u/R = 0.135), drops by
     > 25 % as the damage localises, and the crack starts at the +x edge of the bonded
     contact region (measured: the bonded vertex of largest x, polar angle 15.2 deg), not
-    at a hole (measured 4.9 l from the nearest rim), as with the glued cap
-    (docs/seed_devices.md)."""
-    res, mesh, cfg, model = _capsule_run("capsule-shear", ["geometry.params.size=0.06"])
+    at a hole (measured 4.9 l from the nearest rim), as with the glued cap: why the
+    default squeezes deeper (docs/seed_devices.md)."""
+    res, mesh, cfg, model = _capsule_run("capsule-shear",
+                                         ["geometry.params.size=0.06"] + SHALLOW)
     l = cfg.parts[0].l
     assert res.initiation is not None
     x = np.asarray(res.initiation.point)
@@ -418,6 +426,63 @@ def test_capsule_shear_coarse_run_cracks_at_the_bonded_patch_edge():
     assert x[0] > mesh.points[bonded, 0].max() - l  # at the patch's +x edge
     f = res.column("force")
     assert f[:k + 1].min() < f.max() and f[k] < 0.75 * f.max()
+
+
+def _first_ring_rim(mesh, name: str) -> np.ndarray:
+    """(k, 3) the rim of a first-ring hole (hole_0 at azimuth 45 deg on the slide's
+    leading side +x, hole_12 at 135 deg on the trailing side)."""
+    return mesh.points[mesh.vertex_sets[name]]
+
+
+def test_capsule_shear_deep_squeeze_damages_the_first_ring_of_holes():
+    """The default squeeze of capsule-shear (0.11 R, up to lam = 0.3) on a coarse quarter
+    (h = 0.14 R, ~10 s CPU): the bonded contact region has reached the first ring of
+    holes (a bonded vertex within l of hole_0's rim) and the least intact vertex is on
+    the rim of a first-ring hole, the two (hole_0, hole_12: mirror images about x = 0,
+    which the squeeze does not tell apart) equally damaged: the pre-damage from which the
+    slide cracks a hole (docs/seed_devices.md; the shallow squeeze of session 9 leaves
+    the least intact vertex inside the bonded region: the +x edge test below). Which of
+    the two holes the slide then cracks needs h < l (the slow test)."""
+    res, mesh, cfg, model = _capsule_run("capsule-shear", [
+        "geometry.params.size=0.14", "solver.lam_end=0.3", "solver.steps=3",
+        "solver.dlam_max=0.15"])
+    assert res.completed
+    l = cfg.parts[0].l
+    st, rec = res.state, res.history[-1]
+    bonded = mesh.points[model.contact.v[st.contact.stuck]]
+    r0, r12 = _first_ring_rim(mesh, "hole_0"), _first_ring_rim(mesh, "hole_12")
+    gap = np.linalg.norm(bonded[:, None, :] - r0[None, :, :], axis=2).min()
+    assert gap < l
+    x = np.asarray(rec.min_p_point)
+    assert min(np.linalg.norm(r - x, axis=1).min() for r in (r0, r12)) < 0.5 * l
+    p0 = st.p[mesh.vertex_sets["hole_0"]].min()
+    p12 = st.p[mesh.vertex_sets["hole_12"]].min()
+    assert rec.min_p < 0.8 and abs(p0 - p12) < 1e-2  # damaged, alike
+
+
+@pytest.mark.slow
+def test_capsule_shear_coarse_run_cracks_at_a_hole():
+    """The whole coarse capsule-shear run (bonded plates, squeezed by 0.11 R, then slid;
+    h = 0.06 R, ~2.5 min CPU): after the squeeze the first-ring holes' rims are the least
+    intact (measured min p 0.54 on both); during the slide the crack starts on the rim
+    of the trailing first-ring hole (hole_12, x < 0; measured at u_slide/R = 0.048, on
+    its rim at polar angle 33 deg) while the leading one's stays less damaged (measured
+    0.46), and the run stops at the break, a running crack that lowers the force
+    (docs/seed_devices.md)."""
+    res, mesh, cfg, model = _capsule_run("capsule-shear", ["geometry.params.size=0.06"])
+    l = cfg.parts[0].l
+    assert res.initiation is not None and res.broken
+    ini = res.initiation
+    x = np.asarray(ini.point)
+    assert ini.lam > 0.3  # in the slide, not the squeeze
+    assert np.linalg.norm(_first_ring_rim(mesh, "hole_12") - x, axis=1).min() < l
+    lam = res.column("lam")
+    squeezed = int(np.flatnonzero(lam <= 0.3 + 1e-9)[-1])
+    rims = [_first_ring_rim(mesh, h) for h in ("hole_0", "hole_12")]
+    xs = np.asarray(res.history[squeezed].min_p_point)
+    assert min(np.linalg.norm(r - xs, axis=1).min() for r in rims) < 0.5 * l
+    p = res.states[ini.step].p
+    assert p[mesh.vertex_sets["hole_0"]].min() > 0.3  # the leading hole still holds
 
 
 @pytest.mark.slow

@@ -84,8 +84,9 @@ def test_config_builds_its_model_coarse(name):
         (o,) = model.contact.obstacles
         assert o.friction == "bonded" and model.describe_monitor()["obstacle"] == "plate"
         np.testing.assert_allclose(o.direction(), [1, 0, 0])
-        np.testing.assert_allclose(o.translation(0.2), [0, 0, -0.05])
-        np.testing.assert_allclose(o.translation(1.0), [0.2, 0, -0.05])
+        # squeezed by 0.11 R up to lam = 0.3, then slid by 0.2 R along x
+        np.testing.assert_allclose(o.translation(0.3), [0, 0, -0.11])
+        np.testing.assert_allclose(o.translation(1.0), [0.2, 0, -0.11])
         assert mesh.points[:, 1].min() == 0.0 and mesh.points[:, 2].min() == 0.0
     elif name == "capsule-compression-glued":
         assert model.monitor == "top"
