@@ -214,6 +214,42 @@ def test_bonded_contact_drags_and_pulls_without_lift_off():
     assert reaction(u)[2] == pytest.approx(-G["force"][2], rel=1e-6)
 
 
+def test_only_the_obstacles_vertex_set_touches_it():
+    """An obstacle's ``set`` names the vertices that may touch it (default: all): the
+    sphere of the indented sheet restricted to the vertices with x < 0.5 holds those out
+    (no penetration beyond the tolerance) and lets the others (the column x = 0.5 under
+    its lowest point among them) pass into it (the gaps of all vertices measured with an
+    unrestricted copy of the obstacle), and presses less than the unrestricted sphere."""
+    mesh = rectangle(12, 12, 1.0, 1.0)
+    half = np.flatnonzero(mesh.points[:, 0] < 0.5 - 1e-9)
+    mesh = mesh.replace(vertex_sets={**mesh.vertex_sets, "half": half})
+    t = 0.05
+    mirror, amap = build_constraints(mesh, [Clamp(s) for s in ("left", "right", "bottom",
+                                                               "top")])
+    sec = Section(t, linear_material(1.0, 0.3))
+    model = ShellModel(mesh, sec, mirror_edges=mirror)
+    K0 = model.energy_gradient_hessian(np.zeros(model.n_dof))[2]
+
+    def ball(vset):
+        return Obstacle("ball", "sphere", point=(0.5, 0.5, 0.5 + t / 2), radius=0.5,
+                        path=((0.0, 0.0, -0.02),), set=vset)
+
+    everyone = Contact.build(mesh, {0: sec}, [ball(None)], K0)
+    some = Contact.build(mesh, {0: sec}, [ball("half")], K0)
+    np.testing.assert_array_equal(np.sort(some.v), half)
+    np.testing.assert_array_equal(everyone.v, np.arange(mesh.n_vertices))
+    forces = []
+    for c in (everyone, some):
+        (s,) = solve_contact_path(ShellProblem(model, contact=c), amap, [1.0])
+        u = amap.expand(s.y, s.lam)
+        forces.append(c.obstacle_forces(u, s.lam, s.state)[0]["normal"])
+        g = everyone.gaps(u, s.lam)  # every vertex against the same sphere
+        assert g[c.v].min() > -1e-6 * t
+    outside = np.setdiff1d(np.arange(mesh.n_vertices), half)
+    assert g[outside].min() < -0.2 * 0.02  # the last solve: the restricted sphere's
+    assert 0 < forces[1] < forces[0]
+
+
 def test_obstacle_table():
     ob = obstacle_from_config(0, {"name": "top", "shape": "plane", "point": [0, 0, 1],
                                   "normal": [0, 0, -1], "friction": "rough",
