@@ -214,12 +214,15 @@ def test_field_files_are_read_once_per_model_build(tmp_path, monkeypatch):
     assert fresh == bc and hash(fresh) == hash(bc)  # the cache is not part of the value
 
 
-def test_frames_unloading_to_zero_converge(tmp_path):
-    """Frames out to U/10 and back to exactly zero (at lam = 0.5, 1): every step converges
-    and the strip ends undeformed (strain energy and monitored force at round-off of
-    their peaks) with its damage kept. The force level of the staggered tests is the norm
-    of the current forces, so at zero it went to round-off and the last step ran 200
-    staggered iterations without converging (staggered.LEVEL_FLOOR)."""
+@pytest.mark.parametrize("scheme", ["staggered", "monolithic"])
+def test_frames_unloading_to_zero_converge(tmp_path, scheme):
+    """Frames out to U/10 and back to exactly zero (at lam = 0.5, 1): every step converges,
+    the increments are not halved on towards the zero, and the strip ends undeformed (strain energy and monitored
+    force at round-off of their peaks) with its damage kept. The force level of the tests
+    is the norm of the current forces, so at zero it went to round-off: the staggered
+    scheme's last step ran 200 iterations without converging, the monolithic one halved
+    its increments 9 times and fell back to the staggered iteration
+    (staggered.LEVEL_FLOOR)."""
     mesh = _strip()
     _, amap = build_constraints(mesh, [Displacement.prescribed("right", x=1.0, z=0.0)])
     U = amap.expand(np.zeros(amap.n_free), 1.0)[:3 * mesh.n_vertices].reshape(-1, 3)
@@ -228,8 +231,11 @@ def test_frames_unloading_to_zero_converge(tmp_path):
     bc = DisplacementField("right", (str(tmp_path / "out.npy"), str(tmp_path / "zero.npy")),
                            components="xz", at=(0.5, 1.0))
     model = FractureModel(mesh, Section(T, MAT), FR, [Displacement.fixed("left"), bc])
-    res = run_fracture(model, 1.0, 2, FractureOptions(dlam_max=0.5))
+    res = run_fracture(model, 1.0, 2, FractureOptions(dlam_max=0.5, scheme=scheme))
     assert res.completed and res.column("lam")[-1] == pytest.approx(1.0)
+    # the increments are not halved on towards the zero (measured: 5 steps in both
+    # schemes; the monolithic scheme without the floor took 14, staggered fallback at the end)
+    assert len(res.history) - 1 <= 6, [(rec.lam, rec.cutbacks) for rec in res.history]
     assert all(rec.converged for rec in res.history), \
         [(rec.lam, rec.stagger_iterations) for rec in res.history]
     energy, force = res.column("strain_energy"), res.column("force")

@@ -42,7 +42,7 @@ from ..linsolve import Factorization, LinearSolver, make_general_solver
 from ..newton import TangentCache
 from ..shell.coupling import coupling_terms, element_columns
 from .model import FractureModel
-from .staggered import Attempt, _watch, stagger
+from .staggered import LEVEL_FLOOR, Attempt, _watch, stagger
 from .state import FractureOptions, FractureState
 
 log = logging.getLogger(__name__)
@@ -142,6 +142,10 @@ class CoupledSystem:
         # the frozen contact multipliers of the current Newton solve (None: no obstacles);
         # the Monolithic solver updates them between solves (gelshell.contact)
         self.contact_state = None
+        # the smallest force level of the tests (LEVEL_FLOOR times the largest level of
+        # the load path; the Monolithic solver sets it per increment): as in the staggered
+        # scheme, a load that unloads to zero must not take the tolerance to round-off
+        self.level_floor = 0.0
         self.set_bounds(None)
 
     def set_bounds(self, p_prev: np.ndarray | None) -> None:
@@ -172,6 +176,7 @@ class CoupledSystem:
         u = model.amap.expand(y, lam)
         pe = pf.element_field(p)
         E, r, level = model.forces(u, p, lam, self.contact_state)
+        level = max(level, self.level_floor)
         W = model.shell.driving_energy(u, pe)
         return self._finish(Hn, lam, y, q, u, p, pe, E, r, level, W)
 
@@ -418,10 +423,13 @@ class Monolithic:
                  fscale: float, can_cut: bool, watch: np.ndarray | None = None,
                  peak_level: float = 0.0) -> Attempt:
         """One increment from ``st`` to ``lam`` (arguments as for
-        :func:`~gelshell.fracture.staggered.stagger`; ``peak_level`` is used by the
-        staggered fallback only)."""
+        :func:`~gelshell.fracture.staggered.stagger`; ``peak_level``, the largest force
+        level of the load path, floors the force level of the tests at
+        :data:`~gelshell.fracture.staggered.LEVEL_FLOOR` times it, in Newton and in the
+        staggered fallback)."""
         if self.system is None or self.system.model is not model:
             self.system, self.fac = CoupledSystem(model), None
+        self.system.level_floor = LEVEL_FLOOR * peak_level
         if self.solver is None:
             self.solver = make_general_solver(opts.newton.linear_solver)
         if model.contact is not None and st.contact is not None:
@@ -695,6 +703,7 @@ class Monolithic:
         if not float(np.max(np.abs(p_star - pt.p))) <= opts.tol_p:
             return False
         E, r, level = cs.model.forces(pt.u, p_star, pt.lam, cs.contact_state)
+        level = max(level, cs.level_floor)
         rn = float(np.linalg.norm(cs.model.amap.reduce_vector(r)))
         if not rn <= opts.tol_r * level + opts.newton.atol:
             return False
