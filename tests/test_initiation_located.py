@@ -1,5 +1,5 @@
 """Crack initiation located between steps (gelshell.fracture.initiation,
-docs/phasefield.md#definitions): on the homogeneous strip, whose AT2 phase field p(stretch)
+docs/phasefield.md#locating-the-initiation): on the homogeneous strip, whose AT2 phase field p(stretch)
 is known in closed form (gelshell.phasefield.homogeneous_uniaxial_tension), the located
 initiation load is the closed form's to the stated tolerance whatever the step count, while
 the first cracked step's load is not."""
@@ -115,3 +115,31 @@ def test_summary_line_says_how_the_initiation_was_obtained() -> None:
     assert "interpolated in step 5's increment of 0.0005" in initiation_line(inside)
     old = {"step": 5, "lam": 0.727941}
     assert initiation_line(old) == "crack initiation at load factor 0.727941 (at step 5)"
+
+
+def test_located_initiation_is_the_same_resumed_and_without_kept_states() -> None:
+    """The located load does not depend on what the run keeps: a run with keep_states
+    off, and a run stopped by max_steps before the cracked step and continued from its
+    last state (restart entries included, as a checkpoint holds them), locate the
+    initiation at the uninterrupted run's load bit for bit (the first probe's estimate
+    uses the step before the last uncracked one; read from the kept states it was
+    missing in both: 0.6308236664 against 0.6308236684)."""
+    import dataclasses
+
+    from gelshell.fracture import FractureState
+
+    model, opts = strip(), options(RTOL)
+    full = run_fracture(model, 1.0, n_steps=17, options=opts)
+    assert full.initiation is not None and full.initiation.probes > 0
+    k = full.initiation.step
+    lean = run_fracture(model, 1.0, n_steps=17,
+                        options=dataclasses.replace(opts, keep_states=False))
+    cut = run_fracture(model, 1.0, n_steps=17, options=opts, max_steps=k - 1)
+    assert cut.initiation is None
+    ck = {key: np.asarray(v) for key, v in cut.state.to_arrays().items()}
+    more = run_fracture(model, 1.0, n_steps=17, options=opts,
+                        state=FractureState.from_arrays(ck))
+    for res in (lean, more):
+        assert res.initiation is not None and res.initiation.step == k
+        assert res.initiation.lam == full.initiation.lam
+        assert res.initiation.displacement == full.initiation.displacement

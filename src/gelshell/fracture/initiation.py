@@ -22,8 +22,10 @@ Each probe is an ordinary increment (the run's own increment solver, a fresh ins
 a fresh tangent cache), started from the uncracked end of the bracket, so that (a) the
 probes follow the loading path as a run with finer steps would (H = max over the path), and
 (b) the run's own steps, its cached tangents and its restart state are exactly those of a
-run without locating: history.csv and the checkpoints do not change, and a resumed run
-locates the same initiation from the same states.
+run without locating: history.csv (but for the cracked step's wall, which includes the
+probes' time) and the checkpoints do not change, and a resumed run locates the same
+initiation from the same states (the first estimate's earlier point is kept by the
+stepping and saved with it, not read from the kept states).
 
 The default tolerance (``FractureOptions.initiation_rtol`` = 2e-3 of the load path) is
 twice the default smallest increment: an initiation in an increment that the stepping had
@@ -131,14 +133,16 @@ def locate_initiation(model: FractureModel, opts: FractureOptions, solve: Solver
                       below: FractureState, y_below: np.ndarray, disp_below: float,
                       fnorm_below: float, above_lam: float, above: Attempt,
                       disp_above: float, watch: np.ndarray, tol: float,
-                      before: tuple[float, float] | None = None) -> Located:
+                      before: tuple[float, float] | None = None,
+                      peak_level: float = 0.0) -> Located:
     """Narrow [below.lam, above_lam] (the last uncracked step's state, y (n_free,), monitored
     displacement and force level; the first cracked step's load, attempt and displacement)
     to a width <= ``tol`` (> 0) in lam by probe increments of ``solve`` (a fresh increment
     solver of the run's scheme) from the uncracked end; ``watch`` (n,) the vertices that
     count; ``before`` (lam, min watched p - threshold) of the step before ``below`` (None:
-    unknown), for the first probe's quadratic estimate. See the module docstring for the
-    rules."""
+    unknown), for the first probe's quadratic estimate; ``peak_level`` the largest force
+    level of the load path up to ``below`` (the floor of the probes' tolerances, as the
+    run's steps have it). See the module docstring for the rules."""
     t0 = time.perf_counter()
     thr = opts.crack_threshold
     tan = TangentCache(make_solver(opts.newton.linear_solver))
@@ -179,13 +183,16 @@ def locate_initiation(model: FractureModel, opts: FractureOptions, solve: Solver
             guess = lo.y + (y_hi - lo.y) * ((x - lo.lam) / (hi.lam - lo.lam))
         else:
             guess = lo.y
-        att = solve(model, lo.state, x, guess, lo.y, opts, tan, lo.fnorm, True, watch)
+        att = solve(model, lo.state, x, guess, lo.y, opts, tan, lo.fnorm, True, watch,
+                    peak_level=peak_level)
         probes += 1
         newton += att.newton
         stagger += att.stagger
         cracked = att.first_crack is not None or att.status != "converged"
         if cracked:
-            disp = _disp(model, att, x, opts)
+            # an unconverged probe's iterate is no state: no displacement from it (the
+            # located value then falls back on the uncracked end's)
+            disp = _disp(model, att, x, opts) if att.status == "converged" else float("nan")
             v, pv = (att.first_crack[0], att.first_crack[1]) if att.first_crack else \
                 (None, float("nan"))
             hi = _End(x, _g(att.p, watch, thr) if att.first_crack else float("nan"), disp,

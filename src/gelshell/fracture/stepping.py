@@ -147,6 +147,9 @@ class _Stepper:
         dlam = abs(st.dlam) if st.dlam else abs(self.span) / max(n_steps, 1)
         self.dlam = float(np.clip(dlam, self.dmin, max(self.dmax, self.dmin)))
         self.new_ok = model.can_crack(opts)
+        # (lam, min p - threshold over new_ok) of the last two accepted states (None where
+        # no vertex may crack): the first initiation probe's estimate uses the older one
+        self.g_hist: list[tuple[float, float] | None] = [self._g(st)]
         rec, self.fnorm = _start_record(model, st, opts)
         self.fpeak = self.fnorm  # the largest force level so far (stagger's floor)
         self.st = st
@@ -163,6 +166,13 @@ class _Stepper:
         if self.restart:
             self._restore(self.restart, rec)
 
+    def _g(self, st: FractureState) -> tuple[float, float] | None:
+        """(lam, min p over the vertices that may crack - the crack threshold) of a state;
+        None when no vertex may crack."""
+        if not self.new_ok.any():
+            return None
+        return st.lam, float(np.min(st.p[self.new_ok])) - self.opts.crack_threshold
+
     def snapshot(self, rec: StepRecord) -> dict[str, np.ndarray]:
         """What the stepping carries from the accepted step ``rec`` to the next increment,
         as plain arrays (kept in ``FractureState.restart``, so in a checkpoint):
@@ -171,7 +181,8 @@ class _Stepper:
         reports the same reason), lam0 / lam_end (the run's load path; a state continued
         on another path does not use the rest), prev_lam / prev_y (the step before: the secant predictor),
         prev_smooth, fnorm (the force level), fpeak (the largest force level of the path),
-        stalls (unconverged steps in a row),
+        stalls (unconverged steps in a row), g_prev_lam / g_prev (the step before's
+        (lam, min p - threshold): a located initiation's first estimate),
         before_force (``rec.force``: the break test compares the next step with it),
         tan_y / tan_lam / tan_pe (where the cached mechanics tangent was assembled, if one
         is cached; with obstacles also tan_contact_* the multipliers it was assembled at:
@@ -191,6 +202,9 @@ class _Stepper:
                                   "before_force": rec.force}
         if self.prev is not None:
             out["prev_lam"], out["prev_y"] = self.prev
+        g_prev = self.g_hist[0] if len(self.g_hist) == 2 else None
+        if g_prev is not None:
+            out["g_prev_lam"], out["g_prev"] = g_prev
         org = self.tan.origin
         if self.tan.fac is not None and org is not None:
             out["tan_y"], out["tan_lam"] = org[1], org[2]
@@ -214,6 +228,8 @@ class _Stepper:
         # a state saved before fpeak was kept: its own force level is the largest known
         self.fpeak = float(r["fpeak"]) if "fpeak" in r else self.fnorm
         self.stalls = int(r["stalls"])
+        if "g_prev_lam" in r:
+            self.g_hist = [(float(r["g_prev_lam"]), float(r["g_prev"])), self.g_hist[-1]]
         # the record of the starting state stands for the step it was saved at
         rec.force = float(r["before_force"])
 
@@ -299,7 +315,8 @@ class _Stepper:
         """Make the attempt the new state; its record (initiation and broken included),
         and the next increment size."""
         model, opts, old = self.model, self.opts, self.st
-        fnorm_old, y_old = self.fnorm, self.y  # the uncracked end of a located initiation
+        # the uncracked end of a located initiation
+        fnorm_old, fpeak_old, y_old = self.fnorm, self.fpeak, self.y
         self.cuts = 0
         self.prev = (old.lam, self.y)
         self.prev_smooth = not att.running and att.dp <= opts.dp_target * 2
@@ -323,7 +340,8 @@ class _Stepper:
             model.breaks_at(rec, self.history[-1], st, opts, u=att.u)
         rec.broken = bool(self.broken_by)
         if self.initiation is None and not st.initiated and att.first_crack is not None:
-            self._initiate(st, rec, att, (old, y_old, fnorm_old))
+            self._initiate(st, rec, att, (old, y_old, fnorm_old, fpeak_old))
+        self.g_hist = [self.g_hist[-1], self._g(st)]
         st.dlam = self.sign * self._next_size(att)
         # unconverged steps in a row (stop_after ends the run after max_unconverged)
         self.stalls = 0 if rec.broken or att.status != "stalled" else self.stalls + 1
@@ -344,10 +362,11 @@ class _Stepper:
         return rec
 
     def _initiate(self, st: FractureState, rec: StepRecord, att: Attempt,
-                  below: tuple[FractureState, np.ndarray, float]) -> None:
+                  below: tuple[FractureState, np.ndarray, float, float]) -> None:
         """Crack initiation at this step: where the first vertex cracked, and where H
         peaks; its load and monitored displacement located between the step before
-        (``below``: its state, y and force level) and this one to ``initiation_rtol`` of
+        (``below``: its state, y, force level and the largest force level of the path up
+        to it) and this one to ``initiation_rtol`` of
         the load path (:func:`~gelshell.fracture.initiation.locate_initiation`; its time is
         added to the step's wall, its iterations are not the step's)."""
         assert att.first_crack is not None
@@ -358,15 +377,15 @@ class _Stepper:
             float("nan"), 0
         tol = self.opts.initiation_rtol * abs(self.span)
         if tol > 0.0:
-            old, y_old, fnorm_old = below
-            # the step before ``old`` (kept states only), for the first probe's estimate
-            prior = self.states[-2] if len(self.states) >= 2 and self.new_ok.any() else None
-            before = None if prior is None else \
-                (prior.lam, float(np.min(prior.p[self.new_ok])) - self.opts.crack_threshold)
+            old, y_old, fnorm_old, fpeak_old = below
+            # the step before ``old``, for the first probe's estimate (kept by the stepper,
+            # not read from the kept states: the same with keep_states off and after a
+            # resume)
+            before = self.g_hist[0] if len(self.g_hist) == 2 else None
             loc = locate_initiation(
                 self.model, self.opts, _increment_solver(self.opts), old, y_old,
                 self.history[-1].displacement_monitor, fnorm_old, st.lam, att,
-                rec.displacement_monitor, self.new_ok, tol, before)
+                rec.displacement_monitor, self.new_ok, tol, before, peak_level=fpeak_old)
             # no probe: the step's increment was already within the tolerance
             lam, disp = loc.lam, loc.displacement
             how = "cut back" if loc.probes else "interpolated"
