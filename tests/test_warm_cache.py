@@ -52,6 +52,7 @@ def test_a_second_run_on_a_warm_cache_compiles_nothing(scheme: str) -> None:
             counts[event] += 1
 
     before = numba_signatures()
+    assert before > 0  # the first run compiled the numba kernels: the count can change
     jax.monitoring.register_event_duration_secs_listener(listener)
     try:
         second = run_fracture(strip(), 1.0, 2, opts)

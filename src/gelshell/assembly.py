@@ -97,20 +97,18 @@ def product_map(L: sp.spmatrix, rows: np.ndarray, cols: np.ndarray, R: sp.spmatr
     once a call is one sparse matrix-vector product."""
     L, R = sp.csc_matrix(L), sp.csr_matrix(R)
     rows, cols = np.asarray(rows, np.int64), np.asarray(cols, np.int64)
-    k = np.arange(len(rows), dtype=np.int64)
 
-    def expand(ptr: np.ndarray, idx: np.ndarray, at: np.ndarray, k: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray]:
-        """(positions in idx, owner) of every stored entry of the lines ``at`` (one line per
-        k): line at[j] contributes ptr[at[j]]..ptr[at[j] + 1] - 1, each owned by k[j]."""
+    def expand(ptr: np.ndarray, at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(positions in the index/data arrays, owner) of every stored entry of the lines
+        ``at``: line at[j] contributes ptr[at[j]]..ptr[at[j] + 1] - 1, each owned by j."""
         cnt = ptr[at + 1] - ptr[at]
         owner = np.repeat(np.arange(len(at)), cnt)
         start = np.repeat(ptr[at] - (np.cumsum(cnt) - cnt), cnt)
         return start + np.arange(len(owner)), owner
 
-    pos_l, own = expand(L.indptr.astype(np.int64), L.indices, rows, k)  # column a of L
-    i, cl, k1 = L.indices[pos_l].astype(np.int64), L.data[pos_l], k[own]
-    pos_r, own2 = expand(R.indptr.astype(np.int64), R.indices, cols[k1], k1)  # row b of R
+    pos_l, k1 = expand(L.indptr.astype(np.int64), rows)  # column a of L
+    i, cl = L.indices[pos_l].astype(np.int64), L.data[pos_l]
+    pos_r, own2 = expand(R.indptr.astype(np.int64), cols[k1])  # row b of R
     j = R.indices[pos_r].astype(np.int64)
     coef = cl[own2] * R.data[pos_r]
     n_cols = R.shape[1]

@@ -239,7 +239,7 @@ def newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam: float,
         if _stagnates(res, shifted, options.stagnation):
             res.reason = (f"stagnated: {options.stagnation} shifted iterations without a "
                           f"smaller residual (|r| = {rn:.3e}, smallest "
-                          f"{min(res.residuals[1:]):.3e}, tolerance {tol:.3e})")
+                          f"{min(res.residuals):.3e}, tolerance {tol:.3e})")
             break
     else:
         res.reason = f"no convergence in {options.max_iter} iterations (|r| = {rn:.3e}, " \

@@ -47,7 +47,8 @@ Definitions (documented in docs/phasefield.md):
   load and monitored displacement are located between that step and the one before to
   ``initiation_rtol`` of the load path by extra increments
   (:mod:`~gelshell.fracture.initiation`), so that they do not depend on the step sizes
-  (the step's own values are kept beside them). The initiation also records where the driving energy H peaks at that step (``driving_*``):
+  (the step's own values are kept beside them). The initiation also records where the
+  driving energy H peaks at that step (``driving_*``):
   where p is nearly flat over a region (damage that is diffuse on the scale of l, e.g. a
   glued sensor whose strain is imposed by its substrate) the smallest p can sit anywhere
   in it, and the peak of H says where the driving force concentrates;
