@@ -339,6 +339,39 @@ def test_capsule_plates_run_continued_from_its_last_state_is_bit_for_bit():
     np.testing.assert_array_equal(more.state.u, full.state.u)
 
 
+def test_capsule_shear_bonded_run_continued_from_its_last_state_is_bit_for_bit():
+    """capsule-shear (bonded plates, half-turn cut) on a coarse quarter (h = 0.14 R): a run
+    stopped by max_steps in the squeeze and continued from its last state's arrays (as a
+    checkpoint holds them) takes the uninterrupted run's remaining steps, into the slide,
+    bit for bit: the force, u, p and the whole contact state (the bonded set, its anchors
+    and multipliers), so the bonded pairs and their anchors are part of the restart."""
+    from gelshell.fracture import FractureState, run_fracture
+    from gelshell.run import _options
+
+    # (measured: steps at lam 0.08, 0.2, 0.28, 0.3 (the end of the squeeze), 0.32 (a slide
+    # of 0.013 R); 18 vertices bonded at the cut, 38 at the end)
+    over = ["geometry.params.size=0.14", "solver.lam_end=0.32", "solver.steps=2",
+            "solver.dlam_max=0.3"]
+    full, mesh, cfg, model = _capsule_run("capsule-shear", over)
+    assert full.completed and full.history[-1].lam > 0.3  # into the slide
+    opts = _options(cfg)
+    cut = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts, max_steps=3)
+    ck = {k: np.asarray(v) for k, v in cut.state.to_arrays().items()}
+    assert ck["contact_stuck"].any() and cut.state.lam < 0.3  # bonded, in the squeeze
+    more = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts,
+                        state=FractureState.from_arrays(ck))
+    assert [r.step for r in more.history] == [r.step for r in full.history[3:]]
+    np.testing.assert_array_equal(more.column("force"), full.column("force")[3:])
+    assert full.column("force")[-1] > 0  # the plate drags along the slide
+    a, b = more.state, full.state
+    np.testing.assert_array_equal(a.u, b.u)
+    np.testing.assert_array_equal(a.p, b.p)
+    for k in ("stuck", "anchor", "lam_n", "mu_t"):
+        np.testing.assert_array_equal(getattr(a.contact, k), getattr(b.contact, k))
+    # the continued steps bond more vertices (the bonded set is not frozen at the cut)
+    assert b.contact.stuck.sum() > ck["contact_stuck"].sum()
+
+
 @pytest.mark.parametrize("size", [0.14])
 def test_monolithic_scheme_updates_the_multipliers_as_the_staggered_one(size):
     """The monolithic scheme with contact (Uzawa updates between its Newton solves)
