@@ -398,6 +398,48 @@ def test_monolithic_scheme_updates_the_multipliers_as_the_staggered_one(size):
     assert out["staggered"] > 0
 
 
+def test_monolithic_scheme_with_bonded_plates_and_the_half_turn_cut_gives_the_staggered_answer():
+    """capsule-shear (bonded plates, half-turn cut) on a coarse quarter (h = 0.14 R), the
+    start of the squeeze (lam <= 0.04, tol_r = 1e-6): at the load levels both schemes
+    visit, the bonded sets are the same and nothing penetrates; before new vertices bond
+    (only the pole, bonded from lam = 0) the plate's normal force agrees to the staggered
+    tolerance 1e-4 (measured 3e-6); after the same bonding step (0.02 -> 0.03: three
+    vertices bond) the normal force agrees to 1e-3 (measured 1.8e-4 at 0.03, 7e-5 at
+    0.04) and the tangential force (the bonded patch holding the membrane) to 3e-3 of
+    the normal force (measured 1.9e-3 at 0.03, where it is 2e-3 of the normal force,
+    and 1.0e-3 at 0.04, where it is 1.2 times it) (~5 s after compilation).
+    Why not to 1e-4 once vertices bond, and why the same bonding step: a bonded pair is
+    anchored where it is at the Uzawa update in which it first presses (docs/contact.md),
+    i.e. at an iterate of the scheme, so the anchors and the tangential force depend on
+    the load steps and on the iterates: measured, the monolithic scheme cuts the
+    increment 0.025 -> 0.05 to 0.0375 (its first iterate pushes p by > dp_cut), and with
+    those different steps the tangential force at lam = 0.05 is 2.2e-5 against the
+    staggered 1.2e-7."""
+    out = {}
+    for scheme, dlam in (("staggered", 0.01), ("monolithic", 0.02)):
+        res, mesh, cfg, model = _capsule_run("capsule-shear", [
+            "geometry.params.size=0.14", "solver.lam_end=0.04", "solver.steps=2",
+            f"solver.dlam_max={dlam}", f"solver.scheme={scheme}", "solver.tol_r=1e-6"])
+        assert res.completed
+        t = cfg.parts[0].thickness
+        for st in res.states:
+            assert model.contact.gaps(st.u, st.lam).min() > -1e-6 * t
+        out[scheme] = {round(r.lam, 9): (r.obstacles["plate"], st.contact.stuck)
+                       for r, st in zip(res.history, res.states)}
+    a, b = out["staggered"], out["monolithic"]
+    common = sorted(set(a) & set(b))
+    assert common[-2:] == [0.03, 0.04]
+    assert a[0.02][1].sum() == 1 and a[0.03][1].sum() > 1  # new bonds in 0.02 -> 0.03
+    for lam in common:
+        (na, ta, *_), sa = a[lam]
+        (nb, tb, *_), sb = b[lam]
+        bonding = sa.sum() > 1  # vertices bonded in the run, not only the pole
+        assert nb == pytest.approx(na, rel=1e-3 if bonding else 1e-4), lam
+        assert abs(tb - ta) <= 3e-3 * na, lam
+        np.testing.assert_array_equal(sa, sb)
+    assert a[0.04][0][1] > 0.5 * a[0.04][0][0]  # a real tangential force to compare
+
+
 def _capsule_run(name: str, overrides: list[str]):
     """A built-in capsule configuration run as `gelshell run` runs it (without files):
     (result, mesh, config)."""
