@@ -696,3 +696,46 @@ def test_contact_energy_gradient_and_hessian_are_consistent(shape, inside, frict
                            / (2 * eps) for i in dofs])
     np.testing.assert_allclose(K.toarray()[np.ix_(dofs, dofs)], Kfd[dofs],
                                rtol=1e-4, atol=1e-6 * np.abs(Kfd).max())
+
+
+def test_obstacle_run_draws_its_contact_forces_and_an_obstacle_load_curve(tmp_path,
+                                                                          monkeypatch):
+    """A run with an obstacle (capsule-compression, coarse, two steps) writes
+    contact_forces.png, a picture that is not blank, whose curves are the plate's normal
+    and tangential forces of history.csv against its travel, and its load curve's axes
+    name the obstacle's travel and contact force (labels and data, not pixels) (~5 s)."""
+    import gelshell.plots as plots
+    from gelshell.config import load_config
+    from gelshell.examples import example_path
+    from gelshell.pictures import draw_pictures
+    from gelshell.results import read_history
+    from gelshell.run import run_config
+    from PIL import Image
+
+    cfg = load_config(example_path("capsule-compression"),
+                      ["geometry.params.size=0.14", "solver.lam_end=0.05",
+                       "solver.steps=2", "solver.dlam_max=0.025"])
+    out = tmp_path / "res"
+    run_config(cfg, out, quiet=True, pictures=False)
+    rows = read_history(out / "history.csv")
+    calls = []
+    real = plots.plot_curves
+    monkeypatch.setattr(plots, "plot_curves", lambda *a, **k: calls.append((a, k))
+                        or real(*a, **k))
+    monkeypatch.setattr(plots, "plot_field", lambda *a, **k: a[3])
+    monkeypatch.setattr(plots, "plot_fields", lambda *a, **k: a[2])
+    written = draw_pictures(out, levels=[], renderer="matplotlib")
+    assert out / "contact_forces.png" in written
+    img = np.asarray(Image.open(out / "contact_forces.png").convert("L"), float)
+    assert img.std() > 1.0  # not blank
+    by_file = {a[1].name: (a, k) for a, k in calls}
+    (curves, _), k = by_file["contact_forces.png"]
+    assert [c[0] for c in curves] == ["plate: normal", "plate: tangential"]
+    travel = [r["obstacle_plate_travel"] for r in rows]
+    for (_, x, y), part in zip(curves, ("normal", "tangential")):
+        np.testing.assert_array_equal(x, travel)
+        np.testing.assert_array_equal(y, [r[f"obstacle_plate_{part}"] for r in rows])
+    assert max(travel) == pytest.approx(0.3 * 0.05) and max(curves[0][2]) > 0
+    assert "travel" in k["xlabel"] and "contact force" in k["ylabel"]
+    (_, k), = [v for n, v in by_file.items() if n == "force_displacement.png"]
+    assert "travel of plate" in k["xlabel"] and "contact force of plate" in k["ylabel"]
