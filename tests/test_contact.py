@@ -511,6 +511,44 @@ def test_capsule_compression_thicker_cracks_in_the_contact_region():
     assert n_in[peak] > 20 and n_in[k - 1] < n_in[peak]  # the centre lifted off
 
 
+def _polar_deg(x) -> np.ndarray:
+    x = np.atleast_2d(np.asarray(x, float))
+    return np.degrees(np.arccos(x[:, 2] / np.linalg.norm(x, axis=1)))
+
+
+def test_capsule_compression_damage_moves_from_the_pole_to_the_nearest_hole():
+    """The default suite's counterpart of the slow coarse run's crack at a hole: on a
+    coarser eighth (h = 0.1 R, 561 triangles) squeezed to u/R = 0.075 (a quarter of the
+    travel; the stepping takes 7 steps of 0.0075-0.01125 R), the least intact vertex is
+    the pole while the edge of the plate's contact region is far from the holes (u/R <=
+    0.06, edge polar angle < 20 deg; measured: the pole up to u/R = 0.064, min p 0.90)
+    and then moves to the rim of the hole nearest the pole (within l of it at u/R =
+    0.075, measured on it, min p 0.85; its rim from polar angle 27.5 deg), as on the
+    h = 0.05 R mesh at u/R = 0.0625 (docs/seed_devices.md; with steps of 0.0075 R: the
+    pole up to 0.06, 0.8 l from the rim at 0.0675, on it at 0.075, and the same on
+    h = 0.08 R, 844 triangles) (~5-10 s)."""
+    res, mesh, cfg, model = _capsule_run("capsule-compression", [
+        "geometry.params.size=0.1", "solver.lam_end=0.25", "solver.steps=5",
+        "solver.dlam_max=0.05"])
+    assert res.completed
+    l = cfg.parts[0].l
+    holes = [k for k in mesh.vertex_sets if k.startswith("hole_")]
+    near = min(holes, key=lambda k: _polar_deg(mesh.points[mesh.vertex_sets[k]]).min())
+    rim = mesh.points[mesh.vertex_sets[near]]
+    assert _polar_deg(rim).min() > 25.0  # the first ring, not a hole at the pole
+    u = 0.3 * res.column("lam")
+    for r, st, ur in zip(res.history[1:], res.states[1:], u[1:]):
+        x = np.asarray(r.min_p_point)
+        touching = model.contact.v[st.contact.lam_n > 0]
+        edge = _polar_deg(mesh.points[touching]).max()
+        if ur <= 0.06 + 1e-9:
+            assert _polar_deg(x)[0] < 1.0 and edge < 20.0, ur  # the pole, edge far
+        elif ur >= 0.075 - 1e-9:
+            assert np.linalg.norm(rim - x, axis=1).min() < l, ur  # the hole's rim
+    assert u[-1] == pytest.approx(0.075) and res.history[-1].min_p < 0.9
+    assert (u <= 0.06 + 1e-9).sum() >= 4  # the pole stage was sampled
+
+
 def test_capsule_shear_bonded_plates_drag_the_capsule():
     """capsule-shear (bonded plates) on a coarse quarter (h = 0.14 R), squeezed by a
     shallow 0.05 R (SHALLOW: up to lam = 0.2, the bonding mechanics without the deep
