@@ -339,6 +339,39 @@ def test_capsule_plates_run_continued_from_its_last_state_is_bit_for_bit():
     np.testing.assert_array_equal(more.state.u, full.state.u)
 
 
+def test_capsule_shear_bonded_run_continued_from_its_last_state_is_bit_for_bit():
+    """capsule-shear (bonded plates, half-turn cut) on a coarse quarter (h = 0.14 R): a run
+    stopped by max_steps in the squeeze and continued from its last state's arrays (as a
+    checkpoint holds them) takes the uninterrupted run's remaining steps, into the slide,
+    bit for bit: the force, u, p and the whole contact state (the bonded set, its anchors
+    and multipliers), so the bonded pairs and their anchors are part of the restart."""
+    from gelshell.fracture import FractureState, run_fracture
+    from gelshell.run import _options
+
+    # (measured: steps at lam 0.08, 0.2, 0.28, 0.3 (the end of the squeeze), 0.32 (a slide
+    # of 0.013 R); 18 vertices bonded at the cut, 38 at the end)
+    over = ["geometry.params.size=0.14", "solver.lam_end=0.32", "solver.steps=2",
+            "solver.dlam_max=0.3"]
+    full, mesh, cfg, model = _capsule_run("capsule-shear", over)
+    assert full.completed and full.history[-1].lam > 0.3  # into the slide
+    opts = _options(cfg)
+    cut = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts, max_steps=3)
+    ck = {k: np.asarray(v) for k, v in cut.state.to_arrays().items()}
+    assert ck["contact_stuck"].any() and cut.state.lam < 0.3  # bonded, in the squeeze
+    more = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts,
+                        state=FractureState.from_arrays(ck))
+    assert [r.step for r in more.history] == [r.step for r in full.history[3:]]
+    np.testing.assert_array_equal(more.column("force"), full.column("force")[3:])
+    assert full.column("force")[-1] > 0  # the plate drags along the slide
+    a, b = more.state, full.state
+    np.testing.assert_array_equal(a.u, b.u)
+    np.testing.assert_array_equal(a.p, b.p)
+    for k in ("stuck", "anchor", "lam_n", "mu_t"):
+        np.testing.assert_array_equal(getattr(a.contact, k), getattr(b.contact, k))
+    # the continued steps bond more vertices (the bonded set is not frozen at the cut)
+    assert b.contact.stuck.sum() > ck["contact_stuck"].sum()
+
+
 @pytest.mark.parametrize("size", [0.14])
 def test_monolithic_scheme_updates_the_multipliers_as_the_staggered_one(size):
     """The monolithic scheme with contact (Uzawa updates between its Newton solves)
@@ -363,6 +396,48 @@ def test_monolithic_scheme_updates_the_multipliers_as_the_staggered_one(size):
         out[scheme] = res.history[-1].force
     assert out["monolithic"] == pytest.approx(out["staggered"], rel=1e-4)
     assert out["staggered"] > 0
+
+
+def test_monolithic_scheme_with_bonded_plates_and_the_half_turn_cut_gives_the_staggered_answer():
+    """capsule-shear (bonded plates, half-turn cut) on a coarse quarter (h = 0.14 R), the
+    start of the squeeze (lam <= 0.04, tol_r = 1e-6): at the load levels both schemes
+    visit, the bonded sets are the same and nothing penetrates; before new vertices bond
+    (only the pole, bonded from lam = 0) the plate's normal force agrees to the staggered
+    tolerance 1e-4 (measured 3e-6); after the same bonding step (0.02 -> 0.03: three
+    vertices bond) the normal force agrees to 1e-3 (measured 1.8e-4 at 0.03, 7e-5 at
+    0.04) and the tangential force (the bonded patch holding the membrane) to 3e-3 of
+    the normal force (measured 1.9e-3 at 0.03, where it is 2e-3 of the normal force,
+    and 1.0e-3 at 0.04, where it is 1.2 times it) (~5 s after compilation).
+    Why not to 1e-4 once vertices bond, and why the same bonding step: a bonded pair is
+    anchored where it is at the Uzawa update in which it first presses (docs/contact.md),
+    i.e. at an iterate of the scheme, so the anchors and the tangential force depend on
+    the load steps and on the iterates: measured, the monolithic scheme cuts the
+    increment 0.025 -> 0.05 to 0.0375 (its first iterate pushes p by > dp_cut), and with
+    those different steps the tangential force at lam = 0.05 is 2.2e-5 against the
+    staggered 1.2e-7."""
+    out = {}
+    for scheme, dlam in (("staggered", 0.01), ("monolithic", 0.02)):
+        res, mesh, cfg, model = _capsule_run("capsule-shear", [
+            "geometry.params.size=0.14", "solver.lam_end=0.04", "solver.steps=2",
+            f"solver.dlam_max={dlam}", f"solver.scheme={scheme}", "solver.tol_r=1e-6"])
+        assert res.completed
+        t = cfg.parts[0].thickness
+        for st in res.states:
+            assert model.contact.gaps(st.u, st.lam).min() > -1e-6 * t
+        out[scheme] = {round(r.lam, 9): (r.obstacles["plate"], st.contact.stuck)
+                       for r, st in zip(res.history, res.states)}
+    a, b = out["staggered"], out["monolithic"]
+    common = sorted(set(a) & set(b))
+    assert common[-2:] == [0.03, 0.04]
+    assert a[0.02][1].sum() == 1 and a[0.03][1].sum() > 1  # new bonds in 0.02 -> 0.03
+    for lam in common:
+        (na, ta, *_), sa = a[lam]
+        (nb, tb, *_), sb = b[lam]
+        bonding = sa.sum() > 1  # vertices bonded in the run, not only the pole
+        assert nb == pytest.approx(na, rel=1e-3 if bonding else 1e-4), lam
+        assert abs(tb - ta) <= 3e-3 * na, lam
+        np.testing.assert_array_equal(sa, sb)
+    assert a[0.04][0][1] > 0.5 * a[0.04][0][0]  # a real tangential force to compare
 
 
 def _capsule_run(name: str, overrides: list[str]):
@@ -434,6 +509,44 @@ def test_capsule_compression_thicker_cracks_in_the_contact_region():
     assert np.arccos(x[2] / np.linalg.norm(x)) < 0.2
     n_in = [r.obstacles["plate"][4] for r in res.history]
     assert n_in[peak] > 20 and n_in[k - 1] < n_in[peak]  # the centre lifted off
+
+
+def _polar_deg(x) -> np.ndarray:
+    x = np.atleast_2d(np.asarray(x, float))
+    return np.degrees(np.arccos(x[:, 2] / np.linalg.norm(x, axis=1)))
+
+
+def test_capsule_compression_damage_moves_from_the_pole_to_the_nearest_hole():
+    """The default suite's counterpart of the slow coarse run's crack at a hole: on a
+    coarser eighth (h = 0.1 R, 561 triangles) squeezed to u/R = 0.075 (a quarter of the
+    travel; the stepping takes 7 steps of 0.0075-0.01125 R), the least intact vertex is
+    the pole while the edge of the plate's contact region is far from the holes (u/R <=
+    0.06, edge polar angle < 20 deg; measured: the pole up to u/R = 0.064, min p 0.90)
+    and then moves to the rim of the hole nearest the pole (within l of it at u/R =
+    0.075, measured on it, min p 0.85; its rim from polar angle 27.5 deg), as on the
+    h = 0.05 R mesh at u/R = 0.0625 (docs/seed_devices.md; with steps of 0.0075 R: the
+    pole up to 0.06, 0.8 l from the rim at 0.0675, on it at 0.075, and the same on
+    h = 0.08 R, 844 triangles) (~5-10 s)."""
+    res, mesh, cfg, model = _capsule_run("capsule-compression", [
+        "geometry.params.size=0.1", "solver.lam_end=0.25", "solver.steps=5",
+        "solver.dlam_max=0.05"])
+    assert res.completed
+    l = cfg.parts[0].l
+    holes = [k for k in mesh.vertex_sets if k.startswith("hole_")]
+    near = min(holes, key=lambda k: _polar_deg(mesh.points[mesh.vertex_sets[k]]).min())
+    rim = mesh.points[mesh.vertex_sets[near]]
+    assert _polar_deg(rim).min() > 25.0  # the first ring, not a hole at the pole
+    u = 0.3 * res.column("lam")
+    for r, st, ur in zip(res.history[1:], res.states[1:], u[1:]):
+        x = np.asarray(r.min_p_point)
+        touching = model.contact.v[st.contact.lam_n > 0]
+        edge = _polar_deg(mesh.points[touching]).max()
+        if ur <= 0.06 + 1e-9:
+            assert _polar_deg(x)[0] < 1.0 and edge < 20.0, ur  # the pole, edge far
+        elif ur >= 0.075 - 1e-9:
+            assert np.linalg.norm(rim - x, axis=1).min() < l, ur  # the hole's rim
+    assert u[-1] == pytest.approx(0.075) and res.history[-1].min_p < 0.9
+    assert (u <= 0.06 + 1e-9).sum() >= 4  # the pole stage was sampled
 
 
 def test_capsule_shear_bonded_plates_drag_the_capsule():
@@ -621,3 +734,46 @@ def test_contact_energy_gradient_and_hessian_are_consistent(shape, inside, frict
                            / (2 * eps) for i in dofs])
     np.testing.assert_allclose(K.toarray()[np.ix_(dofs, dofs)], Kfd[dofs],
                                rtol=1e-4, atol=1e-6 * np.abs(Kfd).max())
+
+
+def test_obstacle_run_draws_its_contact_forces_and_an_obstacle_load_curve(tmp_path,
+                                                                          monkeypatch):
+    """A run with an obstacle (capsule-compression, coarse, two steps) writes
+    contact_forces.png, a picture that is not blank, whose curves are the plate's normal
+    and tangential forces of history.csv against its travel, and its load curve's axes
+    name the obstacle's travel and contact force (labels and data, not pixels) (~5 s)."""
+    import gelshell.plots as plots
+    from gelshell.config import load_config
+    from gelshell.examples import example_path
+    from gelshell.pictures import draw_pictures
+    from gelshell.results import read_history
+    from gelshell.run import run_config
+    from PIL import Image
+
+    cfg = load_config(example_path("capsule-compression"),
+                      ["geometry.params.size=0.14", "solver.lam_end=0.05",
+                       "solver.steps=2", "solver.dlam_max=0.025"])
+    out = tmp_path / "res"
+    run_config(cfg, out, quiet=True, pictures=False)
+    rows = read_history(out / "history.csv")
+    calls = []
+    real = plots.plot_curves
+    monkeypatch.setattr(plots, "plot_curves", lambda *a, **k: calls.append((a, k))
+                        or real(*a, **k))
+    monkeypatch.setattr(plots, "plot_field", lambda *a, **k: a[3])
+    monkeypatch.setattr(plots, "plot_fields", lambda *a, **k: a[2])
+    written = draw_pictures(out, levels=[], renderer="matplotlib")
+    assert out / "contact_forces.png" in written
+    img = np.asarray(Image.open(out / "contact_forces.png").convert("L"), float)
+    assert img.std() > 1.0  # not blank
+    by_file = {a[1].name: (a, k) for a, k in calls}
+    (curves, _), k = by_file["contact_forces.png"]
+    assert [c[0] for c in curves] == ["plate: normal", "plate: tangential"]
+    travel = [r["obstacle_plate_travel"] for r in rows]
+    for (_, x, y), part in zip(curves, ("normal", "tangential")):
+        np.testing.assert_array_equal(x, travel)
+        np.testing.assert_array_equal(y, [r[f"obstacle_plate_{part}"] for r in rows])
+    assert max(travel) == pytest.approx(0.3 * 0.05) and max(curves[0][2]) > 0
+    assert "travel" in k["xlabel"] and "contact force" in k["ylabel"]
+    (_, k), = [v for n, v in by_file.items() if n == "force_displacement.png"]
+    assert "travel of plate" in k["xlabel"] and "contact force of plate" in k["ylabel"]
