@@ -618,7 +618,7 @@ def test_capsule_shear_deep_squeeze_damages_the_first_ring_of_holes():
     the rim of a first-ring hole, the two (hole_0, hole_12: mirror images about x = 0,
     which the squeeze does not tell apart) equally damaged: the pre-damage from which the
     slide cracks a hole (docs/seed_devices.md; the shallow squeeze of session 9 leaves
-    the least intact vertex inside the bonded region: the +x edge test below). Which of
+    the least intact vertex inside the bonded region: the +x edge test above). Which of
     the two holes the slide then cracks needs h < l (the slow test)."""
     res, mesh, cfg, model = _capsule_run("capsule-shear", [
         "geometry.params.size=0.14", "solver.lam_end=0.3", "solver.steps=3",
@@ -660,6 +660,8 @@ def test_capsule_shear_coarse_run_cracks_at_a_hole():
     assert min(np.linalg.norm(r - xs, axis=1).min() for r in rims) < 0.5 * l
     p = res.states[ini.step].p
     assert p[mesh.vertex_sets["hole_0"]].min() > 0.3  # the leading hole still holds
+    f = res.column("force")
+    assert f[-1] < f[:ini.step].max()  # the running crack lowered the force
 
 
 @pytest.mark.slow
