@@ -68,23 +68,17 @@ def _unscaled(ha, hb) -> list[str]:
     return out
 
 
-def test_the_same_run_in_mm_and_in_m(tmp_path):
-    """One step, before the crack (the default suite's version)."""
-    m, (ra, rb), (ha, hb), units = _runs_in_mm_and_m(tmp_path, 0.1, 1)
+@pytest.mark.parametrize("lam_end, steps, rows", [
+    pytest.param(0.1, 1, 2, id="one-step"),  # before the crack (the default suite's version)
+    pytest.param(0.8, 2, 3, id="cracking", marks=pytest.mark.slow),  # the phase field too
+])
+def test_the_same_run_in_mm_and_in_m(tmp_path, lam_end, steps, rows):
+    """The run in mm and in m: one step before the crack (default suite), or two steps to
+    the crack (slow: the phase field's solution scales too)."""
+    m, (ra, rb), (ha, hb), units = _runs_in_mm_and_m(tmp_path, lam_end, steps)
     assert m.count("e-0") == 4 and 'length = "m"' in m
     assert ra.status == rb.status
-    assert len(ha) == len(hb) >= 2
-    assert _unscaled(ha, hb) == []
-    assert units == M_UNITS
-
-
-@pytest.mark.slow
-def test_the_same_cracking_run_in_mm_and_in_m(tmp_path):
-    """Two steps to the crack: the phase field's solution scales too."""
-    m, (ra, rb), (ha, hb), units = _runs_in_mm_and_m(tmp_path, 0.8, 2)
-    assert m.count("e-0") == 4 and 'length = "m"' in m
-    assert ra.status == rb.status
-    assert len(ha) == len(hb) >= 3
+    assert len(ha) == len(hb) >= rows
     assert _unscaled(ha, hb) == []
     assert units == M_UNITS
 
