@@ -53,7 +53,7 @@ from ..linsolve import make_solver
 from ..newton import TangentCache
 from .model import FractureModel
 from .staggered import Attempt
-from .state import FractureOptions, FractureState
+from .state import NO_ITERATIONS, FractureOptions, FractureState
 
 log = logging.getLogger(__name__)
 
@@ -236,6 +236,5 @@ def _disp(model: FractureModel, att: Attempt, lam: float, opts: FractureOptions)
         return float("nan")
     st = FractureState(lam=lam, u=att.u, p=att.p, H=att.H,
                        contact=att.contact)  # type: ignore[arg-type]
-    info = dict(newton_iterations=0, tangents=0, stagger_iterations=0, cutbacks=0, dp=0.0,
-                running=False, converged=True, broken=False, wall=0.0)
-    return float(model.record(0, st, att.r, att.E, att.rn, info, opts).displacement_monitor)
+    return float(model.record(0, st, att.r, att.E, att.rn, NO_ITERATIONS,
+                              opts).displacement_monitor)

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Mapping
+from types import MappingProxyType
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -149,6 +150,13 @@ class FractureState:
                    initiated=bool(d["initiated"]), peak_force=float(d["peak_force"]),
                    peak_lam=float(d["peak_lam"]), restart=restart,
                    contact=ContactState.from_arrays(d))
+
+
+#: the solver counts of a record that took no iterations (the starting state, a probe's
+#: monitored displacement): the ``info`` of :meth:`FractureModel.record`
+NO_ITERATIONS: Mapping[str, Any] = MappingProxyType(dict(
+    newton_iterations=0, tangents=0, stagger_iterations=0, cutbacks=0, dp=0.0,
+    running=False, converged=True, broken=False, wall=0.0))
 
 
 @dataclass

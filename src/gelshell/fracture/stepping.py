@@ -19,7 +19,8 @@ from .initiation import locate_initiation
 from .model import FractureModel
 from .monolithic import Monolithic
 from .staggered import Attempt, stagger
-from .state import FractureOptions, FractureResult, FractureState, Initiation, StepRecord
+from .state import (NO_ITERATIONS, FractureOptions, FractureResult, FractureState, Initiation,
+                    StepRecord)
 
 log = logging.getLogger(__name__)
 
@@ -113,9 +114,7 @@ def _start_record(model: FractureModel, st: FractureState, opts: FractureOptions
     """The record of the starting state (no iterations) and its force level."""
     E, r, level = model.forces(st.u, st.p, st.lam, st.contact)
     rn0 = float(np.linalg.norm(model.amap.reduce_vector(r)))
-    info0 = dict(newton_iterations=0, tangents=0, stagger_iterations=0, cutbacks=0, dp=0.0,
-                 running=False, converged=True, broken=False, wall=0.0)
-    return model.record(st.step, st, r, E, rn0, info0, opts), level
+    return model.record(st.step, st, r, E, rn0, NO_ITERATIONS, opts), level
 
 
 class _Stepper:
