@@ -834,12 +834,16 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
         if not np.isfinite(rn_new):
             break
         slow = rn_new > contraction * rn or alpha < 1.0
+        log.debug("modified newton it %d: |r| = %.3e, alpha = %.3g, fresh tangent %s",
+                  its, rn_new, alpha, fresh)
         rn = rn_new
         fresh = False
         if slow and rn > tol:
             cache.fac = None  # re-assemble at the new state
     if rn <= tol:
         return ModifiedNewtonResult(y, True, its, tangents, "residual", r0)
+    log.debug("modified newton: |r| = %.3e > tol %.3e after %d iterations; full Newton",
+              rn, tol, its)
     nr = newton(problem, amap, y, lam, dataclasses.replace(options, inertia_correction=True),
                 cache.solver, force_scale=max(force_scale, r0))
     cache.fac = None  # newton re-used the solver handle: the cached factors are gone
