@@ -67,7 +67,9 @@ def run_one(name: str, schemes: list[str], size: str = "coarse") -> list[dict[st
                                        cpu=time.process_time() - c0,
                                        steps=len(res.history) - 1,
                                        newton=res.newton_iterations,
-                                       stagger=res.stagger_iterations, end=res.reason)
+                                       stagger=res.stagger_iterations,
+                                       tangents=sum(r.tangents for r in res.history),
+                                       end=res.reason)
             ini = res.initiation
             if ini is not None:
                 row.update(step=ini.step, step_lam=ini.step_lam,
@@ -77,7 +79,8 @@ def run_one(name: str, schemes: list[str], size: str = "coarse") -> list[dict[st
             if calls:
                 loc = calls[0]["loc"]
                 row.update(loc_wall=calls[0]["wall"], loc_cpu=calls[0]["cpu"],
-                           loc_newton=loc.newton, loc_stagger=loc.stagger)
+                           loc_newton=loc.newton, loc_stagger=loc.stagger,
+                           loc_tangents=loc.tangents)
             rows.append(row)
     finally:
         stepping.locate_initiation = original
@@ -86,21 +89,23 @@ def run_one(name: str, schemes: list[str], size: str = "coarse") -> list[dict[st
 
 def print_table(rows: list[dict[str, Any]]) -> None:
     head = ("config (triangles)", "scheme", "step: lam, displacement", "located: lam, "
-            "displacement (bracket)", "probes (Newton, staggered)", "CPU s locating / run",
-            "initiation point")
+            "displacement (bracket)", "probes (Newton, staggered, tangents)",
+            "run: Newton, staggered, tangents", "CPU s locating / run", "initiation point")
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for r in rows:
         if "step" not in r:
-            print(f"| {r['config']} ({r['tri']}) | {r['scheme']} | no crack | | | | |")
+            print(f"| {r['config']} ({r['tri']}) | {r['scheme']} | no crack | | | | | |")
             continue
         pt = ", ".join(f"{c:.4g}" for c in r["point"])
         cost = (f"{r.get('loc_cpu', 0.0):.2f} / {r['cpu']:.1f} "
                 f"({100 * r.get('loc_cpu', 0.0) / r['cpu']:.1f} %)")
         print(f"| {r['config']} ({r['tri']}) | {r['scheme']} | step {r['step']}: "
-              f"{r['step_lam']:.5f}, {r['step_disp']:.5g} | {r['lam']:.5f}, "
-              f"{r['disp']:.5g} ({r['width']:.1e}) | {r['probes']} "
-              f"({r.get('loc_newton', 0)}, {r.get('loc_stagger', 0)}) | {cost} | ({pt}) |")
+              f"{r['step_lam']:.5f}, {r['step_disp']:.5g} | {r['lam']:.6f}, "
+              f"{r['disp']:.6g} ({r['width']:.1e}) | {r['probes']} "
+              f"({r.get('loc_newton', 0)}, {r.get('loc_stagger', 0)}, "
+              f"{r.get('loc_tangents', 0)}) | {r['newton']}, {r['stagger']}, "
+              f"{r['tangents']} | {cost} | ({pt}) |")
     by: dict[str, dict[str, dict[str, Any]]] = {}
     for r in rows:
         by.setdefault(r["config"], {})[r["scheme"]] = r

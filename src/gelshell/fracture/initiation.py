@@ -71,7 +71,8 @@ class Located:
     """Where the threshold was crossed: load factor ``lam`` and monitored displacement
     ``displacement`` there (both interpolated in the final bracket [lam_below, lam_above]
     on min p), the first cracked vertex and its p in the probe at ``lam_above`` (None: the
-    step's own), and the cost of the probes."""
+    step's own), and the cost of the probes (their Newton and staggered iterations, tangent
+    assemblies and wall seconds)."""
 
     lam: float
     displacement: float
@@ -83,6 +84,7 @@ class Located:
     newton: int
     stagger: int
     wall: float
+    tangents: int = 0
 
 
 @dataclass
@@ -150,7 +152,7 @@ def locate_initiation(model: FractureModel, opts: FractureOptions, solve: Solver
     hi = _End(above_lam, _g(above.p, watch, thr), disp_above)
     y_hi = above.y if not above.running else None  # a crack that ran: no guess from it
     lo_prev: _End | None = None
-    probes = newton = stagger = 0
+    probes = newton = stagger = tangents = 0
     g_lo, g_hi = lo.g, hi.g  # Illinois-weighted copies of lo.g, hi.g
     side = 0                 # which end the last probe moved: -1 lo, +1 hi
     same = 0                 # probes in a row that moved that end
@@ -188,6 +190,7 @@ def locate_initiation(model: FractureModel, opts: FractureOptions, solve: Solver
         probes += 1
         newton += att.newton
         stagger += att.stagger
+        tangents += att.tangents
         cracked = att.first_crack is not None or att.status != "converged"
         if cracked:
             # an unconverged probe's iterate is no state: no displacement from it (the
@@ -223,10 +226,10 @@ def locate_initiation(model: FractureModel, opts: FractureOptions, solve: Solver
     t = (x - lo.lam) / (hi.lam - lo.lam) if hi.lam != lo.lam else 1.0
     disp = lo.disp + t * (hi.disp - lo.disp) if np.isfinite(hi.disp) else lo.disp
     out = Located(float(x), float(disp), lo.lam, hi.lam, hi.vertex, hi.p, probes, newton,
-                  stagger, time.perf_counter() - t0)
+                  stagger, time.perf_counter() - t0, tangents)
     log.info("crack initiation located in [%.8g, %.8g] (lam = %.8g) by %d probe "
-             "increments (%d Newton, %d staggered iterations, %.2f s)", lo.lam, hi.lam,
-             out.lam, probes, newton, stagger, out.wall)
+             "increments (%d Newton, %d staggered iterations, %d tangents, %.2f s)",
+             lo.lam, hi.lam, out.lam, probes, newton, stagger, tangents, out.wall)
     return out
 
 
