@@ -207,8 +207,7 @@ def locate_initiation(model: FractureModel, opts: FractureOptions, solve: Solver
             same = same + 1 if side == 1 else 1
             side = 1
         else:
-            st = FractureState(lam=x, u=att.u, p=att.p, H=att.H,  # type: ignore[arg-type]
-                               contact=att.contact)  # type: ignore[arg-type]
+            st = att.state(x)
             lo_prev = lo
             lo = _End(x, _g(att.p, watch, thr), _disp(model, att, x, opts), st, att.y,
                       max(att.force_level, 1e-300))
@@ -237,7 +236,5 @@ def _disp(model: FractureModel, att: Attempt, lam: float, opts: FractureOptions)
     """The monitored displacement of an attempt's last iterate (NaN without one)."""
     if att.u is None or att.r is None or att.p is None or att.H is None:
         return float("nan")
-    st = FractureState(lam=lam, u=att.u, p=att.p, H=att.H,
-                       contact=att.contact)  # type: ignore[arg-type]
-    return float(model.record(0, st, att.r, att.E, att.rn, NO_ITERATIONS,
+    return float(model.record(0, att.state(lam), att.r, att.E, att.rn, NO_ITERATIONS,
                               opts).displacement_monitor)

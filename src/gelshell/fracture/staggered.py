@@ -116,6 +116,20 @@ class Attempt:
     contact: object = None  # the contact multipliers (ContactState) of the last iterate
     contact_ok: bool = True  # they are at the Uzawa fixed point (to the tolerance)
 
+    def state(self, lam: float, step: int = 0, initiated: bool = False,
+              peak_force: float = 0.0, peak_lam: float = 0.0) -> FractureState:
+        """The :class:`FractureState` of the last iterate at load ``lam``: its u, p, H and
+        contact multipliers (references, not copies: an attempt's arrays are not changed
+        after it returns), with the stepping's bookkeeping ``step``, ``initiated`` and the
+        peak force so far (``dlam`` and ``restart`` are set by the stepping). Why one owner:
+        the stepping's accepted step and an initiation probe's uncracked end (and its
+        monitored displacement) are the same state of an attempt, built once here."""
+        if self.u is None or self.p is None or self.H is None:
+            raise ValueError(f"Attempt.state: the attempt ({self.status}) has no iterate")
+        return FractureState(lam=lam, u=self.u, p=self.p, H=self.H, step=step,
+                             initiated=initiated, peak_force=peak_force, peak_lam=peak_lam,
+                             contact=self.contact)  # type: ignore[arg-type]
+
 
 def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
             y_fallback: np.ndarray | None, opts: FractureOptions, tan: TangentCache,

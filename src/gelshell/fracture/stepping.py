@@ -320,10 +320,8 @@ class _Stepper:
         self.prev = (old.lam, self.y)
         self.prev_smooth = not att.running and att.dp <= opts.dp_target * 2
         self.y = att.y  # type: ignore[assignment]
-        st = FractureState(lam=self.lam_try, u=att.u, p=att.p, H=att.H,  # type: ignore[arg-type]
-                           step=old.step + 1, dlam=None, initiated=old.initiated,
-                           peak_force=old.peak_force, peak_lam=old.peak_lam,
-                           contact=att.contact)  # type: ignore[arg-type]
+        st = att.state(self.lam_try, step=old.step + 1, initiated=old.initiated,
+                       peak_force=old.peak_force, peak_lam=old.peak_lam)
         info = dict(newton_iterations=att.newton, tangents=att.tangents,
                     stagger_iterations=att.stagger,
                     cutbacks=n_cut, dp=att.dp, running=att.running,
