@@ -143,3 +143,32 @@ def test_located_initiation_is_the_same_resumed_and_without_kept_states() -> Non
         assert res.initiation is not None and res.initiation.step == k
         assert res.initiation.lam == full.initiation.lam
         assert res.initiation.displacement == full.initiation.displacement
+
+
+def test_closing_probe_closes_the_bracket_when_the_estimate_is_right() -> None:
+    """The probe placement's last move (initiation._closing), over a grid of brackets,
+    estimates and offset probes: the probe only moves towards the estimate (never past
+    it), and where the estimate lies within the tolerance of an end, the outcome the
+    estimate predicts (intact below it, cracked above it) leaves a bracket no wider than
+    the tolerance, so that a right estimate costs no further probe."""
+    from gelshell.fracture.initiation import _closing
+
+    tol = 1.0
+    checked = 0
+    for width in (1.05, 1.4, 1.6, 2.5, 10.0):
+        for tz in np.linspace(0.01, width - 0.01, 23):
+            for t in (tz - 0.5, tz - 0.25, tz, tz + 0.25, tz + 0.5):
+                r = _closing(t, tz, width, tol)
+                # the final clip of locate_initiation: at least tol/2 inside either end
+                r = float(np.clip(r, 0.5 * tol, width - 0.5 * tol))
+                t_c = float(np.clip(t, 0.5 * tol, width - 0.5 * tol))
+                if t != tz:  # towards the estimate only, on the side the offset chose
+                    assert min(t_c, tz) - 1e-12 <= r <= max(t_c, tz) + 1e-12 or r == t_c
+                below = r <= tz if t == tz else t < tz
+                left = width - r if below else r  # the bracket the predicted outcome leaves
+                if (below and width - tz < tol) or (not below and tz < tol):
+                    assert left <= tol, (width, tz, t, r)
+                    checked += 1
+                if t == tz and min(tz, width - tz) < tol:
+                    assert left <= tol, (width, tz, t, r)
+    assert checked > 50  # the grid reaches the closing cases

@@ -14,18 +14,29 @@ a few increments. The probes are placed on g(lam) = min p - threshold: an invers
 quadratic estimate through an earlier uncracked point and the bracket's ends (the step
 before, then the previous uncracked probe), else the Illinois-weighted line through the
 ends, moved past the estimate away from the end the last probe moved (by tol/2, doubled
-per further probe on that side) so that a good estimate closes the bracket at once, and
-bisection when three probes did not halve the bracket: a smooth crossing costs two to
-four probes, a kinked or running one about a bisection's log2(dlam / tol).
+per further probe on that side) so that a good estimate closes the bracket at once, but no
+further than the point where the outcome the estimate predicts closes it (an estimate
+within tol of an end: the probe at tol from that end, :func:`_closing`), and bisection when
+three probes did not halve the bracket: a smooth crossing costs two or three probes, a
+kinked or running one about a bisection's log2(dlam / tol).
 
-Each probe is an ordinary increment (the run's own increment solver, a fresh instance, and
-a fresh tangent cache), started from the uncracked end of the bracket, so that (a) the
-probes follow the loading path as a run with finer steps would (H = max over the path), and
-(b) the run's own steps, its cached tangents and its restart state are exactly those of a
-run without locating: history.csv (but for the cracked step's wall, which includes the
-probes' time) and the checkpoints do not change, and a resumed run locates the same
-initiation from the same states (the first estimate's earlier point is kept by the
-stepping and saved with it, not read from the kept states).
+Each probe is an ordinary increment started from the uncracked end of the bracket, solved
+by one increment solver of the run's scheme and one tangent cache that all probes of the
+location share (new for each location, not the run's), so that (a) the probes follow the
+loading path as a run with finer steps would (H = max over the path), and (b) the run's own
+steps, its cached tangents and its restart state are exactly those of a run without
+locating: history.csv (but for the cracked step's wall, which includes the probes' time)
+and the checkpoints do not change, and a resumed run locates the same initiation from the
+same states (the first estimate's earlier point is kept by the stepping and saved with it,
+not read from the kept states). Shared by the probes, the first probe's tangent (or the
+monolithic Jacobian) serves all later ones while it contracts (modified Newton): one
+tangent assembly per location on the coarse biosensor-gc0.6 by either scheme and on the
+strip of tests/test_initiation_located.py (docs/phasefield.md#locating-the-initiation).
+Why not the run's cache: its tangent is the cracked step's (assembled at a damaged state,
+so a poor start at the uncracked end), and a factor is valid only until its solver's next
+factorisation (:class:`gelshell.linsolve.PardisoSolver`), so a probe that re-assembled in
+it would leave the run a tangent other than the one an uninterrupted run without locating
+continues with.
 
 The default tolerance (``FractureOptions.initiation_rtol`` = 2e-3 of the load path) is
 twice the default smallest increment: an initiation in an increment that the stepping had
@@ -123,6 +134,37 @@ def _quadratic(pp: tuple[float, float] | None, lo: _End, hi: _End) -> float | No
     return x if min(lo.lam, hi.lam) < x < max(lo.lam, hi.lam) else None
 
 
+#: a closing probe lies this share of the tolerance inside it, so that the bracket it
+#: leaves is no wider than the tolerance in spite of round-off
+_INSIDE = 1e-9
+
+
+def _closing(t: float, tz: float, width: float, tol: float) -> float:
+    """The probe's distance from the uncracked end (along the load), moved from ``t``
+    towards the estimate ``tz`` (both in (0, ``width``), the bracket's width > ``tol``)
+    to the nearest point whose expected outcome closes the bracket, if that point lies on
+    the same side of the estimate: a probe below the estimate (expected intact) leaves
+    [t, width], one above it (expected cracked) [0, t], and either is accepted once no
+    wider than ``tol``. At the estimate itself (the first probe) the end nearer to it
+    decides. Why: the offset past the estimate (tol/2) guards against an estimate that is
+    off, but when the estimate lies within ``tol`` of an end, a probe tol/2 past it may
+    leave a bracket just wider than ``tol`` and cost one more probe (measured on the coarse
+    biosensor-gc0.6, staggered: its second probe left 2.46e-3 for a tolerance of 2e-3).
+    The probe moves towards the estimate only, so it stays on the side the offset chose."""
+    near = (1.0 - _INSIDE) * tol
+    above_ok = tz < tol           # [0, t] closes for any t in [tz, tol)
+    below_ok = width - tz < tol   # [t, width] closes for any t in (width - tol, tz]
+    if t == tz:
+        if below_ok and (not above_ok or width - tz <= tz):
+            return width - near
+        return near if above_ok else t
+    if t < tz and below_ok and width - t > tol:
+        return width - near
+    if t > tz and above_ok and t > tol:
+        return near
+    return t
+
+
 def _interp(lo: _End, hi: _End, g_lo: float, g_hi: float) -> float | None:
     """The zero of the line through (lo.lam, g_lo) and (hi.lam, g_hi), None if undefined."""
     if not (np.isfinite(g_lo) and np.isfinite(g_hi)) or g_lo <= 0.0 or g_hi > 0.0 \
@@ -162,17 +204,22 @@ def locate_initiation(model: FractureModel, opts: FractureOptions, solve: Solver
         widths.append(width)
         s = 1.0 if hi.lam > lo.lam else -1.0
         pp = (lo_prev.lam, lo_prev.g) if lo_prev is not None else before
-        x = _quadratic(pp, lo, hi)
-        if x is None:
-            x = _interp(lo, hi, g_lo, g_hi)
-        if x is not None and side != 0:
+        z = _quadratic(pp, lo, hi)
+        if z is None:
+            z = _interp(lo, hi, g_lo, g_hi)
+        x = z
+        if z is not None and side != 0:
             # past the estimate, away from the end the last probes moved (by tol/2, doubled
             # for each further probe on that side): an estimate within tol/2 of the zero
             # then closes the bracket with this probe
-            x -= side * s * 0.5 * tol * 2.0 ** (same - 1)
-        if x is None or (len(widths) > 3 and width > 0.5 * widths[-4]):
+            x = z - side * s * 0.5 * tol * 2.0 ** (same - 1)
+        if x is None or z is None or (len(widths) > 3 and width > 0.5 * widths[-4]):
             # no usable estimate, or three probes did not halve the bracket: bisect
             x = 0.5 * (lo.lam + hi.lam)
+        else:
+            # no further past the estimate than a probe that closes the bracket if the
+            # estimate is right
+            x = lo.lam + s * _closing(s * (x - lo.lam), s * (z - lo.lam), width, tol)
         # at least tol/2 inside either end: every probe shrinks the bracket by >= tol/2,
         # and a probe just past an accurate estimate closes it
         x = lo.lam + s * float(np.clip(s * (x - lo.lam), 0.5 * tol, width - 0.5 * tol))
