@@ -162,13 +162,14 @@ def test_closing_probe_closes_the_bracket_when_the_estimate_is_right() -> None:
                 # the final clip of locate_initiation: at least tol/2 inside either end
                 r = float(np.clip(r, 0.5 * tol, width - 0.5 * tol))
                 t_c = float(np.clip(t, 0.5 * tol, width - 0.5 * tol))
-                if t != tz:  # towards the estimate only, on the side the offset chose
-                    assert min(t_c, tz) - 1e-12 <= r <= max(t_c, tz) + 1e-12 or r == t_c
-                below = r <= tz if t == tz else t < tz
+                if t == tz:  # a probe at the estimate is not moved
+                    assert r == t_c
+                    continue
+                # towards the estimate only, on the side the offset chose
+                assert min(t_c, tz) - 1e-12 <= r <= max(t_c, tz) + 1e-12 or r == t_c
+                below = t < tz
                 left = width - r if below else r  # the bracket the predicted outcome leaves
                 if (below and width - tz < tol) or (not below and tz < tol):
                     assert left <= tol, (width, tz, t, r)
                     checked += 1
-                if t == tz and min(tz, width - tz) < tol:
-                    assert left <= tol, (width, tz, t, r)
     assert checked > 50  # the grid reaches the closing cases

@@ -18,7 +18,15 @@ per further probe on that side) so that a good estimate closes the bracket at on
 further than the point where the outcome the estimate predicts closes it (an estimate
 within tol of an end: the probe at tol from that end, :func:`_closing`), and bisection when
 three probes did not halve the bracket: a smooth crossing costs two or three probes, a
-kinked or running one about a bisection's log2(dlam / tol).
+kinked or running one about a bisection's log2(dlam / tol). The first probe goes one
+tolerance below its estimate, on the uncracked side, because (a) the first estimate
+overshoots (the chord of a convex decreasing g does, and the quadratic only in part:
+measured 0.6-1.9e-3 of the load path above the located crossing on the coarse and the
+seed-size biosensor-gc0.6), and (b) an intact probe moves the uncracked end to itself, so
+every later probe is a short increment from near the crossing, whereas after a cracked
+one the next probe again starts from the step before and crosses the whole increment (on
+the seed-size biosensor, staggered: 67 and 56 s for the two probes from the step, 9 s for
+the one from an intact probe).
 
 Each probe is an ordinary increment started from the uncracked end of the bracket, solved
 by one increment solver of the run's scheme and one tangent cache that all probes of the
@@ -145,8 +153,7 @@ def _closing(t: float, tz: float, width: float, tol: float) -> float:
     to the nearest point whose expected outcome closes the bracket, if that point lies on
     the same side of the estimate: a probe below the estimate (expected intact) leaves
     [t, width], one above it (expected cracked) [0, t], and either is accepted once no
-    wider than ``tol``. At the estimate itself (the first probe) the end nearer to it
-    decides. Why: the offset past the estimate (tol/2) guards against an estimate that is
+    wider than ``tol``; a probe at the estimate is not moved. Why: the offset past the estimate (tol/2) guards against an estimate that is
     off, but when the estimate lies within ``tol`` of an end, a probe tol/2 past it may
     leave a bracket just wider than ``tol`` and cost one more probe (measured on the coarse
     biosensor-gc0.6, staggered: its second probe left 2.46e-3 for a tolerance of 2e-3).
@@ -154,10 +161,6 @@ def _closing(t: float, tz: float, width: float, tol: float) -> float:
     near = (1.0 - _INSIDE) * tol
     above_ok = tz < tol           # [0, t] closes for any t in [tz, tol)
     below_ok = width - tz < tol   # [t, width] closes for any t in (width - tol, tz]
-    if t == tz:
-        if below_ok and (not above_ok or width - tz <= tz):
-            return width - near
-        return near if above_ok else t
     if t < tz and below_ok and width - t > tol:
         return width - near
     if t > tz and above_ok and t > tol:
@@ -213,6 +216,10 @@ def locate_initiation(model: FractureModel, opts: FractureOptions, solve: Solver
             # for each further probe on that side): an estimate within tol/2 of the zero
             # then closes the bracket with this probe
             x = z - side * s * 0.5 * tol * 2.0 ** (same - 1)
+        elif z is not None:
+            # the first probe: one tolerance below the estimate, so that it is likely
+            # intact and the later probes start near the crossing (module docstring)
+            x = z - s * tol
         if x is None or z is None or (len(widths) > 3 and width > 0.5 * widths[-4]):
             # no usable estimate, or three probes did not halve the bracket: bisect
             x = 0.5 * (lo.lam + hi.lam)
