@@ -21,12 +21,13 @@ three probes did not halve the bracket: a smooth crossing costs two or three pro
 kinked or running one about a bisection's log2(dlam / tol). The first probe goes one
 tolerance below its estimate, on the uncracked side, because (a) the first estimate
 overshoots (the chord of a convex decreasing g does, and the quadratic only in part:
-measured 0.6-1.9e-3 of the load path above the located crossing on the coarse and the
-seed-size biosensor-gc0.6), and (b) an intact probe moves the uncracked end to itself, so
-every later probe is a short increment from near the crossing, whereas after a cracked
-one the next probe again starts from the step before and crosses the whole increment (on
-the seed-size biosensor, staggered: 67 and 56 s for the two probes from the step, 9 s for
-the one from an intact probe).
+measured 0.45-1.9e-3 of the load path above the located crossing on the coarse and the
+seed-size biosensor-gc0.6, both schemes), and (b) an intact probe moves the uncracked end
+to itself, so every later probe is a short increment from near the crossing, whereas after
+a cracked one the next probe again starts from the step before and crosses the whole
+increment (on the seed-size biosensor, staggered, first probe at its estimate: 67 and 56 s
+wall on a loaded machine for the two probes from the step, 9 s for the one from an intact
+probe).
 
 Each probe is an ordinary increment started from the uncracked end of the bracket, solved
 by one increment solver of the run's scheme and one tangent cache that all probes of the
@@ -148,16 +149,17 @@ _INSIDE = 1e-9
 
 
 def _closing(t: float, tz: float, width: float, tol: float) -> float:
-    """The probe's distance from the uncracked end (along the load), moved from ``t``
-    towards the estimate ``tz`` (both in (0, ``width``), the bracket's width > ``tol``)
-    to the nearest point whose expected outcome closes the bracket, if that point lies on
-    the same side of the estimate: a probe below the estimate (expected intact) leaves
-    [t, width], one above it (expected cracked) [0, t], and either is accepted once no
-    wider than ``tol``; a probe at the estimate is not moved. Why: the offset past the estimate (tol/2) guards against an estimate that is
-    off, but when the estimate lies within ``tol`` of an end, a probe tol/2 past it may
-    leave a bracket just wider than ``tol`` and cost one more probe (measured on the coarse
+    """The probe's distance from the uncracked end along the load: ``t`` (as the offset
+    past the estimate placed it) moved towards the estimate ``tz`` (in (0, ``width``), the
+    bracket's width > ``tol``) to the nearest point whose expected outcome closes the
+    bracket, if that point lies on the same side of the estimate: a probe below the
+    estimate (expected intact) leaves [t, width], one above it (expected cracked) [0, t],
+    and either is accepted once no wider than ``tol``; a probe at the estimate is not
+    moved. Why: the offset past the estimate (tol/2, doubled) guards against an estimate
+    that is off, but when the estimate lies within ``tol`` of an end, a probe tol/2 past it
+    may leave a bracket just wider than ``tol`` and cost one more probe (the coarse
     biosensor-gc0.6, staggered: its second probe left 2.46e-3 for a tolerance of 2e-3).
-    The probe moves towards the estimate only, so it stays on the side the offset chose."""
+    Moving towards the estimate only keeps the probe on the side the offset chose."""
     near = (1.0 - _INSIDE) * tol
     above_ok = tz < tol           # [0, t] closes for any t in [tz, tol)
     below_ok = width - tz < tol   # [t, width] closes for any t in (width - tol, tz]
@@ -270,9 +272,10 @@ def locate_initiation(model: FractureModel, opts: FractureOptions, solve: Solver
                 g_hi *= 0.5
             same = same + 1 if side == -1 else 1
             side = -1
-        log.debug("initiation probe %d at lam = %.8g: %s (min p - threshold %.3g)",
-                  probes, x, "cracked" if cracked else "intact",
-                  _g(att.p, watch, thr))
+        log.debug("initiation probe %d at lam = %.8g: %s (min p - threshold %.3g; %d "
+                  "Newton, %d staggered iterations, %d tangents)", probes, x,
+                  "cracked" if cracked else "intact", _g(att.p, watch, thr), att.newton,
+                  att.stagger, att.tangents)
     x = _interp(lo, hi, lo.g, hi.g)
     if x is None:
         x = hi.lam
