@@ -18,16 +18,17 @@ per further probe on that side) so that a good estimate closes the bracket at on
 further than the point where the outcome the estimate predicts closes it (an estimate
 within tol of an end: the probe at tol from that end, :func:`_closing`), and bisection when
 three probes did not halve the bracket: a smooth crossing costs two or three probes, a
-kinked or running one about a bisection's log2(dlam / tol). The first probe goes one
-tolerance below its estimate, on the uncracked side, because (a) the first estimate
-overshoots (the chord of a convex decreasing g does, and the quadratic only in part:
-measured 0.45-1.9e-3 of the load path above the located crossing on the coarse and the
-seed-size biosensor-gc0.6, both schemes), and (b) an intact probe moves the uncracked end
-to itself, so every later probe is a short increment from near the crossing, whereas after
-a cracked one the next probe again starts from the step before and crosses the whole
-increment (on the seed-size biosensor, staggered, first probe at its estimate: 67 and 56 s
-wall on a loaded machine for the two probes from the step, 9 s for the one from an intact
-probe).
+kinked or running one about a bisection's log2(dlam / tol). The first probe goes
+:data:`FIRST_BELOW` tolerances below its estimate, on the uncracked side, because (a) the
+first estimate overshoots (the chord of a convex decreasing g does, and the quadratic only
+in part: measured 0.45-1.9e-3 of the load path above the located crossing on the coarse
+and the seed-size biosensor-gc0.6, both schemes), and (b) an intact probe moves the
+uncracked end to itself, so every later probe is a short increment from near the crossing,
+whereas after a cracked one the next probe again starts from the step before and crosses
+the whole increment (on the seed-size biosensor, staggered, first probe at its estimate:
+67 and 56 s wall on a loaded machine for the two probes from the step, 9 s for the one
+from an intact probe). A cracked probe's g is the dip below the threshold that made it
+cracked when its last iterate lies above the threshold again.
 
 Each probe is an ordinary increment started from the uncracked end of the bracket, solved
 by one increment solver of the run's scheme and one tangent cache that all probes of the
@@ -84,6 +85,12 @@ __all__ = ["Located", "locate_initiation"]
 MAX_PROBES = 16
 
 Solver = Callable[..., Attempt]
+
+#: the first probe lies this many tolerances below its estimate (on the uncracked side):
+#: the first estimates overshot the located crossing by 0.23-0.97 tolerances (coarse and
+#: seed-size biosensor-gc0.6, both schemes), and at 1.0 the seed-size staggered first probe
+#: fell 0.035 tolerances below the crossing, where it was cracked (module docstring)
+FIRST_BELOW = 1.5
 
 
 @dataclass(frozen=True)
@@ -219,9 +226,9 @@ def locate_initiation(model: FractureModel, opts: FractureOptions, solve: Solver
             # then closes the bracket with this probe
             x = z - side * s * 0.5 * tol * 2.0 ** (same - 1)
         elif z is not None:
-            # the first probe: one tolerance below the estimate, so that it is likely
-            # intact and the later probes start near the crossing (module docstring)
-            x = z - s * tol
+            # the first probe: FIRST_BELOW tolerances below the estimate, so that it is
+            # likely intact and the later probes start near the crossing (module docstring)
+            x = z - s * FIRST_BELOW * tol
         if x is None or z is None or (len(widths) > 3 and width > 0.5 * widths[-4]):
             # no usable estimate, or three probes did not halve the bracket: bisect
             x = 0.5 * (lo.lam + hi.lam)
@@ -254,8 +261,13 @@ def locate_initiation(model: FractureModel, opts: FractureOptions, solve: Solver
             disp = _disp(model, att, x, opts) if att.status == "converged" else float("nan")
             v, pv = (att.first_crack[0], att.first_crack[1]) if att.first_crack else \
                 (None, float("nan"))
-            hi = _End(x, _g(att.p, watch, thr) if att.first_crack else float("nan"), disp,
-                      vertex=v, p=pv)
+            # g of a cracked probe: its last iterate's, or the dip below the threshold
+            # that made it cracked if the last iterate is above it again (the staggered
+            # iterates' p need not decrease: seen on the seed-size biosensor-gc0.6, last
+            # iterate 1.5e-5 above the threshold; a g > 0 at the cracked end left no
+            # estimate, and five bisection probes followed)
+            g_cr = min(_g(att.p, watch, thr), pv - thr) if att.first_crack else float("nan")
+            hi = _End(x, g_cr, disp, vertex=v, p=pv)
             y_hi = att.y if att.status == "converged" and not att.running else None
             g_hi = hi.g
             if side == 1:
