@@ -173,3 +173,59 @@ def test_closing_probe_closes_the_bracket_when_the_estimate_is_right() -> None:
                     assert left <= tol, (width, tz, t, r)
                     checked += 1
     assert checked > 50  # the grid reaches the closing cases
+
+
+def _synthetic_location(dip: float) -> tuple[object, list[float], float, float]:
+    """locate_initiation on a synthetic g(lam) = min p - threshold (no mechanics: the
+    increment solver is replaced by one that returns p from a closed form), smooth and
+    convex decreasing through zero at LAM_C, crossed smoothly as the biosensor's sensor
+    crosses it (its cracked step 0.035 past the crossing); ``dip`` > 0: a probe within ``dip`` below LAM_C is cracked by an iterate while its last
+    iterate lies above the threshold again, as on the seed-size biosensor-gc0.6.
+    Returns (Located, probe loads, LAM_C, tol)."""
+    from gelshell.fracture.initiation import locate_initiation
+    from gelshell.fracture.staggered import Attempt
+    from gelshell.fracture import FractureState
+
+    lam_c, thr, tol = 0.93849, 0.05, 2e-3
+
+    def g(lam: float) -> float:  # convex, decreasing, zero at lam_c
+        return 0.02 * (np.exp(-20.0 * (lam - 0.9)) - np.exp(-20.0 * (lam_c - 0.9)))
+
+    loads: list[float] = []
+
+    def solve(model, st, lam, *args, **kw):  # noqa: ANN001, ANN202 - the Solver's call
+        loads.append(lam)
+        p = np.full(3, thr + g(lam))
+        att = Attempt("converged", y=np.zeros(2), u=np.zeros(2), p=p, H=np.zeros(3),
+                      newton=1)
+        if g(lam) < 0.0:
+            att.first_crack = (0, float(p[0]), 1)
+        elif lam > lam_c - dip:  # an iterate dipped below the threshold
+            att.first_crack = (0, thr - 1e-4, 1)
+        return att
+
+    lo_lam, hi_lam = 0.91, 0.97299
+    below = FractureState(lam=lo_lam, u=np.zeros(2), p=np.full(3, thr + g(lo_lam)),
+                          H=np.zeros(3))
+    above = Attempt("converged", y=np.zeros(2), u=np.zeros(2),
+                    p=np.full(3, thr + g(hi_lam)), H=np.zeros(3), first_crack=(0, 0.0, 3))
+    watch = np.ones(3, bool)
+    before = (0.88, g(0.88))
+    loc = locate_initiation(None, FractureOptions(), solve, below, np.zeros(2), 0.0, 1.0,
+                            hi_lam, above, 0.0, watch, tol, before)
+    return loc, loads, lam_c, tol
+
+
+@pytest.mark.parametrize("dip", [0.0, 1e-3])
+def test_probes_survive_a_cracked_probe_whose_last_iterate_is_intact(dip: float) -> None:
+    """A bracket of 31 tolerances around a smooth crossing (the step before the crack at
+    0.91, the cracked step at 0.973) is narrowed to the tolerance in at most three probes,
+    the located load within the tolerance of the crossing, also when probes within half a
+    tolerance below the crossing are cracked by an iterate while their last iterate lies
+    above the threshold again (fails with that last iterate's g > 0 kept at the cracked
+    end: no estimate, bisection, six probes)."""
+    loc, loads, lam_c, tol = _synthetic_location(dip)
+    assert loc.lam_above - loc.lam_below <= tol
+    assert loc.lam_below <= loc.lam <= loc.lam_above
+    assert abs(loc.lam - lam_c) <= tol
+    assert loc.probes == len(loads) <= 3
