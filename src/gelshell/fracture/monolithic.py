@@ -38,6 +38,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..assembly import product_map
+from ..contact import ContactState
 from ..linsolve import Factorization, LinearSolver, make_general_solver
 from ..newton import TangentCache
 from ..shell.coupling import coupling_terms, element_columns
@@ -75,7 +76,9 @@ class CoupledPoint:
     """The coupled residual at one iterate (y, q) of an increment at load ``lam`` with the
     history H_n: u (n_dof,), p (n,), p_e (m,), the strain energy E, the full mechanics
     residual r (n_dof,) and its reduced rr (n_free,), the force level, the element driving
-    energy W (m,), H (n,), R_p (n_q,) and the scaling of R_p (n_q,) (half its diagonal)."""
+    energy W (m,), H (n,), R_p (n_q,), the scaling of R_p (n_q,) (half its diagonal)
+    and the frozen contact multipliers of r and of a Jacobian there (None without
+    obstacles; :meth:`Monolithic.snapshot` keeps them for an exact resume)."""
 
     lam: float
     Hn: np.ndarray
@@ -93,6 +96,7 @@ class CoupledPoint:
     Rp: np.ndarray
     diag: np.ndarray
     at_bound: np.ndarray | None = None  # (n_q,) AT1 unknowns held at a bound (see _finish)
+    contact: ContactState | None = None
 
     @property
     def rn(self) -> float:
@@ -200,7 +204,7 @@ class CoupledSystem:
             at_bound = (z == self.lo) | (z == self.up)
             Rp = np.where(at_bound, 2.0 * dg * (q - z), Rp)
         return CoupledPoint(lam, Hn, y, q, u, p, pe, E, r, self.model.amap.reduce_vector(r),
-                            level, W, H, Rp, dg, at_bound)
+                            level, W, H, Rp, dg, at_bound, self.contact_state)
 
     def keep_pattern(self, keys: np.ndarray) -> None:
         """Keep the Jacobian pattern of the sorted entry keys (row * n + column); a resumed
@@ -384,7 +388,15 @@ class Monolithic:
         """The ``mono_*`` entries of an exact resume
         (:meth:`gelshell.fracture.stepping._Stepper.snapshot`): the kept Jacobian pattern
         and where the cached Jacobian was assembled (if one is cached), and where (with
-        which pseudo-time shift, ``monoa_shift``) PARDISO analysed the pattern."""
+        which pseudo-time shift, ``monoa_shift``) PARDISO analysed the pattern; with
+        obstacles each point's contact multipliers too (``mono_contact_*``,
+        ``monoa_contact_*``): the contact blocks of J_uu depend on them (the pairs with
+        lam_n - rho g > 0), and the coarse capsule-compression's resumed step, its
+        Jacobian rebuilt at the initial multipliers, cut back to another load.
+
+        Why they are taken from the point and not from the state: the Jacobian is
+        assembled in one of the increment's Uzawa solves, at the multipliers before that
+        solve's update, not at the accepted ones."""
         out: dict[str, np.ndarray] = {}
         if self.system is not None and self.system._keys is not None:  # noqa: SLF001
             out["mono_pattern"] = self.system._keys  # noqa: SLF001
@@ -393,6 +405,8 @@ class Monolithic:
             if pt is not None:
                 out.update({f"mono{tag}_H": pt.Hn, f"mono{tag}_lam": np.asarray(pt.lam),
                             f"mono{tag}_y": pt.y, f"mono{tag}_q": pt.q})
+                if pt.contact is not None:
+                    out.update({f"mono{tag}_{k}": v for k, v in pt.contact.to_arrays().items()})
         if self._analysed[0] is not None and self._analysed[2] is not None:
             out["monoa_shift"] = self._analysed[2]
         return out
@@ -409,6 +423,9 @@ class Monolithic:
         cs = self.system
         for tag in ("a", ""):  # the analysis first, then the cached factors
             if f"mono{tag}_y" in r:
+                n = len(f"mono{tag}_")
+                cs.contact_state = ContactState.from_arrays(
+                    {k[n:]: v for k, v in r.items() if k.startswith(f"mono{tag}_contact_")})
                 pt = cs.point(np.array(r[f"mono{tag}_H"], float), float(r[f"mono{tag}_lam"]),
                               np.array(r[f"mono{tag}_y"], float),
                               np.array(r[f"mono{tag}_q"], float))
@@ -417,6 +434,7 @@ class Monolithic:
                                       None if shift is None else np.array(shift, float))
                 if tag == "":
                     self.fac, self.fac_at = fac, pt
+        cs.contact_state = None  # as between increments (set per solve by _with_contact)
 
     def __call__(self, model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
                  y_fallback: np.ndarray | None, opts: FractureOptions, tan: TangentCache,
