@@ -261,3 +261,29 @@ def test_field_npy_file_errors_are_one_line(tmp_path):
         with pytest.raises(MeshError, match=msg):
             read_frames(files)
     assert read_frames([str(tmp_path / "ok.npy")] * 2)[0].shape == (2, 4, 3)
+
+
+def test_a_copied_or_pickled_field_carries_no_cached_frames(tmp_path):
+    """The frames a field BC has read (its per-mesh cache) are not part of a pickle or a
+    copy: a pickled condition that has read its file is the byte size of a fresh one (the
+    cache would carry the whole mesh it was keyed on and every frame), an unpickled or
+    deep-copied one has an empty cache and reads the same frames again, and a shallow
+    copy does not share the original's cache."""
+    import copy
+    import pickle
+
+    mesh = _strip()
+    U = np.random.default_rng(0).normal(size=(mesh.n_vertices, 3))
+    np.save(tmp_path / "u.npy", U)
+    bc = DisplacementField("right", str(tmp_path / "u.npy"))
+    fresh_size = len(pickle.dumps(bc))
+    verts, frames = bc.frames(mesh)
+    assert bc._read  # noqa: SLF001 - read once, kept for this mesh
+    assert len(pickle.dumps(bc)) == fresh_size
+    for other in (pickle.loads(pickle.dumps(bc)), copy.deepcopy(bc), copy.copy(bc)):
+        assert other == bc and not other._read  # noqa: SLF001
+        v2, f2 = other.frames(mesh)
+        np.testing.assert_array_equal(v2, verts)
+        np.testing.assert_array_equal(f2, frames)
+        assert other._read is not bc._read  # noqa: SLF001 - its own cache
+    assert bc._read[0][0] is mesh  # noqa: SLF001 - the original's cache untouched

@@ -202,9 +202,27 @@ class DisplacementField(BoundaryCondition):
     at: tuple[float, ...] | None = None  # the frames' load factors (None: u = lam U)
     #: the last (mesh, frames(mesh)): the model build asks for them up to three times
     #: (the constraints, whether it moves, the monitor's directions); no part of the
-    #: condition's value (not compared, hashed, printed or copied by ``replace``)
+    #: condition's value (not compared, hashed, printed, copied by ``replace``, pickled
+    #: or copied: :meth:`__getstate__`)
     _read: list[tuple[SurfaceMesh, tuple[np.ndarray, np.ndarray]]] = field(
         default_factory=list, init=False, repr=False, compare=False, hash=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The condition's value without the cache of :meth:`frames`, for pickle and copy.
+
+        Why: the cache holds the mesh it was read for (keyed by identity) and every frame
+        on it. A condition pickled alone (a process pool, a user's script) or deep-copied
+        would carry a copy of that mesh, which no caller holds, so the cache could never
+        be hit there: dead weight (measured ~1 MB per condition at 10k mesh vertices
+        against 181 bytes for the condition itself). Pickled together with its
+        mesh (a whole model) the cache would still be valid; without it that side reads
+        the files once more, the cost of a fresh condition. A shallow copy would share
+        the cache list with the original."""
+        return {k: v for k, v in self.__dict__.items() if k != "_read"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        object.__setattr__(self, "_read", [])  # frozen: set as the dataclass's __init__ does
 
     @classmethod
     def from_config(cls, table: Mapping[str, Any], path: str) -> "DisplacementField":
