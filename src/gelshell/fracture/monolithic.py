@@ -450,13 +450,16 @@ class Monolithic:
         self.system.level_floor = LEVEL_FLOOR * peak_level
         if self.solver is None:
             self.solver = make_general_solver(opts.newton.linear_solver)
-        if model.contact is not None and st.contact is not None:
+        contact = model.contact is not None and st.contact is not None
+        if contact:
             out = self._with_contact(model, st, lam, y0, opts, can_cut, watch)
         else:
             out = self._newton(st, lam, y0, opts, can_cut, watch)
         if out.status == "failed" and y_fallback is not None and out.newton <= 2:
-            # the predictor led nowhere (as the staggered scheme, try the last solution)
-            again = self._newton(st, lam, y_fallback, opts, can_cut, watch)
+            # the predictor led nowhere (as the staggered scheme, try the last solution;
+            # with obstacles at the multipliers too, as the first solve)
+            again = self._with_contact(model, st, lam, y_fallback, opts, can_cut, watch) \
+                if contact else self._newton(st, lam, y_fallback, opts, can_cut, watch)
             again.newton += out.newton
             again.tangents += out.tangents
             out = again

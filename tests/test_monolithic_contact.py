@@ -1,0 +1,92 @@
+"""The monolithic scheme with a rigid obstacle: every Newton solve of an increment is at
+frozen contact multipliers (the predictor's fallback too), and an exact resume rebuilds
+the cached coupled Jacobian at the multipliers it was assembled at (restart
+``mono_contact_*``, docs/results.md#exact-resume)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def test_monolithic_capsule_plates_run_continued_from_its_last_state_is_bit_for_bit():
+    """capsule-compression (frictionless plate) on a coarse eighth (h = 0.14 R), monolithic:
+    a run stopped by max_steps after step 3 and continued from its last state's arrays
+    (as a checkpoint holds them) takes the uninterrupted run's step 4 bit for bit. Step 3's
+    cached Jacobian was assembled at multipliers whose contact set (lam_n - rho g > 0)
+    is not that of the initial (zero) multipliers; rebuilt at the initial ones (the old
+    restore) the resumed step 4 cut back to lam = 0.0404 instead of reaching 0.0457
+    (~30 s CPU in all, most of it the first compilation)."""
+    from gelshell.config import load_config
+    from gelshell.examples import example_path
+    from gelshell.fracture import FractureState, run_fracture
+    from gelshell.run import _options, build_mesh, build_model
+
+    cfg = load_config(example_path("capsule-compression"),
+                      ["geometry.params.size=0.14", "solver.lam_end=0.05625",
+                       "solver.steps=3", "solver.dlam_max=0.01875",
+                       "solver.scheme=monolithic"])
+    model = build_model(cfg, build_mesh(cfg))
+    opts = _options(cfg)
+    full = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts, max_steps=4)
+    cut = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts, max_steps=3)
+    ck = {k: np.asarray(v) for k, v in cut.state.to_arrays().items()}
+    assert "restart.mono_y" in ck and "restart.mono_contact_lam_n" in ck  # a cached Jacobian
+    assert cut.state.contact.lam_n.any()  # the plate presses at the cut
+    more = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts, max_steps=4,
+                        state=FractureState.from_arrays(ck))
+    assert [r.step for r in more.history] == [3, 4]
+    np.testing.assert_array_equal(more.column("lam"), full.column("lam")[3:])
+    np.testing.assert_array_equal(more.column("force"), full.column("force")[3:])
+    np.testing.assert_array_equal(more.state.u, full.state.u)
+    np.testing.assert_array_equal(more.state.contact.lam_n, full.state.contact.lam_n)
+
+
+def test_monolithic_fallback_from_the_last_solution_keeps_the_contact_multipliers(
+        monkeypatch):
+    """When the first solve of an increment fails at once (the predictor led nowhere), the
+    monolithic scheme tries again from the last solution: that solve is at the state's
+    contact multipliers, with their Uzawa updates, as the first one (capsule-compression,
+    coarse eighth, the plate pressing from lam = 0). Measured before: it ran without any
+    contact (CoupledSystem.contact_state None), so a converged retry would accept a state
+    with no contact forces and no multipliers (att.contact None). The retry's answer is
+    the direct solve's from the same start bit for bit (~10 s CPU)."""
+    from gelshell.config import load_config
+    from gelshell.examples import example_path
+    from gelshell.fracture import Monolithic
+    from gelshell.fracture.staggered import Attempt
+    from gelshell.linsolve import make_solver
+    from gelshell.newton import TangentCache
+    from gelshell.run import _options, build_mesh, build_model
+
+    cfg = load_config(example_path("capsule-compression"),
+                      ["geometry.params.size=0.14", "solver.scheme=monolithic"])
+    model = build_model(cfg, build_mesh(cfg))
+    opts = _options(cfg)
+    st = model.initial_state()
+    st.contact = model.contact.initial_state()
+    y = model.amap.reduce(st.u)
+    lam = 0.025
+    seen = []
+    newton = Monolithic._newton
+
+    def first_fails(self, *args, **kw):
+        seen.append(self.system.contact_state)
+        if len(seen) == 1:
+            return Attempt("failed", reason="forced: the predictor led nowhere")
+        return newton(self, *args, **kw)
+
+    def step(mono, fallback):
+        tan = TangentCache(make_solver(opts.newton.linear_solver))
+        return mono(model, st, lam, y, fallback, opts, tan, 1.0, True)
+
+    monkeypatch.setattr(Monolithic, "_newton", first_fails)
+    again = step(Monolithic(opts), y)
+    assert len(seen) > 2 and all(cs is not None for cs in seen), seen
+    monkeypatch.setattr(Monolithic, "_newton", newton)
+    direct = step(Monolithic(opts), None)
+    assert again.status == direct.status == "converged"
+    assert again.contact is not None and again.contact.lam_n.any()  # the plate presses
+    np.testing.assert_array_equal(again.contact.lam_n, direct.contact.lam_n)
+    np.testing.assert_array_equal(again.u, direct.u)
+    t = cfg.parts[0].thickness
+    assert model.contact.gaps(again.u, lam).min() > -1e-6 * t
