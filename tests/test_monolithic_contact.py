@@ -10,12 +10,12 @@ import numpy as np
 
 def test_monolithic_capsule_plates_run_continued_from_its_last_state_is_bit_for_bit():
     """capsule-compression (frictionless plate) on a coarse eighth (h = 0.14 R), monolithic:
-    a run stopped by max_steps after step 3 and continued from its last state's arrays
-    (as a checkpoint holds them) takes the uninterrupted run's step 4 bit for bit. Step 3's
-    cached Jacobian was assembled at multipliers whose contact set (lam_n - rho g > 0)
-    is not that of the initial (zero) multipliers; rebuilt at the initial ones (the old
-    restore) the resumed step 4 cut back to lam = 0.0404 instead of reaching 0.0457
-    (~30 s CPU in all, most of it the first compilation)."""
+    the arrays of step 3's state (restart entries included), taken as a run's checkpoint
+    takes them (in its callback), continue to the uninterrupted run's step 4 bit for bit.
+    Step 3's cached Jacobian was assembled at multipliers whose contact set
+    (lam_n - rho g > 0) is not that of the initial (zero) multipliers; rebuilt at the
+    initial ones (the old restore) the resumed step 4 cut back to lam = 0.0404 instead of
+    reaching 0.0457 (~2 s after the first compilation)."""
     from gelshell.config import load_config
     from gelshell.examples import example_path
     from gelshell.fracture import FractureState, run_fracture
@@ -27,13 +27,18 @@ def test_monolithic_capsule_plates_run_continued_from_its_last_state_is_bit_for_
                        "solver.scheme=monolithic"])
     model = build_model(cfg, build_mesh(cfg))
     opts = _options(cfg)
-    full = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts, max_steps=4)
-    cut = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts, max_steps=3)
-    ck = {k: np.asarray(v) for k, v in cut.state.to_arrays().items()}
-    assert "restart.mono_y" in ck and "restart.mono_contact_lam_n" in ck  # a cached Jacobian
-    assert cut.state.contact.lam_n.any()  # the plate presses at the cut
+    saved = {}
+
+    def checkpoint(rec, st):
+        if rec.step == 3:  # copies: the run goes on
+            saved.update({k: np.array(v) for k, v in st.to_arrays().items()})
+
+    full = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts, max_steps=4,
+                        callback=checkpoint)
+    assert "restart.mono_y" in saved and "restart.mono_contact_lam_n" in saved
+    assert saved["contact_lam_n"].any()  # the plate presses at step 3
     more = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts, max_steps=4,
-                        state=FractureState.from_arrays(ck))
+                        state=FractureState.from_arrays(saved))
     assert [r.step for r in more.history] == [3, 4]
     np.testing.assert_array_equal(more.column("lam"), full.column("lam")[3:])
     np.testing.assert_array_equal(more.column("force"), full.column("force")[3:])
@@ -49,7 +54,7 @@ def test_monolithic_fallback_from_the_last_solution_keeps_the_contact_multiplier
     coarse eighth, the plate pressing from lam = 0). Measured before: it ran without any
     contact (CoupledSystem.contact_state None), so a converged retry would accept a state
     with no contact forces and no multipliers (att.contact None). The retry's answer is
-    the direct solve's from the same start bit for bit (~10 s CPU)."""
+    the direct solve's from the same start bit for bit (~1 s after the compilation)."""
     from gelshell.config import load_config
     from gelshell.examples import example_path
     from gelshell.fracture import Monolithic
