@@ -21,7 +21,8 @@ compiles the kernels, and prints per variant: staggered / Newton iterations, tan
 assemblies, CPU seconds (``time.process_time``), converged or at the cap, the force after
 it, the total energy (strain + crack) of the accepted state, the number of cracked
 vertices (p < crack_threshold, pre-crack excluded) and their overlap with the reference
-run's set. Counts are deterministic; CPU seconds depend on the machine's load.
+run's set (``common``) and with the first variant's (``first``). Counts are
+deterministic; CPU seconds depend on the machine's load.
 
 A variant is a name of :data:`VARIANTS` (a dict of ``FractureOptions`` overrides) or
 ``key=value[,key=value]`` of FractureOptions fields.
@@ -43,7 +44,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "plain": {},
     "relax1.7": {"relax_running": 1.7},
     "relax1.9": {"relax_running": 1.9},
-    "cap2000": {"max_stagger_running": 2000},
+    "cap400": {"max_stagger_running": 400},
 }
 
 
@@ -121,14 +122,20 @@ def load(path: str) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
     return cfg, model, opts, st, ref
 
 
-def running_increment(cfg: Any, model: Any, opts: Any, st: Any, lam: float
-                      ) -> tuple[Any, Any, Any, float]:
+def running_increment(cfg: Any, model: Any, opts: Any, st: Any, lam: float,
+                      fresh_tangent: bool = False) -> tuple[Any, Any, Any, float]:
     """Solve the increment st.lam -> lam with ``opts`` as the stepper does (its tangent
-    and predictor restored from the state); (record, accepted state, attempt, CPU s)."""
+    and predictor restored from the state); (record, accepted state, attempt, CPU s).
+    ``fresh_tangent``: drop the restored tangent, as after a Newton failure (the
+    reference's running attempt followed a failed attempt when its step had a Newton
+    cutback: the coarse compressed capsule's did, and with the restored tangent its first
+    mechanics solve fails instead)."""
     from gelshell.fracture.stepping import _Stepper
 
     run = _Stepper(model, cfg.solver.lam_end, cfg.solver.steps, opts, st)
     run.start()
+    if fresh_tangent:
+        run.tan.fac = None
     run.dlam = abs(lam - st.lam)
     c0 = time.process_time()
     att, n_cut, t0 = run.increment()
@@ -140,19 +147,28 @@ def running_increment(cfg: Any, model: Any, opts: Any, st: Any, lam: float
 
 
 def variant_options(opts: Any, v: str) -> Any:
-    """``opts`` with the overrides of variant ``v``."""
-    if v in VARIANTS:
-        kw = VARIANTS[v]
-    else:
-        kw = {}
-        for item in v.split(","):
+    """``opts`` with the overrides of variant ``v``: names of :data:`VARIANTS` and
+    ``key=value`` items, comma-separated."""
+    kw: dict[str, Any] = {}
+    for item in v.split(","):
+        if item in VARIANTS:
+            kw.update(VARIANTS[item])
+        else:
             key, _, val = item.partition("=")
-            kw[key] = type(getattr(opts, key))(val) if not isinstance(
-                getattr(opts, key), bool) else val.lower() in ("1", "true", "yes")
+            cur = getattr(opts, key)
+            if isinstance(cur, bool):
+                kw[key] = val.lower() in ("1", "true", "yes")
+            elif isinstance(cur, str):
+                kw[key] = val
+            elif isinstance(cur, int):
+                kw[key] = int(val)
+            else:  # float or None-able float
+                kw[key] = None if val == "None" else float(val)
     return dataclasses.replace(opts, **kw)
 
 
-def run_variants(path: str, variants: list[str]) -> list[dict[str, Any]]:
+def run_variants(path: str, variants: list[str], fresh_tangent: bool = False
+                 ) -> list[dict[str, Any]]:
     """One row per variant (see the module docstring); printed as they come."""
     from gelshell.fracture import run_fracture
 
@@ -165,21 +181,24 @@ def run_variants(path: str, variants: list[str]) -> list[dict[str, Any]]:
           f"{float(ref['force']):.6g}, {len(ref_set)} cracked, total energy "
           f"{float(ref['strain_energy'] + ref['crack_energy']):.8g}")
     print(f"{'variant':<28} {'status':<9} {'stag':>5} {'Newt':>5} {'tang':>5} {'CPU s':>7} "
-          f"{'force':>11} {'E total':>13} {'crack':>11} {'cracked':>7} {'common':>6}")
+          f"{'force':>11} {'E total':>13} {'crack':>11} {'cracked':>7} {'common':>6} {'first':>6}")
     rows = []
     for v in variants:
         o = variant_options(opts, v)
-        rec, new, att, cpu = running_increment(cfg, model, o, st, float(ref["lam"]))
+        rec, new, att, cpu = running_increment(cfg, model, o, st, float(ref["lam"]),
+                                               fresh_tangent)
         cr = set(int(i) for i in _cracked(model, new.p, o))
         row = dict(variant=v, status=att.status, stagger=rec.stagger_iterations,
                    newton=rec.newton_iterations, tangents=rec.tangents, cpu=cpu,
                    force=rec.force, energy=rec.strain_energy + rec.crack_energy,
                    crack=rec.crack_energy, cracked=len(cr), common=len(cr & ref_set),
-                   p=new.p)
+                   p=new.p, set=cr)
+        first = rows[0]["set"] if rows else cr
         rows.append(row)
         print(f"{v:<28} {att.status:<9} {row['stagger']:>5} {row['newton']:>5} "
               f"{row['tangents']:>5} {cpu:>7.1f} {rec.force:>11.5g} {row['energy']:>13.8g} "
-              f"{row['crack']:>11.5g} {row['cracked']:>7} {row['common']:>6}", flush=True)
+              f"{row['crack']:>11.5g} {row['cracked']:>7} {row['common']:>6} "
+              f"{len(cr & first):>6}", flush=True)
     if len(rows) > 1:
         base = rows[0]["p"]
         for r in rows[1:]:
@@ -198,6 +217,8 @@ def main() -> None:
     b = sub.add_parser("run")
     b.add_argument("state")
     b.add_argument("--variant", nargs="+", default=["plain"])
+    b.add_argument("--fresh-tangent", action="store_true",
+                   help="start without the restored tangent (see running_increment)")
     ap.add_argument("-v", action="store_true", help="INFO logging")
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO if args.v else logging.WARNING,
@@ -205,7 +226,7 @@ def main() -> None:
     if args.cmd == "prepare":
         prepare(args.config, args.sets, args.out)
     else:
-        run_variants(args.state, args.variant)
+        run_variants(args.state, args.variant, args.fresh_tangent)
 
 
 if __name__ == "__main__":

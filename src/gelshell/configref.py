@@ -266,13 +266,6 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
         "anderson": ("-", "depth of the Anderson acceleration of p (0: plain)"),
         "relax_running": ("-", "over-relaxation of p while a crack runs, in [1, 2)"),
         "running_reduction": ("-", "inexact mechanics while a crack runs (0: exact)"),
-        "running_contraction": ("-", "tangent_contraction while a crack runs (unset: "
-                                     "tangent_contraction)"),
-        "running_anderson": ("-", "depth of the energy-safeguarded Anderson mixing of p "
-                                  "while a crack runs (0: off)"),
-        "running_scheme": ("", "a running crack's increment: \"staggered\" or "
-                               "\"transient\" (the monolithic pseudo-time continuation "
-                               "from the staggered iterate)"),
         "broken_fraction": ("-", "broken when the force is below this fraction of its "
                                  "peak (after the peak, with a crack)"),
         "stop_when_broken": ("", "end the run at the break (false: follow the post-break "

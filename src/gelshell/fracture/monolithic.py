@@ -479,38 +479,18 @@ class Monolithic:
         att.tangents += tangents
         return att
 
-    def continuation(self, model: FractureModel, st: FractureState, lam: float,
-                     y0: np.ndarray, p0: np.ndarray, opts: FractureOptions,
-                     watch: np.ndarray | None = None, peak_level: float = 0.0) -> Attempt:
-        """The pseudo-transient continuation (:meth:`_transient`, with contact each Uzawa
-        solve one) of the increment st -> ``lam`` from (y0 (n_free,), p0 (n,)): the entry
-        of the staggered scheme's running crack (``running_scheme = "transient"``,
-        :func:`gelshell.fracture.staggered.stagger`), which hands over its iterate."""
-        if self.system is None or self.system.model is not model:
-            self.system, self.fac = CoupledSystem(model), None
-        self.system.level_floor = LEVEL_FLOOR * peak_level
-        if self.solver is None:
-            self.solver = make_general_solver(opts.newton.linear_solver)
-        self.transients += 1
-        if model.contact is not None and st.contact is not None:
-            return self._with_contact(model, st, lam, y0, opts, False, watch,
-                                      transient=True, p0=p0)
-        return self._transient(st, lam, y0, opts, watch, p0=p0)
-
     def _with_contact(self, model: FractureModel, st: FractureState, lam: float,
                       y0: np.ndarray, opts: FractureOptions, can_cut: bool,
-                      watch: np.ndarray | None, transient: bool = False,
-                      p0: np.ndarray | None = None) -> Attempt:
+                      watch: np.ndarray | None, transient: bool = False) -> Attempt:
         """Newton on (y, q) at frozen contact multipliers, Uzawa update, repeated (each
         solve from the last) until the update is feasible (no penetration, no pair
         changed status: :meth:`gelshell.contact.Contact.update`) and the solve at the
         updated multipliers needs no iteration (the acceptance test passes at once: the
         multipliers changed by less than tol_r of the force level). ``transient``: each
-        solve by :meth:`_transient` instead of :meth:`_newton` (a running crack); ``p0``
-        (n,) the first solve's phase field (default p_n)."""
+        solve by :meth:`_transient` instead of :meth:`_newton` (a running crack)."""
         assert self.system is not None and model.contact is not None
         cs = st.contact
-        y, p0 = np.array(y0, float), st.p if p0 is None else p0
+        y, p0 = np.array(y0, float), st.p
         newton = tangents = 0
         out = Attempt("failed", reason="contact multipliers not converged")
         for _ in range(MAX_UZAWA):

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -60,10 +59,9 @@ class _Anderson:
     smallest increment, where cracks run. Depth 0 is the plain scheme. Only the free
     vertices are mixed (pre-crack values are fixed)."""
 
-    def __init__(self, depth: int, free: np.ndarray, stop_on_growth: bool = True) -> None:
+    def __init__(self, depth: int, free: np.ndarray) -> None:
         self.m = int(depth)
         self.free = free
-        self.stop_on_growth = stop_on_growth
         self.G: list[np.ndarray] = []
         self.F: list[np.ndarray] = []
 
@@ -72,7 +70,7 @@ class _Anderson:
         if self.m <= 0:
             return g
         gf, ff = g[self.free], f[self.free]
-        if self.stop_on_growth and self.F and np.linalg.norm(ff) > np.linalg.norm(self.F[-1]):
+        if self.F and np.linalg.norm(ff) > np.linalg.norm(self.F[-1]):
             # the residual grew: near an instability Anderson mixing can steer towards an
             # unstable equilibrium (measured on a softening bar); plain iterations from here
             self.m = 0
@@ -146,9 +144,7 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
     out.contact, out.contact_ok = cs, cs is None
     limit = opts.max_stagger if can_cut else opts.max_stagger_running
     dp = np.inf
-    accel = (_Anderson(opts.anderson, pf.free) if can_cut else
-             _Anderson(opts.running_anderson, pf.free, stop_on_growth=False))
-    handed = False  # the running increment was handed to the continuation (once)
+    accel = _Anderson(opts.anderson if can_cut else 0, pf.free)
     hist: list[float] = []  # fixed-point residuals max|G(p_k) - p_k|
     k = 0
     while True:
@@ -189,8 +185,7 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
         out.y, out.u, out.p, out.H = y, u, p_new, H
         if watch is not None and out.first_crack is None:
             _watch(out, watch, p_new, k, opts)
-        p = _next_p(p, p_new, f_new, dp, can_cut, accel, opts, pf.precrack,
-                    lambda q, u=u, cs=cs: _total_energy(model, u, q, lam, cs))
+        p = _next_p(p, p_new, f_new, dp, can_cut, accel, opts, pf.precrack)
         if pf.has_bounds:  # AT1: a mixed or over-relaxed iterate stays within its bounds
             p = np.where(pf.at1, np.clip(p, 0.0, st.p), p)
         if can_cut and out.dp > opts.dp_cut:
@@ -201,12 +196,6 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
                                                        or k > opts.max_stagger))
         log.debug("stagger %d at lam = %.6g: dp = %.3e, |r| = %.3e, %d Newton, %d tangents",
                   k, lam, dp, rn, mech.iterations, mech.tangents)
-        if (out.running and not handed and opts.running_scheme == "transient"
-                and dp > opts.tol_p):
-            handed = True
-            done = _continuation(model, st, lam, out, opts, watch, peak_level)
-            if done is not None:
-                return done
     if can_cut:
         out.status, out.stuck = "cut", True
         out.reason = f"staggered iteration not converged in {limit} iterations"
@@ -278,11 +267,8 @@ def _mechanics(problem: ShellProblem, amap: object, y: np.ndarray,
     # inexact inner solves: the staggered test asks for tol_r at the end, so the mechanics
     # of one staggered iteration needs no more than a tenth of it
     rtol = max(opts.newton.rtol, 0.1 * opts.tol_r)
-    contraction = opts.tangent_contraction
-    if not can_cut and k > 1 and opts.running_contraction is not None:
-        contraction = opts.running_contraction
     mech = modified_newton(problem, amap, y, lam, opts.newton, tan, scale, rtol,  # type: ignore[arg-type]
-                           contraction, start=(Ew, rr), reduction=inexact)
+                           opts.tangent_contraction, start=(Ew, rr), reduction=inexact)
     if not mech.converged and k == 1 and y_fallback is not None:
         out.newton += mech.iterations
         out.tangents += mech.tangents
@@ -305,55 +291,14 @@ def _watch(out: Attempt, watch: np.ndarray, p_new: np.ndarray, k: int,
 
 
 def _next_p(p: np.ndarray, p_new: np.ndarray, f_new: np.ndarray, dp: float, can_cut: bool,
-            accel: _Anderson, opts: FractureOptions, precrack: np.ndarray,
-            energy: Callable[[np.ndarray], float] | None = None) -> np.ndarray:
+            accel: _Anderson, opts: FractureOptions, precrack: np.ndarray) -> np.ndarray:
     """The next frozen p (n,) of the staggered iteration from p, G(p) = p_new and the
-    fixed-point residual f_new = p_new - p; ``energy(q)`` is the total energy at the
-    mechanics of this iteration and the phase field q (the running crack's safeguard of
-    the Anderson mixing, ``running_anderson``)."""
+    fixed-point residual f_new = p_new - p."""
     if dp <= opts.tol_p:
         return p_new
     if can_cut:
         return accel.next(p_new, f_new)
     # a running crack: over-relaxed plain steps (omega >= 1 keeps instabilities)
-    plain = np.clip(p + opts.relax_running * f_new, 0.0, 1.0)
-    plain[precrack] = 0.0
-    if accel.m > 0 and energy is not None:
-        mixed = accel.next(p_new, f_new)
-        mixed[precrack] = 0.0
-        if energy(mixed) <= energy(plain):
-            return mixed
-    return plain
-
-
-def _total_energy(model: FractureModel, u: np.ndarray, q: np.ndarray, lam: float,
-                  cs: object) -> float:
-    """The total energy (strain energy - external work + contact penalty + crack energy)
-    at the displacement u (n_dof,) and the phase field q (n,)."""
-    pf = model.phasefield
-    problem = model.problem.with_phase(pf.element_field(q)).with_contact(cs)  # type: ignore[arg-type]
-    return float(problem.energy(u, lam)) + pf.crack_energy(q)
-
-
-def _continuation(model: FractureModel, st: FractureState, lam: float, out: Attempt,
-                  opts: FractureOptions, watch: np.ndarray | None,
-                  peak_level: float) -> Attempt | None:
-    """The running increment handed to the monolithic pseudo-transient continuation from
-    the staggered iterate (u, G(p)) of ``out`` (``running_scheme = "transient"``): its
-    attempt, the staggered counts added, when it converged or found the break; None (its
-    counts added to ``out``) when it failed, and the staggered iteration goes on."""
-    from .monolithic import Monolithic  # monolithic imports this module
-
-    res = Monolithic(opts).continuation(model, st, lam, out.y, out.p, opts, watch,  # type: ignore[arg-type]
-                                        peak_level)
-    res.newton += out.newton
-    res.tangents += out.tangents
-    if res.status in ("converged", "broken"):
-        res.stagger, res.running = out.stagger, True
-        if out.first_crack is not None:
-            res.first_crack = out.first_crack
-        return res
-    log.info("continuation of the running crack at lam = %.6g failed (%s): on with the "
-             "staggered iteration", lam, res.reason)
-    out.newton, out.tangents = res.newton, res.tangents
-    return None
+    p = np.clip(p + opts.relax_running * f_new, 0.0, 1.0)
+    p[precrack] = 0.0
+    return p

@@ -23,10 +23,6 @@ from ..newton import NewtonOptions
 #: the increment solvers: the staggered iteration (:mod:`gelshell.fracture.staggered`) and
 #: Newton on (u, p) together (:mod:`gelshell.fracture.monolithic`)
 SCHEMES = ("staggered", "monolithic")
-#: how the staggered scheme solves the increment of a running crack: on with the staggered
-#: iteration, or handed to the monolithic pseudo-transient continuation from the iterate
-#: at which the crack started to run (:func:`gelshell.fracture.staggered.stagger`)
-RUNNING_SCHEMES = ("staggered", "transient")
 
 __all__ = ["FractureOptions", "FractureState", "StepRecord", "Initiation", "FractureResult"]
 
@@ -55,10 +51,6 @@ class FractureOptions:
     anderson: int = 3             # depth of the Anderson acceleration of p (0: plain)
     relax_running: float = 1.5    # over-relaxation of p while a crack runs (>= 1)
     running_reduction: float = 0.1  # inexact mechanics while a crack runs (0: exact)
-    running_contraction: float | None = None  # tangent_contraction while a crack runs
-    #                                           (None: tangent_contraction)
-    running_anderson: int = 0     # Anderson depth while a crack runs, energy-safeguarded
-    running_scheme: str = "staggered"  # a running crack's increment: staggered | transient
     crack_threshold: float = 0.05
     broken_fraction: float = 0.05
     stop_when_broken: bool = True
@@ -79,14 +71,6 @@ class FractureOptions:
                              f"residual test could never pass")
         if not 1.0 <= self.relax_running < 2.0:
             raise ValueError("FractureOptions: relax_running must lie in [1, 2)")
-        if self.running_contraction is not None and not 0.0 < self.running_contraction < 1.0:
-            raise ValueError("FractureOptions: running_contraction must lie in (0, 1) "
-                             "(None: tangent_contraction)")
-        if self.running_anderson < 0:
-            raise ValueError("FractureOptions: running_anderson must be >= 0 (0: plain)")
-        if self.running_scheme not in RUNNING_SCHEMES:
-            raise ValueError(f"FractureOptions: running_scheme must be one of "
-                             f"{' | '.join(RUNNING_SCHEMES)}, got {self.running_scheme!r}")
         if self.stuck_jump < 0:
             raise ValueError("FractureOptions: stuck_jump must be >= 0 (0: never jump)")
         if not 0 < self.crack_threshold < 1:
