@@ -1,5 +1,5 @@
 """The increment of a running crack in the staggered scheme
-(docs/phasefield.md#the-running-crack-in-the-staggered-scheme): the over-relaxation of the
+(docs/phasefield.md#the-running-crack-in-the-staggered-scheme-measured): the over-relaxation of the
 default (``relax_running``) reaches the same fixed point as the previous default, in fewer
 iterations than that one needs. Counts are deterministic, so the bound is exact."""
 

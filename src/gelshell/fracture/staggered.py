@@ -160,6 +160,11 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
             verdict, limit = _verdict(model, st, lam, opts, out, k, dp, rn, level, hist,
                                       limit, can_cut, p)
             if verdict == "return":
+                if out.status == "broken" and watch is not None and out.first_crack is None:
+                    # separated at the over-relaxed p before any G(p) had a cracked
+                    # vertex (relax_running near 2 runs ahead of G): the reported state is
+                    # that p, so its cracked vertices are the initiation
+                    _watch(out, watch, out.p, k - 1, opts)  # type: ignore[arg-type]
                 return out
             if verdict == "break":
                 break
