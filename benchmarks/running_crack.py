@@ -141,7 +141,9 @@ def running_increment(cfg: Any, model: Any, opts: Any, st: Any, lam: float,
     att, n_cut, t0 = run.increment()
     cpu = time.process_time() - c0
     if abs(run.lam_try - lam) > 1e-12 * max(abs(lam), 1.0):
-        raise RuntimeError(f"the increment went to lam {run.lam_try} instead of {lam}")
+        # the attempt at lam failed (Newton) and was cut back: report where it went
+        print(f"  (the increment was cut back {n_cut} times, to lam {run.lam_try:.9g} instead "
+              f"of {lam:.9g})")
     rec = run.accept(att, n_cut, t0)
     return rec, run.st, att, cpu
 
