@@ -42,6 +42,7 @@ import numpy as np
 #: named variants: FractureOptions overrides of the running increment
 VARIANTS: dict[str, dict[str, Any]] = {
     "plain": {},
+    "relax1.5": {"relax_running": 1.5},
     "relax1.7": {"relax_running": 1.7},
     "relax1.9": {"relax_running": 1.9},
     "cap400": {"max_stagger_running": 400},
