@@ -1,8 +1,8 @@
 """The increment of a running crack in the staggered scheme
-(docs/phasefield.md#the-running-crack-in-the-staggered-scheme-measured): a stronger
-over-relaxation (``relax_running`` 1.9) reaches the same fixed point as the default 1.5,
-in fewer iterations than the default needs. Counts are deterministic, so the bound is
-exact."""
+(docs/phasefield.md#the-running-crack-in-the-staggered-scheme-measured): the default
+over-relaxation (``relax_running`` 1.9) reaches the same fixed point as the previous
+default 1.5, in fewer iterations than that one needs. Counts are deterministic, so the
+bound is exact."""
 
 from __future__ import annotations
 
@@ -17,9 +17,8 @@ from gelshell.linsolve import make_solver
 from gelshell.newton import TangentCache
 from gelshell.verify.fracture_cases import notched_plate_model
 
-#: the default over-relaxation of a running crack, and the stronger one of the bench
+#: the previous default over-relaxation of a running crack
 OLD_RELAX = 1.5
-NEW_RELAX = 1.9
 
 
 @pytest.fixture(scope="module")
@@ -42,11 +41,11 @@ def _running(model, opts, st):
                    False)
 
 
-def test_stronger_over_relaxation_reaches_the_same_crack_in_fewer_iterations(before_the_run):
+def test_default_over_relaxation_reaches_the_same_crack_in_fewer_iterations(before_the_run):
     model, opts, st = before_the_run
-    assert opts.relax_running == OLD_RELAX
-    new = _running(model, dataclasses.replace(opts, relax_running=NEW_RELAX), st)
-    old = _running(model, opts, st)
+    assert opts.relax_running > OLD_RELAX
+    new = _running(model, opts, st)
+    old = _running(model, dataclasses.replace(opts, relax_running=OLD_RELAX), st)
     assert new.status == old.status == "converged", (new.reason, old.reason)
     assert new.running and old.running
     # the same fixed point: the same cracked vertices, p within 10 tol_p (both stop at
@@ -58,6 +57,6 @@ def test_stronger_over_relaxation_reaches_the_same_crack_in_fewer_iterations(bef
     assert pf.crack_energy(new.p) == pytest.approx(pf.crack_energy(old.p), rel=1e-4)
     assert model.monitored_force(new.r) == pytest.approx(model.monitored_force(old.r),
                                                          rel=1e-3)
-    # fewer iterations: a bound the default does not meet (measured 91 and 118)
+    # fewer iterations: a bound the old default does not meet (measured 91 and 118)
     assert new.stagger <= 100 < old.stagger
     assert new.newton < old.newton

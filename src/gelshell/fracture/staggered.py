@@ -160,11 +160,6 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
             verdict, limit = _verdict(model, st, lam, opts, out, k, dp, rn, level, hist,
                                       limit, can_cut, p)
             if verdict == "return":
-                if out.status == "broken" and watch is not None and out.first_crack is None:
-                    # separated at the over-relaxed p before any G(p) had a cracked
-                    # vertex (relax_running near 2 runs ahead of G): the reported state is
-                    # that p, so its cracked vertices are the initiation
-                    _watch(out, watch, out.p, k - 1, opts)  # type: ignore[arg-type]
                 return out
             if verdict == "break":
                 break
@@ -222,11 +217,19 @@ def _verdict(model: FractureModel, st: FractureState, lam: float, opts: Fracture
         out.status = "converged"
         return "return", limit
     if out.running and opts.stop_when_broken:
-        rule = model.broken_by(p, model.monitored_force(out.r, out.u, lam, out.contact),  # type: ignore[arg-type]
+        # tested, and reported, at the last G(p) (out.p: the phase field of the history H
+        # of the reported state), not at the over-relaxed frozen p, which runs ahead of it
+        # by (relax_running - 1) (G(p) - p): with relax_running = 1.9 a break reported at
+        # the frozen p overstated the AT1 notched plate's dissipated energy by 11 %
+        # (docs/phasefield.md#the-running-crack-in-the-staggered-scheme-measured); the
+        # force of the force rules is the mechanics' own (at the frozen p)
+        rule = model.broken_by(out.p, model.monitored_force(out.r, out.u, lam, out.contact),  # type: ignore[arg-type]
                                st, lam, opts)
         if rule:
             out.status, out.reason = "broken", f"{rule} (while the crack ran)"
-            out.p = p.copy()  # the p of the reported forces and energies
+            # the reported forces and energies at that p (one more residual evaluation)
+            out.E, out.r, _ = model.forces(out.u, out.p, lam, out.contact)  # type: ignore[arg-type]
+            out.rn = float(np.linalg.norm(model.amap.reduce_vector(out.r)))
             return "return", limit
     if can_cut and k == opts.early_cut_check + 1:
         # a third of the way to the limit: an iteration that does not contract, or

@@ -49,7 +49,7 @@ class FractureOptions:
     max_cutbacks: int = 16        # consecutive, Newton failures only
     tangent_contraction: float = 0.25  # re-assemble the tangent when |r| drops less
     anderson: int = 3             # depth of the Anderson acceleration of p (0: plain)
-    relax_running: float = 1.5    # over-relaxation of p while a crack runs, in [1, 2)
+    relax_running: float = 1.9    # over-relaxation of p while a crack runs, in [1, 2)
     running_reduction: float = 0.1  # inexact mechanics while a crack runs (0: exact)
     crack_threshold: float = 0.05
     broken_fraction: float = 0.05
