@@ -158,7 +158,7 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
         out.E, out.r, out.rn, out.force_level = E, r, rn, level
         if k > 1:
             verdict, limit = _verdict(model, st, lam, opts, out, k, dp, rn, level, hist,
-                                      limit, can_cut, p)
+                                      limit, can_cut)
             if verdict == "return":
                 return out
             if verdict == "break":
@@ -208,7 +208,7 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
 
 def _verdict(model: FractureModel, st: FractureState, lam: float, opts: FractureOptions,
              out: Attempt, k: int, dp: float, rn: float, level: float, hist: list[float],
-             limit: int, can_cut: bool, p: np.ndarray) -> tuple[str | None, int]:
+             limit: int, can_cut: bool) -> tuple[str | None, int]:
     """The tests at the start of staggered iteration k > 1: ("return", limit) when the
     attempt ends here (``out`` says how), ("break", limit) when the iteration limit is
     reached, (None, limit) to go on; the limit may be extended."""
