@@ -172,7 +172,7 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
         out.E, out.r, out.rn, out.force_level = E, r, rn, level
         if k > 1:
             verdict, limit = _verdict(model, st, lam, opts, out, k, dp, rn, level, hist,
-                                      limit, can_cut, p)
+                                      limit, can_cut)
             if verdict == "return":
                 return out
             if verdict == "break":
@@ -222,7 +222,7 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
 
 def _verdict(model: FractureModel, st: FractureState, lam: float, opts: FractureOptions,
              out: Attempt, k: int, dp: float, rn: float, level: float, hist: list[float],
-             limit: int, can_cut: bool, p: np.ndarray) -> tuple[str | None, int]:
+             limit: int, can_cut: bool) -> tuple[str | None, int]:
     """The tests at the start of staggered iteration k > 1: ("return", limit) when the
     attempt ends here (``out`` says how), ("break", limit) when the iteration limit is
     reached, (None, limit) to go on; the limit may be extended."""
@@ -231,11 +231,19 @@ def _verdict(model: FractureModel, st: FractureState, lam: float, opts: Fracture
         out.status = "converged"
         return "return", limit
     if out.running and opts.stop_when_broken:
-        rule = model.broken_by(p, model.monitored_force(out.r, out.u, lam, out.contact),  # type: ignore[arg-type]
+        # tested, and reported, at the last G(p) (out.p: the phase field of the history H
+        # of the reported state), not at the over-relaxed frozen p, which runs ahead of it
+        # by (relax_running - 1) (G(p) - p): with relax_running = 1.9 a break reported at
+        # the frozen p overstated the AT1 notched plate's dissipated energy by 11 %
+        # (docs/phasefield.md#the-running-crack-in-the-staggered-scheme-measured); the
+        # force of the force rules is the mechanics' own (at the frozen p)
+        rule = model.broken_by(out.p, model.monitored_force(out.r, out.u, lam, out.contact),  # type: ignore[arg-type]
                                st, lam, opts)
         if rule:
             out.status, out.reason = "broken", f"{rule} (while the crack ran)"
-            out.p = p.copy()  # the p of the reported forces and energies
+            # the reported forces and energies at that p (one more residual evaluation)
+            out.E, out.r, _ = model.forces(out.u, out.p, lam, out.contact)  # type: ignore[arg-type]
+            out.rn = float(np.linalg.norm(model.amap.reduce_vector(out.r)))
             return "return", limit
     if can_cut and k == opts.early_cut_check + 1:
         # a third of the way to the limit: an iteration that does not contract, or
