@@ -9,7 +9,8 @@ import pytest
 
 from gelshell.bcs import Clamp, build_constraints
 from gelshell.config import ConfigError
-from gelshell.contact import Contact, Obstacle, obstacle_from_config, solve_contact_path
+from gelshell.contact import (PENALTY, Contact, Obstacle, obstacle_from_config,
+                              solve_contact_path)
 from gelshell.geometry.simple import rectangle
 from gelshell.problem import ShellProblem
 from gelshell.shell.model import Section, ShellModel
@@ -269,6 +270,38 @@ def test_obstacle_table():
     with pytest.raises(ConfigError, match="obstacle\\[2\\]"):
         obstacle_from_config(2, {"name": "b", "shape": "plane", "point": [0, 0, 0],
                                  "normal": [0, 0, 1], "colour": 1})
+
+
+def test_obstacle_penalty_key_reaches_the_contact_pairs():
+    """``[[obstacle]] penalty`` sets rho = penalty x the reference diagonal stiffness of
+    that obstacle's pairs only (the others keep the Contact's default); it survives the
+    config round trip, reaches the run's Contact through load_config and build_model,
+    and a penalty <= 0 is a one-line ConfigError naming the key."""
+    from gelshell.config import load_config
+    from gelshell.examples import example_path
+    from gelshell.run import build_mesh, build_model
+
+    table = {"name": "top", "shape": "plane", "point": [0, 0, 1], "normal": [0, 0, -1],
+             "penalty": 7}
+    ob = obstacle_from_config(0, table)
+    assert ob.penalty == 7.0 and obstacle_from_config(0, ob.to_config()) == ob
+    other = Obstacle("bottom", "plane", point=(0, 0, -1), normal=(0, 0, 1))
+    mesh = rectangle(2, 2, 1.0, 1.0)
+    stiff = np.linspace(1.0, 2.0, mesh.n_vertices)
+    c = Contact(mesh, [ob, other], np.full(mesh.n_vertices, 0.01), stiff)
+    np.testing.assert_array_equal(c.rho[c.ob == 0], 7.0 * stiff[c.v[c.ob == 0]])
+    np.testing.assert_array_equal(c.rho[c.ob == 1], PENALTY * stiff[c.v[c.ob == 1]])
+    for bad in (0, -1.0, True, "big", float("inf")):
+        with pytest.raises(ConfigError, match=r"obstacle\[3\]\.penalty = .*> 0"):
+            obstacle_from_config(3, {**table, "penalty": bad})
+    with pytest.raises(ValueError, match="penalty must be > 0"):
+        Obstacle("o", penalty=0.0)
+    cfg = load_config(example_path("capsule-compression"),
+                      ["geometry.params.size=0.1", "obstacle[0].penalty=7"])
+    model = build_model(cfg, build_mesh(cfg))
+    K0 = model.shell.energy_gradient_hessian(np.zeros(model.shell.n_dof))[2]
+    diag = np.abs(K0.diagonal())[:3 * model.mesh.n_vertices].reshape(-1, 3).max(axis=1)
+    np.testing.assert_allclose(model.contact.rho, 7.0 * diag[model.contact.v], rtol=1e-12)
 
 
 def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():

@@ -763,11 +763,13 @@ def schema_keys() -> list[SchemaKey]:
             out.append(SchemaKey(f"set:{kind}", "boundary", False))
         out += [SchemaKey(f"set:{kind}", k, REQUIRED if k in required else False,
                           _SET_KINDS.get(k, "")) for k in sorted(allowed, key=_SET_ORDER.index)]
-    from .contact import OBSTACLE_KEYS, Obstacle
+    from .contact import OBSTACLE_KEYS, PENALTY, Obstacle
 
     ob = _field_defaults(Obstacle)
     ob["friction"] = "frictionless"
-    kinds = {"shape": "str", "friction": "str", "along": "Sequence[float]"}
+    ob["penalty"] = PENALTY  # None in the dataclass: the Contact's default
+    kinds = {"shape": "str", "friction": "str", "along": "Sequence[float]",
+             "penalty": "float"}
     out += [SchemaKey("obstacle", k, REQUIRED if k in ("name", "shape", "point") else
                       ob.get(k), kinds.get(k, "")) for k in OBSTACLE_KEYS]
     pd = _field_defaults(PatchConfig)

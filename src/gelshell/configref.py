@@ -356,6 +356,9 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
         "at": ("-", "the load factors that end the stages (default 1/k, ..., 1)"),
         "along": ("-", "the direction its force and travel are reported along (default: "
                        "the first stage's)"),
+        "penalty": ("-", "augmented-Lagrangian factor: rho = penalty x the vertex's "
+                         "reference diagonal stiffness (> 0; sets how fast the multipliers "
+                         "converge, not the answer; docs/contact.md)"),
     },
     "output": {
         "folder": ("", "results folder (default results/NAME; `--out` wins)"),

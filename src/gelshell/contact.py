@@ -69,13 +69,15 @@ from .mesh import SurfaceMesh
 from .schema import ConfigError, _keys, _str, _table, _vec3
 
 __all__ = ["Obstacle", "Contact", "ContactState", "UzawaReport", "ContactStep", "SHAPES",
-           "FRICTIONS",
+           "FRICTIONS", "PENALTY",
            "obstacle_from_config", "solve_contact_step", "solve_contact_path"]
 
 #: obstacle shapes
 SHAPES = ("plane", "sphere", "cylinder")
 #: contact conditions (the ``friction`` key)
 FRICTIONS = ("frictionless", "rough", "bonded")
+#: the default penalty factor of :class:`Contact` (module docstring: why this value)
+PENALTY = 100.0
 
 Vec3 = tuple[float, float, float]
 
@@ -94,7 +96,9 @@ class Obstacle:
     for k stages); linear in between, from 0 at lam = 0; beyond the last stage it stays,
     below 0 the first stage is extended. ``along``: the direction its force and travel are
     reported along (the run's force monitor; default the first stage's direction, e.g. a
-    press-then-slide plate reports the slide with ``along = [1, 0, 0]``).
+    press-then-slide plate reports the slide with ``along = [1, 0, 0]``). ``penalty``: its
+    pairs' augmented-Lagrangian factor (rho = penalty x the vertex's reference diagonal
+    stiffness; None: the :class:`Contact`'s default, :data:`PENALTY`).
     """
 
     name: str
@@ -110,8 +114,12 @@ class Obstacle:
     path: tuple[Vec3, ...] = ()
     at: tuple[float, ...] = ()
     along: Vec3 | None = None
+    penalty: float | None = None
 
     def __post_init__(self) -> None:
+        if self.penalty is not None and not self.penalty > 0:
+            raise ValueError(f"obstacle {self.name!r}: penalty must be > 0, got "
+                             f"{self.penalty!r}")
         if self.rough and self.bonded:
             raise ValueError(f"obstacle {self.name!r}: rough and bonded exclude each other")
         if self.shape not in SHAPES:
@@ -227,12 +235,14 @@ class Obstacle:
             out["at"] = list(self.at)
         if self.along is not None:
             out["along"] = list(self.along)
+        if self.penalty is not None:
+            out["penalty"] = self.penalty
         return out
 
 
 #: the keys of an [[obstacle]] table, in the reference's order (docs/config.md)
 OBSTACLE_KEYS = ("name", "shape", "point", "normal", "axis", "radius", "inside", "set",
-                 "friction", "path", "at", "along")
+                 "friction", "path", "at", "along", "penalty")
 
 
 def obstacle_from_config(i: int, raw: Any) -> Obstacle:
@@ -281,6 +291,12 @@ def obstacle_from_config(i: int, raw: Any) -> Obstacle:
         kw["along"] = _vec3(f"{path}.along", t["along"])
         if not any(kw["along"]):
             raise ConfigError(f"{path}.along = [0, 0, 0]: must be non-zero")
+    if "penalty" in t:
+        pen = t["penalty"]
+        if isinstance(pen, bool) or not isinstance(pen, (int, float)) or not pen > 0 \
+                or not math.isfinite(pen):
+            raise ConfigError(f"{path}.penalty = {pen!r}: must be a number > 0")
+        kw["penalty"] = float(pen)
     try:
         return Obstacle(**kw)
     except ValueError as exc:
@@ -344,11 +360,12 @@ class Contact:
 
     ``half_thickness`` (n,) t/2 per vertex (the largest of its triangles' sections);
     ``stiffness`` (n,) the reference diagonal stiffness per vertex (rho = penalty times
-    it); ``tol`` the gap tolerance relative to each vertex's thickness; ``rtol`` the
+    it); ``penalty`` the factor of the obstacles without their own
+    (:attr:`Obstacle.penalty`); ``tol`` the gap tolerance relative to each vertex's thickness; ``rtol`` the
     multiplier change that counts as converged, relative to the largest multiplier."""
 
     def __init__(self, mesh: SurfaceMesh, obstacles: Sequence[Obstacle],
-                 half_thickness: np.ndarray, stiffness: np.ndarray, penalty: float = 100.0,
+                 half_thickness: np.ndarray, stiffness: np.ndarray, penalty: float = PENALTY,
                  tol: float = 1e-6, rtol: float = 1e-6) -> None:
         if not penalty > 0:
             raise ValueError(f"contact: penalty must be > 0, got {penalty!r}")
@@ -370,7 +387,9 @@ class Contact:
         if np.any(~(stiff > 0)):
             raise ValueError("contact: the reference stiffness of a contact vertex is not "
                              "positive (an unsupported vertex?)")
-        self.rho = self.penalty * stiff
+        factor = np.array([self.penalty if o.penalty is None else o.penalty
+                           for o in self.obstacles], float)
+        self.rho = factor[self.ob] * stiff if len(self.ob) else np.zeros(0)
         self.rough = np.array([self.obstacles[i].rough for i in self.ob], bool)
         self.bonded = np.array([self.obstacles[i].bonded for i in self.ob], bool)
         self.sticky = self.rough | self.bonded  # pairs that stick when they touch

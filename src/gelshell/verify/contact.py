@@ -35,7 +35,7 @@ from typing import Sequence
 import numpy as np
 
 from ..bcs import Symmetry, build_constraints
-from ..contact import Contact, Obstacle, solve_contact_path
+from ..contact import PENALTY, Contact, Obstacle, solve_contact_path
 from ..mesh import SurfaceMesh
 from ..problem import ShellProblem
 from ..shell.model import Section, ShellModel
@@ -109,7 +109,7 @@ class PlateResult:
 
 
 def sphere_plate(n: int, deltas: Sequence[float], t: float = 0.01, E: float = 1.0,
-                 nu: float = 0.3, penalty: float = 100.0, grade: float = 2.0,
+                 nu: float = 0.3, penalty: float = PENALTY, grade: float = 2.0,
                  tol: float = 1e-6, set_name: str | None = None,
                  dimple: float = 0.0) -> PlateResult:
     """Press the eighth sphere (:func:`octant_sphere_mesh`, n) with the upper plate to the

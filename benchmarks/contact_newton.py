@@ -1,0 +1,151 @@
+"""Newton cost of contact against the augmented-Lagrangian penalty (docs/contact.md).
+
+For each case and each penalty factor (the ``[[obstacle]] penalty`` key, rho = penalty x
+the vertex's reference diagonal stiffness) this runs, in this one process one after the
+other, and prints one table row: steps, Newton iterations, staggered iterations (static
+case: multiplier updates), tangent assemblies, CPU seconds (``time.process_time``, the
+run only: the mesh, the model and a short compiling run are outside), the monitored force
+at the end and its relative difference to the first penalty's, and the smallest gap over
+the thickness at the end (negative: penetration). The counts do not depend on the
+machine's load; CPU is the second measure.
+
+Cases:
+
+* ``compression``: coarse ``capsule-compression`` (``geometry.params.size=0.05``, 2,019
+  triangles), frictionless plates, to lam 0.3 (u/R = 0.09, before the crack) in 18 steps;
+* ``shear``: coarse ``capsule-shear`` (``geometry.params.size=0.06``), bonded plates, the
+  squeeze (to lam 0.3) and a little of the slide, to lam 0.35 in 14 steps;
+* ``seed``: ``capsule-compression`` at the seed's mesh (no size override, 11k triangles),
+  its first 8 steps (lam 8/60);
+* ``sphere``: the Reissner sphere-plate verification (:func:`gelshell.verify.contact.
+  sphere_plate`, n = 16, grade 2.5, delta = 0.01 t and a static path to 2 t).
+
+Usage::
+
+    python benchmarks/contact_newton.py compression shear --penalties 100 30 10 3 1
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+import numpy as np
+
+#: case -> (config, overrides, lam_end, steps)
+CASES: dict[str, tuple[str, list[str], float, int]] = {
+    "compression": ("capsule-compression", ["geometry.params.size=0.05"], 0.3, 18),
+    "shear": ("capsule-shear", ["geometry.params.size=0.06"], 0.35, 14),
+    "seed": ("capsule-compression", [], 8 / 60, 8),
+}
+
+
+def run_fracture_case(case: str, penalties: list[float], lam_end: float | None = None,
+                      steps: int | None = None) -> list[dict[str, Any]]:
+    """One row per penalty of a fracture case of :data:`CASES`."""
+    from gelshell.config import load_config
+    from gelshell.examples import example_path
+    from gelshell.fracture import run_fracture
+    from gelshell.run import _options, build_mesh, build_model
+
+    name, over, lam0, n0 = CASES[case]
+    lam_end = lam0 if lam_end is None else lam_end
+    steps = n0 if steps is None else steps
+    rows = []
+    for k, pen in enumerate(penalties):
+        cfg = load_config(example_path(name), over + [f"obstacle[0].penalty={pen!r}"])
+        mesh = build_mesh(cfg)
+        model = build_model(cfg, mesh)
+        opts = _options(cfg)
+        if k == 0:  # compile the kernels outside the measured runs
+            run_fracture(model, 1e-3 * cfg.solver.lam_end, 1, opts)
+        t0, c0 = time.perf_counter(), time.process_time()
+        res = run_fracture(model, lam_end, steps, opts)
+        cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+        h, st = res.history, res.state
+        gap = model.contact.gaps(st.u, st.lam) / (2.0 * model.contact.h)  # type: ignore[union-attr]
+        rows.append(dict(case=case, tri=mesh.n_triangles, penalty=pen, steps=len(h) - 1,
+                         newton=res.newton_iterations, stagger=res.stagger_iterations,
+                         tangents=sum(r.tangents for r in h), cpu=cpu, wall=wall,
+                         lam=h[-1].lam, force=h[-1].force, min_gap=float(gap.min()),
+                         contact=int(np.count_nonzero(
+                             model.contact.in_contact(st.contact))),  # type: ignore[union-attr]
+                         end=res.reason))
+    return rows
+
+
+def run_sphere(penalties: list[float]) -> list[dict[str, Any]]:
+    """One row per penalty of the Reissner sphere-plate path (counts of the static solver:
+    Newton iterations and multiplier updates summed over the load levels)."""
+    import gelshell.contact as C
+    from gelshell.verify.contact import reissner_force, sphere_plate
+
+    t = 0.01
+    deltas = [0.01 * t] + [f * t for f in (0.25, 0.5, 1.0, 1.5, 2.0)]
+    counts = {"newton": 0, "tangents": 0}
+    step_fn, egh = C.solve_contact_step, C.Contact.energy_gradient_hessian
+
+    def counted_step(*a: Any, **k: Any) -> Any:
+        s = step_fn(*a, **k)
+        counts["newton"] += s.newton
+        return s
+
+    def counted_egh(self: Any, *a: Any, **k: Any) -> Any:
+        counts["tangents"] += 1
+        return egh(self, *a, **k)
+
+    sphere_plate(8, deltas[:1], grade=2.5)  # compile
+    rows = []
+    C.solve_contact_step, C.Contact.energy_gradient_hessian = counted_step, counted_egh
+    try:
+        for pen in penalties:
+            counts.update(newton=0, tangents=0)
+            c0, t0 = time.process_time(), time.perf_counter()
+            r = sphere_plate(16, deltas, penalty=pen, grade=2.5)
+            cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+            rows.append(dict(case="sphere", tri=r.n_triangles, penalty=pen,
+                             steps=len(r.delta), newton=counts["newton"],
+                             stagger=int(np.sum(r.uzawa)), tangents=counts["tangents"],
+                             cpu=cpu, wall=wall, lam=float(r.delta[-1]),
+                             force=float(r.force[-1]), min_gap=float(np.min(r.min_gap)),
+                             contact=int(r.in_contact[-1]),
+                             end=f"F/F_R(0.01 t) = "
+                                 f"{r.force[0] / reissner_force(deltas[0]):.7f}"))
+    finally:
+        C.solve_contact_step, C.Contact.energy_gradient_hessian = step_fn, egh
+    return rows
+
+
+def print_table(rows: list[dict[str, Any]]) -> None:
+    head = ("case (triangles)", "penalty", "steps", "Newton", "staggered / updates",
+            "tangents", "CPU s", "lam", "force at the end", "vs first", "min gap / t",
+            "in contact", "end")
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
+    first: dict[str, float] = {}
+    for r in rows:
+        f0 = first.setdefault(r["case"], r["force"])
+        rel = (r["force"] - f0) / abs(f0) if f0 else 0.0
+        print(f"| {r['case']} ({r['tri']}) | {r['penalty']:g} | {r['steps']} | "
+              f"{r['newton']} | {r['stagger']} | {r['tangents']} | {r['cpu']:.1f} | "
+              f"{r['lam']:.4g} | {r['force']:.7e} | {rel:+.1e} | {r['min_gap']:+.1e} | "
+              f"{r['contact']} | {r['end']} |", flush=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("cases", nargs="+", choices=[*CASES, "sphere"])
+    ap.add_argument("--penalties", nargs="+", type=float, default=[100, 30, 10, 3, 1])
+    ap.add_argument("--lam", type=float, default=None, help="lam_end (fracture cases)")
+    ap.add_argument("--steps", type=int, default=None, help="steps (fracture cases)")
+    args = ap.parse_args()
+    rows: list[dict[str, Any]] = []
+    for case in args.cases:
+        rows += run_sphere(args.penalties) if case == "sphere" else \
+            run_fracture_case(case, args.penalties, args.lam, args.steps)
+        print_table([r for r in rows if r["case"] == case])
+
+
+if __name__ == "__main__":
+    main()
