@@ -324,3 +324,26 @@ def test_modified_newton_reuses_the_tangent_and_reaches_newtons_solution():
     assert fb.converged and fb.iterations >= 1, fb.reason
     assert abs(abs(fb.y[0]) - 1) < 0.05
     assert np.linalg.eigvalsh(prob.energy_gradient_hessian(fb.y)[2].toarray()).min() > 0
+
+
+def test_modified_newton_fallback_solves_to_the_callers_tolerance():
+    """The full Newton that takes over from :func:`modified_newton` (here at once: the
+    double well's fresh tangent at y0 = 0.1 is indefinite) stops at the tolerance asked of
+    the call (rtol 1e-3), not at ``options.rtol`` (1e-8, which newton() alone reaches in
+    more iterations): its iterations are those of newton() with that rtol from the same
+    start, and the residual it stops at lies between the two tolerances' levels."""
+    from gelshell.linsolve import make_solver
+    from gelshell.newton import TangentCache, modified_newton
+
+    prob, amap, y0 = DoubleWell(), ConstraintBuilder(2).build(), np.array([0.1, 0.0])
+    opts = NewtonOptions(rtol=1e-8)
+    r0 = float(np.linalg.norm(prob.energy_gradient(y0)[1]))
+    fb = modified_newton(prob, amap, y0, 0.0, opts, TangentCache(make_solver("superlu")),
+                         0.0, rtol=1e-3, contraction=0.25)
+    shifted = dataclasses.replace(opts, inertia_correction=True, linear_solver="superlu")
+    loose = newton(prob, amap, y0, 0.0, dataclasses.replace(shifted, rtol=1e-3))
+    tight = newton(prob, amap, y0, 0.0, shifted)
+    assert fb.converged and loose.converged and tight.converged
+    assert fb.iterations == loose.iterations < tight.iterations
+    rn = float(np.linalg.norm(prob.energy_gradient(fb.y)[1]))
+    assert 1e-8 * r0 < rn <= 1e-3 * r0

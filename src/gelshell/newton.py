@@ -370,11 +370,11 @@ def _line_search(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, lam: fl
 
 def _energy_backtrack(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, lam: float,
                       dy: np.ndarray, E0: float, slope: float,
-                      options: NewtonOptions) -> float | None:
+                      options: NewtonOptions, halvings: int | None = None) -> float | None:
     """Step length along the descent direction dy for :func:`modified_newton`: the first of
-    1, 1/2, 1/4, ... (``options.max_backtracks`` halvings) whose energy satisfies Armijo
-    ``E <= E0 + armijo alpha slope`` or equals E0 to round-off (1e-13 relative); None if
-    none does.
+    1, 1/2, 1/4, ... (``halvings`` halvings, default ``options.max_backtracks``) whose
+    energy satisfies Armijo ``E <= E0 + armijo alpha slope`` or equals E0 to round-off
+    (1e-13 relative); None if none does.
 
     Why not :func:`_line_search`: a trial costs one energy evaluation only (no gradient,
     whose residual test :func:`_line_search` needs), and a failed search is cheap to
@@ -383,7 +383,8 @@ def _energy_backtrack(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, la
     acceptance.
     """
     alpha = 1.0
-    for _ in range(options.max_backtracks + 1):
+    n = options.max_backtracks if halvings is None else halvings
+    for _ in range(n + 1):
         E_try = problem.energy(amap.expand(y + alpha * dy, lam), lam)
         if np.isfinite(E_try) and (E_try <= E0 + options.armijo * alpha * slope
                                    or abs(E_try - E0) <= 1e-13 * (abs(E0) + abs(E_try))):
@@ -782,10 +783,14 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
     fracture) the tangent barely changes. So the factorised tangent in ``cache`` (of an
     earlier state) is reused while it contracts the residual by at least ``contraction``
     per iteration with full steps; otherwise (and when its direction is not a descent
-    direction) it is re-assembled at the current state. Converged when |r| <= atol + rtol *
-    max(|r_0|, force_scale) (``rtol`` given by the caller, ``atol`` from ``options``). If
-    this iteration fails, :func:`newton` with the inertia correction is the fallback (a
-    minimisation: an indefinite tangent is shifted so that it only descends). ``start`` =
+    direction) it is re-assembled at the current state. A cached tangent of an earlier
+    state is tried with the full step only: if that fails Armijo it is re-assembled at
+    once (the halvings would end in a short step, after which it is re-assembled anyway;
+    measured in docs/contact.md). Converged when |r| <= atol + rtol * max(|r_0|,
+    force_scale) (``rtol`` given by the caller, ``atol`` from ``options``). If this
+    iteration fails, :func:`newton` with the inertia correction is the fallback (a
+    minimisation: an indefinite tangent is shifted so that it only descends), to the same
+    tolerance (the caller's rtol and reduction, not ``options.rtol``). ``start`` =
     (E, r) at y0 if already known (r reduced, (n_free,)). ``reduction`` > 0 also accepts a
     residual below ``reduction`` times the starting one (an inexact solve).
     """
@@ -820,7 +825,11 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
                 break  # indefinite tangent at this state: leave it to the full Newton
             cache.fac = None
             continue
-        alpha = _energy_backtrack(problem, amap, y, lam, dy, E, slope, options)
+        # a tangent of an earlier state gets the full step only: if that fails Armijo it
+        # is re-assembled here (halving a stale direction costs energy evaluations and
+        # ends in a step that is short anyway, after which it is re-assembled regardless)
+        alpha = _energy_backtrack(problem, amap, y, lam, dy, E, slope, options,
+                                  halvings=None if fresh else 0)
         if alpha is None:
             if fresh:
                 break
@@ -844,8 +853,14 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
         return ModifiedNewtonResult(y, True, its, tangents, "residual", r0)
     log.debug("modified newton: |r| = %.3e > tol %.3e after %d iterations; full Newton",
               rn, tol, its)
-    nr = newton(problem, amap, y, lam, dataclasses.replace(options, inertia_correction=True),
-                cache.solver, force_scale=max(force_scale, r0))
+    # the fallback solves to the tolerance asked of this call (the caller's rtol and
+    # reduction, not options.rtol): newton's is atol + rtol' max(|r(y)|, ref), equal to
+    # tol_base while the residual has not grown above ref
+    ref = max(force_scale, r0)
+    rtol_fb = (tol_base - options.atol) / ref if ref > 0 else rtol
+    nr = newton(problem, amap, y, lam,
+                dataclasses.replace(options, inertia_correction=True, rtol=rtol_fb),
+                cache.solver, force_scale=ref)
     cache.fac = None  # newton re-used the solver handle: the cached factors are gone
     tangents += nr.tangents
     cache.count += nr.tangents
