@@ -370,11 +370,11 @@ def _line_search(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, lam: fl
 
 def _energy_backtrack(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, lam: float,
                       dy: np.ndarray, E0: float, slope: float,
-                      options: NewtonOptions, halvings: int | None = None) -> float | None:
+                      options: NewtonOptions) -> float | None:
     """Step length along the descent direction dy for :func:`modified_newton`: the first of
-    1, 1/2, 1/4, ... (``halvings`` halvings, default ``options.max_backtracks``) whose
-    energy satisfies Armijo ``E <= E0 + armijo alpha slope`` or equals E0 to round-off
-    (1e-13 relative); None if none does.
+    1, 1/2, 1/4, ... (``options.max_backtracks`` halvings) whose energy satisfies Armijo
+    ``E <= E0 + armijo alpha slope`` or equals E0 to round-off (1e-13 relative); None if
+    none does.
 
     Why not :func:`_line_search`: a trial costs one energy evaluation only (no gradient,
     whose residual test :func:`_line_search` needs), and a failed search is cheap to
@@ -383,8 +383,7 @@ def _energy_backtrack(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, la
     acceptance.
     """
     alpha = 1.0
-    n = options.max_backtracks if halvings is None else halvings
-    for _ in range(n + 1):
+    for _ in range(options.max_backtracks + 1):
         E_try = problem.energy(amap.expand(y + alpha * dy, lam), lam)
         if np.isfinite(E_try) and (E_try <= E0 + options.armijo * alpha * slope
                                    or abs(E_try - E0) <= 1e-13 * (abs(E0) + abs(E_try))):
@@ -783,12 +782,9 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
     fracture) the tangent barely changes. So the factorised tangent in ``cache`` (of an
     earlier state) is reused while it contracts the residual by at least ``contraction``
     per iteration with full steps; otherwise (and when its direction is not a descent
-    direction) it is re-assembled at the current state. A cached tangent of an earlier
-    state is tried with the full step only: if that fails Armijo it is re-assembled at
-    once (the halvings would end in a short step, after which it is re-assembled anyway;
-    measured in docs/contact.md). Converged when |r| <= atol + rtol * max(|r_0|,
-    force_scale) (``rtol`` given by the caller, ``atol`` from ``options``). If this
-    iteration fails, :func:`newton` with the inertia correction is the fallback (a
+    direction) it is re-assembled at the current state. Converged when |r| <= atol + rtol *
+    max(|r_0|, force_scale) (``rtol`` given by the caller, ``atol`` from ``options``). If
+    this iteration fails, :func:`newton` with the inertia correction is the fallback (a
     minimisation: an indefinite tangent is shifted so that it only descends), to the same
     tolerance (the caller's rtol and reduction, not ``options.rtol``). ``start`` =
     (E, r) at y0 if already known (r reduced, (n_free,)). ``reduction`` > 0 also accepts a
@@ -825,11 +821,9 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
                 break  # indefinite tangent at this state: leave it to the full Newton
             cache.fac = None
             continue
-        # a tangent of an earlier state gets the full step only: if that fails Armijo it
-        # is re-assembled here (halving a stale direction costs energy evaluations and
-        # ends in a step that is short anyway, after which it is re-assembled regardless)
-        alpha = _energy_backtrack(problem, amap, y, lam, dy, E, slope, options,
-                                  halvings=None if fresh else 0)
+        # (a stale tangent whose full step fails Armijo is halved like a fresh one, not
+        # re-assembled at once: measured, docs/contact.md "A stale tangent's first step")
+        alpha = _energy_backtrack(problem, amap, y, lam, dy, E, slope, options)
         if alpha is None:
             if fresh:
                 break
