@@ -17,6 +17,8 @@ Cases:
   squeeze (to lam 0.3) and a little of the slide, to lam 0.35 in 14 steps;
 * ``seed``: ``capsule-compression`` at the seed's mesh (no size override, 11k triangles),
   its first 8 steps (lam 8/60);
+* ``compression-full``: the coarse ``capsule-compression`` run of ``gelshell run`` (to the
+  break; the row's end names where and when the crack started);
 * ``sphere``: the Reissner sphere-plate verification (:func:`gelshell.verify.contact.
   sphere_plate`, n = 16, grade 2.5, delta = 0.01 t and a static path to 2 t).
 
@@ -38,12 +40,15 @@ CASES: dict[str, tuple[str, list[str], float, int]] = {
     "compression": ("capsule-compression", ["geometry.params.size=0.05"], 0.3, 18),
     "shear": ("capsule-shear", ["geometry.params.size=0.06"], 0.35, 14),
     "seed": ("capsule-compression", [], 8 / 60, 8),
+    "compression-full": ("capsule-compression", ["geometry.params.size=0.05"], 1.0, 60),
 }
 
 
 def run_fracture_case(case: str, penalties: list[float], lam_end: float | None = None,
-                      steps: int | None = None) -> list[dict[str, Any]]:
-    """One row per penalty of a fracture case of :data:`CASES`."""
+                      steps: int | None = None, extra: list[str] | None = None
+                      ) -> list[dict[str, Any]]:
+    """One row per penalty of a fracture case of :data:`CASES` (``extra``: more config
+    overrides, e.g. ``solver.dlam_max=...`` for the same steps at every penalty)."""
     from gelshell.config import load_config
     from gelshell.examples import example_path
     from gelshell.fracture import run_fracture
@@ -54,7 +59,8 @@ def run_fracture_case(case: str, penalties: list[float], lam_end: float | None =
     steps = n0 if steps is None else steps
     rows = []
     for k, pen in enumerate(penalties):
-        cfg = load_config(example_path(name), over + [f"obstacle[0].penalty={pen!r}"])
+        cfg = load_config(example_path(name),
+                          over + list(extra or []) + [f"obstacle[0].penalty={pen!r}"])
         mesh = build_mesh(cfg)
         model = build_model(cfg, mesh)
         opts = _options(cfg)
@@ -69,10 +75,22 @@ def run_fracture_case(case: str, penalties: list[float], lam_end: float | None =
                          newton=res.newton_iterations, stagger=res.stagger_iterations,
                          tangents=sum(r.tangents for r in h), cpu=cpu, wall=wall,
                          lam=h[-1].lam, force=h[-1].force, min_gap=float(gap.min()),
+                         normal=next(iter(h[-1].obstacles.values()))[0],
+                         stuck=int(np.count_nonzero(st.contact.stuck)),  # type: ignore[union-attr]
                          contact=int(np.count_nonzero(
                              model.contact.in_contact(st.contact))),  # type: ignore[union-attr]
-                         end=res.reason))
+                         end=_ending(res)))
     return rows
+
+
+def _ending(res: Any) -> str:
+    """How the run ended and, if it cracked, where and when the crack started."""
+    ini = res.initiation
+    if ini is None:
+        return res.reason
+    pt = ", ".join(f"{c:.3f}" for c in ini.point)
+    return (f"{res.reason}; crack at lam {ini.lam:.5f} (step {ini.step}) at ({pt}); "
+            f"peak force {res.peak.force:.5e} at lam {res.peak.lam:.5f}")
 
 
 def run_sphere(penalties: list[float]) -> list[dict[str, Any]]:
@@ -109,6 +127,7 @@ def run_sphere(penalties: list[float]) -> list[dict[str, Any]]:
                              stagger=int(np.sum(r.uzawa)), tangents=counts["tangents"],
                              cpu=cpu, wall=wall, lam=float(r.delta[-1]),
                              force=float(r.force[-1]), min_gap=float(np.min(r.min_gap)),
+                             normal=float(r.force[-1]), stuck=0,
                              contact=int(r.in_contact[-1]),
                              end=f"F/F_R(0.01 t) = "
                                  f"{r.force[0] / reissner_force(deltas[0]):.7f}"))
@@ -119,18 +138,20 @@ def run_sphere(penalties: list[float]) -> list[dict[str, Any]]:
 
 def print_table(rows: list[dict[str, Any]]) -> None:
     head = ("case (triangles)", "penalty", "steps", "Newton", "staggered / updates",
-            "tangents", "CPU s", "lam", "force at the end", "vs first", "min gap / t",
-            "in contact", "end")
+            "tangents", "CPU s", "lam", "force at the end", "vs first", "normal force",
+            "vs first", "min gap / t", "in contact (stuck)", "end")
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
-    first: dict[str, float] = {}
+    first: dict[str, dict[str, Any]] = {}
     for r in rows:
-        f0 = first.setdefault(r["case"], r["force"])
-        rel = (r["force"] - f0) / abs(f0) if f0 else 0.0
+        r0 = first.setdefault(r["case"], r)
+        rel = (r["force"] - r0["force"]) / abs(r0["force"]) if r0["force"] else 0.0
+        reln = (r["normal"] - r0["normal"]) / abs(r0["normal"]) if r0["normal"] else 0.0
         print(f"| {r['case']} ({r['tri']}) | {r['penalty']:g} | {r['steps']} | "
               f"{r['newton']} | {r['stagger']} | {r['tangents']} | {r['cpu']:.1f} | "
-              f"{r['lam']:.4g} | {r['force']:.7e} | {rel:+.1e} | {r['min_gap']:+.1e} | "
-              f"{r['contact']} | {r['end']} |", flush=True)
+              f"{r['lam']:.4g} | {r['force']:.7e} | {rel:+.1e} | {r['normal']:.7e} | "
+              f"{reln:+.1e} | {r['min_gap']:+.1e} | {r['contact']} ({r['stuck']}) | "
+              f"{r['end']} |", flush=True)
 
 
 def main() -> None:
@@ -139,11 +160,13 @@ def main() -> None:
     ap.add_argument("--penalties", nargs="+", type=float, default=[100, 30, 10, 3, 1])
     ap.add_argument("--lam", type=float, default=None, help="lam_end (fracture cases)")
     ap.add_argument("--steps", type=int, default=None, help="steps (fracture cases)")
+    ap.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                    help="a config override (fracture cases; repeatable)")
     args = ap.parse_args()
     rows: list[dict[str, Any]] = []
     for case in args.cases:
         rows += run_sphere(args.penalties) if case == "sphere" else \
-            run_fracture_case(case, args.penalties, args.lam, args.steps)
+            run_fracture_case(case, args.penalties, args.lam, args.steps, args.set)
         print_table([r for r in rows if r["case"] == case])
 
 

@@ -45,10 +45,20 @@ How it is enforced: augmented Lagrangian (Uzawa), why
     every obstacle shape. Why not a bare penalty: its answer depends on the penalty (the
     penetration is force / rho).
 
-    ``rho`` per pair is ``penalty`` (default 100) times the largest diagonal entry of the
+    ``rho`` per pair is ``penalty`` (default :data:`PENALTY` = 100; the ``[[obstacle]]``
+    key ``penalty`` sets it per obstacle) times the largest diagonal entry of the
     vertex's 3x3 block of the reference tangent: a stiffness in the model's own units, so
-    no default has units, and large enough against the shell's stiffness under a vertex
-    (which the diagonal bounds from above) that two or three updates reach the tolerance.
+    no default has units; the diagonal bounds the shell's stiffness k under a vertex from
+    above, so an update contracts the multiplier error by k / (k + rho) <= 1/101.
+
+    Why 100 still (measured in session 11, docs/contact.md "The penalty"): the answer
+    does not depend on it, only Newton's cost: 100x stiffer than the shell, the energy's
+    kink where a vertex enters or leaves contact is sharp and the first mechanics solve
+    of a step takes 10-23 Newton iterations; at the same load steps a penalty of 10 gives
+    the same force (1.5e-6) with 0.7x the tangents and CPU. But the cheaper Newton lets
+    the adaptive stepping take larger steps, and the whole coarse capsule-compression run
+    then jumps from the flattened cap to the inverted one (crack at u/R 0.156 instead of
+    0.122): a smaller default needs a stepping that does not step over that branch first.
 
 The state of the multipliers is a plain :class:`ContactState` (part of the fracture
 restart state and of the checkpoint).
