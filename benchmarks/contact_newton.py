@@ -5,18 +5,20 @@ the vertex's reference diagonal stiffness) this runs, in this one process one af
 other, and prints one table row: steps, Newton iterations, staggered iterations (static
 case: multiplier updates), tangent assemblies, CPU seconds (``time.process_time``, the
 run only: the mesh, the model and a short compiling run are outside), the monitored force
-at the end and its relative difference to the first penalty's, and the smallest gap over
-the thickness at the end (negative: penetration). The counts do not depend on the
+and the first obstacle's normal force at the end with their relative differences to the
+first penalty's, the smallest gap over the thickness at the end (negative: penetration)
+and the pairs in contact (stuck). The counts do not depend on the
 machine's load; CPU is the second measure.
 
 Cases:
 
 * ``compression``: coarse ``capsule-compression`` (``geometry.params.size=0.05``, 2,019
-  triangles), frictionless plates, to lam 0.3 (u/R = 0.09, before the crack) in 18 steps;
+  triangles), frictionless plates, to lam 0.3 (u/R = 0.09, before the crack), 18 steps asked (the stepping adapts them;
+  ``--set solver.dlam_max=...`` holds them fixed);
 * ``shear``: coarse ``capsule-shear`` (``geometry.params.size=0.06``), bonded plates, the
-  squeeze (to lam 0.3) and a little of the slide, to lam 0.35 in 14 steps;
+  squeeze (to lam 0.3) and a little of the slide, to lam 0.35, 14 steps asked;
 * ``seed``: ``capsule-compression`` at the seed's mesh (no size override, 11k triangles),
-  its first 8 steps (lam 8/60);
+  its first 8 steps (lam 8/60; ``--lam 0.05 --steps 3``: the first 3);
 * ``compression-full``: the coarse ``capsule-compression`` run of ``gelshell run`` (to the
   break; the row's end names where and when the crack started);
 * ``sphere``: the Reissner sphere-plate verification (:func:`gelshell.verify.contact.

@@ -381,23 +381,20 @@ def test_capsule_shear_bonded_run_continued_from_its_last_state_is_bit_for_bit()
     from gelshell.fracture import FractureState, run_fracture
     from gelshell.run import _options
 
-    # (measured with penalty 100: steps at lam 0.08, 0.2, 0.28, 0.3 (the end of the
-    # squeeze), 0.32 (a slide of 0.013 R); 18 vertices bonded at the cut, 38 at the end;
-    # the cut is the last step inside the squeeze, whichever steps the stepping takes)
+    # (measured: steps at lam 0.08, 0.2, 0.28, 0.3 (the end of the squeeze), 0.32 (a slide
+    # of 0.013 R); 18 vertices bonded at the cut, 38 at the end)
     over = ["geometry.params.size=0.14", "solver.lam_end=0.32", "solver.steps=2",
             "solver.dlam_max=0.3"]
     full, mesh, cfg, model = _capsule_run("capsule-shear", over)
     assert full.completed and full.history[-1].lam > 0.3  # into the slide
-    n = int(np.count_nonzero(full.column("lam")[1:] < 0.3 - 1e-9))
-    assert n >= 1  # a squeeze step to continue from (the steps at 0.3 and 0.32 follow)
     opts = _options(cfg)
-    cut = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts, max_steps=n)
+    cut = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts, max_steps=3)
     ck = {k: np.asarray(v) for k, v in cut.state.to_arrays().items()}
     assert ck["contact_stuck"].any() and cut.state.lam < 0.3  # bonded, in the squeeze
     more = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts,
                         state=FractureState.from_arrays(ck))
-    assert [r.step for r in more.history] == [r.step for r in full.history[n:]]
-    np.testing.assert_array_equal(more.column("force"), full.column("force")[n:])
+    assert [r.step for r in more.history] == [r.step for r in full.history[3:]]
+    np.testing.assert_array_equal(more.column("force"), full.column("force")[3:])
     assert full.column("force")[-1] > 0  # the plate drags along the slide
     a, b = more.state, full.state
     np.testing.assert_array_equal(a.u, b.u)
