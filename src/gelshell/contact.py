@@ -55,10 +55,12 @@ How it is enforced: augmented Lagrangian (Uzawa), why
     does not depend on it, only Newton's cost: 100x stiffer than the shell, the energy's
     kink where a vertex enters or leaves contact is sharp and the first mechanics solve
     of a step takes 10-23 Newton iterations; at the same load steps a penalty of 10 gives
-    the same force (1.5e-6) with 0.7x the tangents and CPU. But the cheaper Newton lets
-    the adaptive stepping take larger steps, and the whole coarse capsule-compression run
-    then jumps from the flattened cap to the inverted one (crack at u/R 0.156 instead of
-    0.122): a smaller default needs a stepping that does not step over that branch first.
+    the same force (1.5e-6) with 0.7x the tangents and CPU (bonded contact excepted: its
+    anchors are set at iterates, so its answer moves at the percent level). But the
+    cheaper Newton lets the adaptive stepping take larger steps, and the whole coarse
+    capsule-compression run then jumps from the flattened cap to the inverted one (crack
+    at u/R 0.156 instead of 0.122): a smaller default needs a stepping that does not step
+    over that branch first.
 
 The state of the multipliers is a plain :class:`ContactState` (part of the fracture
 restart state and of the checkpoint).
