@@ -785,7 +785,8 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
     direction) it is re-assembled at the current state. Converged when |r| <= atol + rtol *
     max(|r_0|, force_scale) (``rtol`` given by the caller, ``atol`` from ``options``). If
     this iteration fails, :func:`newton` with the inertia correction is the fallback (a
-    minimisation: an indefinite tangent is shifted so that it only descends). ``start`` =
+    minimisation: an indefinite tangent is shifted so that it only descends), to
+    ``options.rtol`` (the caller's ``rtol`` and ``reduction`` do not reach it). ``start`` =
     (E, r) at y0 if already known (r reduced, (n_free,)). ``reduction`` > 0 also accepts a
     residual below ``reduction`` times the starting one (an inexact solve).
     """
@@ -820,6 +821,8 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
                 break  # indefinite tangent at this state: leave it to the full Newton
             cache.fac = None
             continue
+        # (a stale tangent whose full step fails Armijo is halved like a fresh one, not
+        # re-assembled at once: measured, docs/contact.md "A stale tangent's first step")
         alpha = _energy_backtrack(problem, amap, y, lam, dy, E, slope, options)
         if alpha is None:
             if fresh:
@@ -844,6 +847,9 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
         return ModifiedNewtonResult(y, True, its, tangents, "residual", r0)
     log.debug("modified newton: |r| = %.3e > tol %.3e after %d iterations; full Newton",
               rn, tol, its)
+    # (the fallback solves to options.rtol, not to the caller's rtol and reduction: in
+    # the staggered scheme up to 1000x tighter than asked; solving to the caller's
+    # tolerance moves the bonded capsule-shear's anchors, docs/contact.md)
     nr = newton(problem, amap, y, lam, dataclasses.replace(options, inertia_correction=True),
                 cache.solver, force_scale=max(force_scale, r0))
     cache.fac = None  # newton re-used the solver handle: the cached factors are gone
