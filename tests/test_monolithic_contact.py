@@ -24,7 +24,10 @@ def test_monolithic_capsule_plates_run_continued_from_its_last_state_is_bit_for_
     cfg = load_config(example_path("capsule-compression"),
                       ["geometry.params.size=0.14", "solver.lam_end=0.05625",
                        "solver.steps=3", "solver.dlam_max=0.01875",
-                       "solver.scheme=monolithic"])
+                       "solver.scheme=monolithic",
+                       # the step sequence below was measured at the library's penalty
+                       # (the config's own 10 takes step 4 to lam_end in fewer steps)
+                       "obstacle[0].penalty=100"])
     model = build_model(cfg, build_mesh(cfg))
     opts = _options(cfg)
     saved = {}
