@@ -506,18 +506,23 @@ SHALLOW = ["obstacle[0].path=[[0, 0, -0.05], [0.2, 0, -0.05]]", "obstacle[0].at=
 
 @pytest.mark.slow
 def test_capsule_compression_coarse_run_cracks_at_a_hole():
-    """The whole coarse capsule-compression run (plates, t/R = 0.02, h = 0.05 R; ~5 min
-    CPU, 24 min wall on a loaded machine): the
-    force rises while the contact region grows, and the crack starts at a hole: within
-    1.5 l of a rim (measured: on the rim of the hole nearest the pole, where the damage
-    is largest from u/R = 0.06 on), with the plate's contact region already large (> 20
-    vertices), and the force drops by > 25 % once it runs (docs/seed_devices.md)."""
+    """The whole coarse capsule-compression run (plates, t/R = 0.02, h = 0.05 R; ~1.5 min
+    CPU with the config's penalty 10, 6 min wall on a loaded machine): the force rises
+    while the contact region grows (> 20 vertices), the flattened cap inverts before the
+    crack (the contact region becomes a ring: fewer than half its largest count; measured
+    56 -> 14-17 vertices, as at the seed size, 51 -> 19), and the crack starts at a hole:
+    within 1.5 l of a rim (measured: the seed size's vertex, 0.38 l from the rim of the
+    hole nearest the pole, at u/R = 0.156), and the force drops by > 25 % once it runs
+    (docs/seed_devices.md; at penalty 100 this mesh stayed flattened and cracked on that
+    rim at u/R = 0.122)."""
     res, mesh, cfg, _ = _capsule_run("capsule-compression", ["geometry.params.size=0.05"])
     l = cfg.parts[0].l
     assert res.initiation is not None
     assert _rim_distance(mesh, res.initiation.point) < 1.5 * l
     k = res.initiation.step
-    assert res.history[k - 1].obstacles["plate"][4] > 20  # a contact region, not a point
+    n_in = [r.obstacles["plate"][4] for r in res.history[:k]]
+    assert max(n_in) > 20  # a contact region, not a point
+    assert n_in[-1] < 0.5 * max(n_in)  # inverted: a ring under the plate
     f = res.column("force")
     assert f[k:].min() < 0.75 * f.max()
 
