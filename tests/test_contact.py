@@ -374,8 +374,8 @@ def test_capsule_plates_run_continued_from_its_last_state_is_bit_for_bit():
 
 def test_capsule_shear_bonded_run_continued_from_its_last_state_is_bit_for_bit():
     """capsule-shear (bonded plates, half-turn cut) on a coarse quarter (h = 0.14 R): a run
-    stopped by max_steps in the squeeze and continued from its last state's arrays (as a
-    checkpoint holds them) takes the uninterrupted run's remaining steps, into the slide,
+    cut in the squeeze (step 3's state arrays, as the run's checkpoint takes them) and
+    continued from them takes the uninterrupted run's remaining steps, into the slide,
     bit for bit: the force, u, p and the whole contact state (the bonded set, its anchors
     and multipliers), so the bonded pairs and their anchors are part of the restart."""
     from gelshell.fracture import FractureState, run_fracture
@@ -385,12 +385,16 @@ def test_capsule_shear_bonded_run_continued_from_its_last_state_is_bit_for_bit()
     # of 0.013 R); 18 vertices bonded at the cut, 38 at the end)
     over = ["geometry.params.size=0.14", "solver.lam_end=0.32", "solver.steps=2",
             "solver.dlam_max=0.3"]
-    full, mesh, cfg, model = _capsule_run("capsule-shear", over)
+    ck = {}
+
+    def checkpoint(rec, st):  # step 3's arrays, taken as the run's checkpoint takes them
+        if rec.step == 3:
+            ck.update({k: np.array(v) for k, v in st.to_arrays().items()})
+
+    full, mesh, cfg, model = _capsule_run("capsule-shear", over, checkpoint)
     assert full.completed and full.history[-1].lam > 0.3  # into the slide
     opts = _options(cfg)
-    cut = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts, max_steps=3)
-    ck = {k: np.asarray(v) for k, v in cut.state.to_arrays().items()}
-    assert ck["contact_stuck"].any() and cut.state.lam < 0.3  # bonded, in the squeeze
+    assert ck["contact_stuck"].any() and float(ck["lam"]) < 0.3  # bonded, in the squeeze
     more = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts,
                         state=FractureState.from_arrays(ck))
     assert [r.step for r in more.history] == [r.step for r in full.history[3:]]
@@ -473,9 +477,10 @@ def test_monolithic_scheme_with_bonded_plates_and_the_half_turn_cut_gives_the_st
     assert a[0.04][0][1] > 0.5 * a[0.04][0][0]  # a real tangential force to compare
 
 
-def _capsule_run(name: str, overrides: list[str]):
+def _capsule_run(name: str, overrides: list[str], callback=None):
     """A built-in capsule configuration run as `gelshell run` runs it (without files):
-    (result, mesh, config)."""
+    (result, mesh, config, model); ``callback(record, state)`` after each step, as the
+    run's checkpoint writer is called."""
     from gelshell.config import load_config
     from gelshell.examples import example_path
     from gelshell.fracture import run_fracture
@@ -484,7 +489,8 @@ def _capsule_run(name: str, overrides: list[str]):
     cfg = load_config(example_path(name), overrides)
     mesh = build_mesh(cfg)
     model = build_model(cfg, mesh)
-    res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg))
+    res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg),
+                       callback=callback)
     return res, mesh, cfg, model
 
 
