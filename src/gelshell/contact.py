@@ -337,19 +337,24 @@ class ContactState:
         return ContactState(self.lam_n.copy(), self.mu_t.copy(), self.anchor.copy(),
                             self.stuck.copy())
 
-    def to_arrays(self) -> dict[str, np.ndarray]:
-        """As named arrays of a checkpoint (keys prefixed ``contact_``)."""
-        return {"contact_lam_n": self.lam_n, "contact_mu_t": self.mu_t,
-                "contact_anchor": self.anchor, "contact_stuck": self.stuck}
+    def to_arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
+        """As named arrays of a checkpoint (keys ``prefix + "contact_" + field``; a prefix
+        keeps other multipliers of the same state apart, e.g. those a cached tangent was
+        assembled at)."""
+        return {f"{prefix}contact_lam_n": self.lam_n, f"{prefix}contact_mu_t": self.mu_t,
+                f"{prefix}contact_anchor": self.anchor, f"{prefix}contact_stuck": self.stuck}
 
     @classmethod
-    def from_arrays(cls, d: Mapping[str, np.ndarray]) -> "ContactState | None":
-        """The state of :meth:`to_arrays`' keys, None if the arrays hold none."""
-        if "contact_lam_n" not in d:
+    def from_arrays(cls, d: Mapping[str, np.ndarray],
+                    prefix: str = "") -> "ContactState | None":
+        """The state of :meth:`to_arrays`' keys with ``prefix``, None if the arrays hold
+        none."""
+        if f"{prefix}contact_lam_n" not in d:
             return None
-        return cls(np.array(d["contact_lam_n"], float), np.array(d["contact_mu_t"], float),
-                   np.array(d["contact_anchor"], float),
-                   np.array(d["contact_stuck"], bool))
+        return cls(np.array(d[f"{prefix}contact_lam_n"], float),
+                   np.array(d[f"{prefix}contact_mu_t"], float),
+                   np.array(d[f"{prefix}contact_anchor"], float),
+                   np.array(d[f"{prefix}contact_stuck"], bool))
 
 
 @dataclass(frozen=True)

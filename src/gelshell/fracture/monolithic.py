@@ -406,7 +406,7 @@ class Monolithic:
                 out.update({f"mono{tag}_H": pt.Hn, f"mono{tag}_lam": np.asarray(pt.lam),
                             f"mono{tag}_y": pt.y, f"mono{tag}_q": pt.q})
                 if pt.contact is not None:
-                    out.update({f"mono{tag}_{k}": v for k, v in pt.contact.to_arrays().items()})
+                    out.update(pt.contact.to_arrays(f"mono{tag}_"))
         if self._analysed[0] is not None and self._analysed[2] is not None:
             out["monoa_shift"] = self._analysed[2]
         return out
@@ -423,9 +423,7 @@ class Monolithic:
         cs = self.system
         for tag in ("a", ""):  # the analysis first, then the cached factors
             if f"mono{tag}_y" in r:
-                n = len(f"mono{tag}_")
-                cs.contact_state = ContactState.from_arrays(
-                    {k[n:]: v for k, v in r.items() if k.startswith(f"mono{tag}_contact_")})
+                cs.contact_state = ContactState.from_arrays(r, f"mono{tag}_")
                 pt = cs.point(np.array(r[f"mono{tag}_H"], float), float(r[f"mono{tag}_lam"]),
                               np.array(r[f"mono{tag}_y"], float),
                               np.array(r[f"mono{tag}_q"], float))

@@ -212,7 +212,7 @@ class _Stepper:
                 out["tan_pe"] = pe
             cs = getattr(org[0], "contact_state", None)
             if cs is not None and getattr(org[0], "contact", None) is not None:
-                out.update({f"tan_{k}": v for k, v in cs.to_arrays().items()})
+                out.update(cs.to_arrays("tan_"))
         if isinstance(self.solve, Monolithic):
             out.update(self.solve.snapshot())
         # references, not copies: none of these arrays is changed in place later
@@ -239,8 +239,7 @@ class _Stepper:
         if "tan_y" in r:
             pe = np.array(r["tan_pe"], float) if "tan_pe" in r else None
             problem = model.problem.with_phase(pe)
-            cs = ContactState.from_arrays({k[len("tan_"):]: v for k, v in r.items()
-                                           if k.startswith("tan_contact_")})
+            cs = ContactState.from_arrays(r, "tan_")
             if cs is not None:  # the multipliers the tangent was assembled at
                 problem = problem.with_contact(cs)
             y, lam = np.array(r["tan_y"], float), float(r["tan_lam"])
