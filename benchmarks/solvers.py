@@ -14,7 +14,12 @@ factorisations, the time in the tangent assembly (element Hessians and scatter),
 factorisation, in the phase field (its solves and the driving energy) and the rest; then
 the answers (peak force and its displacement, displacement at initiation, dissipated
 energy, how the run ended) and, per config, the ratio staggered : monolithic of the wall
-and CPU time, with the relative differences of the answers. The machines are shared and
+and CPU time, with the relative differences of the answers, the distance between the two
+first cracked vertices in units of the phase-field length l there (issue 14 point 3: within
+one l) and the overlap of the two final cracked vertex sets (common / union: the same
+crack pattern is a ratio near 1; a run stopped at the break inside a running increment
+stops at some point of the moving crack, so the sets of two schemes can differ at the
+tip). The machines are shared and
 noisy: the ratio is what survives (CPU seconds more than wall seconds under load).
 Scheme ``monolithic-staggered`` is the monolithic scheme with its running-crack increments
 handed to the staggered iteration (``max_transient = 0``, the scheme before the
@@ -141,6 +146,7 @@ def run_one(name: str, scheme: str, size: str, timers: Timers) -> dict[str, Any]
     ini = res.initiation
     # the located initiation (docs/phasefield.md#locating-the-initiation)
     ini_disp = ini.displacement if ini is not None else np.nan
+    cracked = (res.state.p < opts.crack_threshold) & model.can_crack(opts)
     row = dict(config=name, scheme=scheme, triangles=mesh.n_triangles,
                dofs=model.amap.n_free, wall=wall, cpu=cpu, steps=len(h) - 1,
                newton=res.newton_iterations, stagger=res.stagger_iterations,
@@ -151,8 +157,11 @@ def run_one(name: str, scheme: str, size: str, timers: Timers) -> dict[str, Any]
                t_phase=timers.time["phase field"],
                peak_force=peak.force, peak_disp=peak.displacement_monitor,
                init_disp=ini_disp, dissipated=res.dissipated,
-               cracked=int(np.sum((res.state.p < opts.crack_threshold)
-                                  & model.can_crack(opts))),
+               cracked=int(np.sum(cracked)), cracked_set=np.flatnonzero(cracked),
+               init_point=(np.asarray(ini.point, float) if ini is not None
+                           else np.full(3, np.nan)),
+               init_l=(float(model.phasefield.l[ini.vertex]) if ini is not None
+                       else np.nan),
                end=res.reason)
     row["t_other"] = wall - row["t_assembly"] - row["t_factor"] - row["t_phase"]
     return row
@@ -178,16 +187,20 @@ def print_table(rows: list[dict[str, Any]]) -> None:
     pairs = {c: w for c, w in by.items() if "staggered" in w and "monolithic" in w}
     if pairs:
         print("\n| config | staggered : monolithic (wall) | (CPU) | peak F | u init "
-              "| dissipated | cracked |\n|---|---|---|---|---|---|---|")
+              "| dissipated | cracked | initiation apart / l | cracked sets: common / union "
+              "|\n|---|---|---|---|---|---|---|---|---|")
         for c, w in pairs.items():
             a, b = w["staggered"], w["monolithic"]
 
             def rel(key: str) -> str:
                 return f"{(b[key] / a[key] - 1.0) * 100.0:+.2f} %"
 
+            apart = float(np.linalg.norm(a["init_point"] - b["init_point"]) / a["init_l"])
+            common = np.intersect1d(a["cracked_set"], b["cracked_set"]).size
+            union = np.union1d(a["cracked_set"], b["cracked_set"]).size
             print(f"| {c} | {a['wall'] / b['wall']:.2f} | {a['cpu'] / b['cpu']:.2f} | "
                   f"{rel('peak_force')} | {rel('init_disp')} | {rel('dissipated')} | "
-                  f"{a['cracked']} / {b['cracked']} |")
+                  f"{a['cracked']} / {b['cracked']} | {apart:.2f} | {common} / {union} |")
 
 
 def main() -> None:
