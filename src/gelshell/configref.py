@@ -280,6 +280,9 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
         "max_monolithic": ("-", "Newton iterations of one monolithic attempt"),
         "max_transient": ("-", "pseudo-time steps of a monolithic running-crack increment "
                                "(0: staggered iteration)"),
+        "stable_only": ("", "monolithic: an increment whose solution the staggered iteration "
+                            "would move away from is cut (or, at the smallest, solved by "
+                            "the staggered iteration)"),
         "initiation_rtol": ("-", "crack initiation located between steps to this share of "
                                  "the load path (0: at the first cracked step's load)"),
     },

@@ -39,7 +39,7 @@ import scipy.sparse as sp
 
 from ..assembly import product_map
 from ..contact import ContactState
-from ..linsolve import Factorization, LinearSolver, make_general_solver
+from ..linsolve import Factorization, LinearSolver, make_general_solver, make_solver
 from ..newton import TangentCache
 from ..shell.coupling import coupling_terms, element_columns
 from .model import FractureModel
@@ -65,6 +65,11 @@ TRANSIENT_DTAU_MAX = 1e12
 TRANSIENT_GROW = 2.0
 #: pseudo-time steps with one factorised Jacobian at most
 TRANSIENT_REUSE = 4
+
+#: the largest eigenvalue of the staggered map's linearisation above which a converged
+#: monolithic increment is an unstable solution (:meth:`CoupledSystem.staggered_rate`):
+#: the staggered iteration converges locally to a fixed point whose rate is below 1
+STABLE_RATE = 1.0
 
 #: monolithic solves per increment with contact (Uzawa updates of the multipliers between
 #: them, gelshell.contact): two or three are typical
@@ -259,6 +264,57 @@ class CoupledSystem:
         n = self.n_y + self.n_q
         return sp.csr_matrix((out, indices, indptr), shape=(n, n), copy=False)
 
+    def staggered_rate(self, pt: CoupledPoint, solver: LinearSolver,
+                       tol: float = 1e-3) -> tuple[float, int | None]:
+        """(mu, n_neg): the largest real part of an eigenvalue of the staggered map's
+        linearisation at ``pt``, and the number of negative pivots of J_uu there (None
+        when the solver does not report an inertia).
+
+        The staggered iteration maps q to G(q) = S(H(u(q), q))^-1 d with u(q) the
+        mechanics' equilibrium at frozen q; at a solution its derivative is
+
+            Phi = D0^-1 (J_pu J_uu^-1 J_up - D1),
+
+        D0 = P^T [2 diag(d + (1 - K) a t H) + 2 L_c] P the phase-field matrix S(H) and
+        D1 = J_pp - D0 the dependence of H on p_e (blocks of :meth:`jacobian`). The state
+        is one the staggered iteration converges to (a stable fixed point) when mu < 1
+        and n_neg = 0; mu > 1 means the staggered iteration started next to it moves
+        away (the unstable diffuse branch of a localising strip,
+        docs/phasefield.md#which-equilibrium). J_pu's rows vanish where the history is
+        inactive, so only the loading vertices feed back. ``solver`` factorises J_uu
+        (a symmetric one reports its inertia); Phi is applied matrix-free (one solve with
+        J_uu and one with D0 a product) inside ARPACK (``tol`` on mu). AT1 unknowns at
+        their bounds are not handled: the caller does not test bounded models."""
+        import scipy.sparse.linalg as spla
+
+        J = self.jacobian(pt)
+        ny, f = self.n_y, self.free
+        Juu = J[:ny, :ny].tocsr()
+        Jup = J[:ny, ny:].tocsr()
+        Jpu = J[ny:, :ny].tocsr()
+        diag = 2.0 * (self.pf.d[f] + 0.5 * self.c * pt.H[f])
+        D0 = (self.Pt @ (sp.diags(diag) + 2.0 * self.Lff) @ self.P).tocsc()
+        D1 = (J[ny:, ny:] - D0).tocsr()
+        fac = solver.factorize(Juu)
+        d0 = spla.splu(D0)
+
+        def phi(v: np.ndarray) -> np.ndarray:
+            v = np.asarray(v, float).reshape(-1)
+            return d0.solve(Jpu @ fac.solve(Jup @ v) - D1 @ v)
+
+        n = self.n_q
+        if n < 3:  # ARPACK needs k < n - 1: a dense eigenvalue problem
+            M = np.column_stack([phi(e) for e in np.eye(n)]) if n else np.zeros((0, 0))
+            mu = float(np.max(np.linalg.eigvals(M).real, initial=0.0))
+        else:
+            op = spla.LinearOperator((n, n), matvec=phi, dtype=float)
+            v0 = np.ones(n)  # deterministic start (ARPACK's default is random)
+            vals = spla.eigs(op, k=1, which="LR", tol=tol, v0=v0,
+                             ncv=min(n - 1, 20), return_eigenvectors=False)
+            mu = float(np.max(vals.real))
+        inertia = fac.inertia
+        return mu, None if inertia is None else int(inertia[1])
+
 
 class _JacobianLayout:
     """The structure of the coupled Jacobian of a :class:`CoupledSystem` and the linear
@@ -382,6 +438,9 @@ class Monolithic:
                               np.ndarray | None] = (None, None, None)
         self.fallbacks = 0
         self.transients = 0  # increments handed to the pseudo-transient continuation
+        self.unstable = 0    # converged increments rejected as unstable (_unstable)
+        self.rates: list[float] = []  # mu of every tested increment (benchmarks, tests)
+        self._stab_solver: LinearSolver | None = None  # factorises J_uu for the test
         self.jacobians = 0
 
     def snapshot(self) -> dict[str, np.ndarray]:
@@ -461,16 +520,18 @@ class Monolithic:
             again.newton += out.newton
             again.tangents += out.tangents
             out = again
-        if out.status != "failed":
+        unstable = out.status == "converged" and self._unstable(model, st, lam, opts, out)
+        if out.status != "failed" and not unstable:
             return out
         if can_cut:
             # p was moving fast when Newton gave up: a crack about to run, as a staggered
             # iteration that does not contract (the stepping then jumps to the smallest
-            # increment after ``stuck_jump`` such cuts)
-            out.status, out.stuck = "cut", out.dp > opts.dp_target
+            # increment after ``stuck_jump`` such cuts); an unstable solution is the
+            # same: past the bifurcation the damage localises, a crack is about to run
+            out.status, out.stuck = "cut", unstable or out.dp > opts.dp_target
             return out
         newton, tangents = out.newton, out.tangents
-        if opts.max_transient > 0:
+        if opts.max_transient > 0 and not unstable:
             # a running crack at a fixed load: follow the coupled system in pseudo time to
             # its steady state (the staggered fixed point)
             log.info("monolithic Newton failed at the smallest increment (lam = %.6g: %s): "
@@ -497,6 +558,41 @@ class Monolithic:
         att.newton += newton
         att.tangents += tangents
         return att
+
+    def _unstable(self, model: FractureModel, st: FractureState, lam: float,
+                  opts: FractureOptions, out: Attempt) -> bool:
+        """True when the converged increment ``out`` is an unstable solution: a state the
+        staggered iteration started next to it would move away from
+        (:meth:`CoupledSystem.staggered_rate` mu > :data:`STABLE_RATE`). ``out`` then
+        says so (status "cut", reason). Why: Newton on (R_u, R_p) converges to whichever
+        root is near, and past a softening bifurcation the diffuse-damage root is still
+        near while the staggered scheme (and the physics: any perturbation) localises the
+        damage into a crack (docs/phasefield.md#which-equilibrium). Not tested with
+        ``stable_only`` off and for models with AT1 bounds (the linearisation of the
+        bound-constrained map is not implemented)."""
+        cs = self.system
+        assert cs is not None
+        if not opts.stable_only or cs.bounded:
+            return False
+        if self._stab_solver is None:
+            self._stab_solver = make_solver(opts.newton.linear_solver)
+        cs.contact_state = out.contact
+        try:
+            pt = cs.point(st.H, lam, np.asarray(out.y, float), cs.q_of(out.p))  # type: ignore[arg-type]
+            mu, neg = cs.staggered_rate(pt, self._stab_solver)
+        finally:
+            cs.contact_state = None
+        self.rates.append(mu)
+        log.debug("monolithic increment to lam = %.6g: staggered rate mu = %.4g, %s "
+                  "negative pivots of J_uu", lam, mu, neg)
+        if mu <= STABLE_RATE:
+            return False
+        self.unstable += 1
+        out.status = "cut"
+        out.reason = (f"unstable solution: the staggered iteration moves away from it "
+                      f"(mu = {mu:.3g} > {STABLE_RATE:g})")
+        log.info("monolithic increment to lam = %.6g rejected: %s", lam, out.reason)
+        return True
 
     def _with_contact(self, model: FractureModel, st: FractureState, lam: float,
                       y0: np.ndarray, opts: FractureOptions, can_cut: bool,

@@ -61,6 +61,9 @@ class FractureOptions:
     scheme: str = "staggered"     # how an increment is solved: staggered | monolithic
     max_monolithic: int = 25      # Newton iterations of one monolithic attempt
     max_transient: int = 200      # pseudo-time steps of a running crack (0: staggered)
+    stable_only: bool = True      # monolithic: accept only states that are stable fixed
+    #                               points of the staggered iteration (its linearisation's
+    #                               largest eigenvalue mu < 1, CoupledSystem.staggered_rate)
     initiation_rtol: float = 2e-3  # initiation located to this share of |lam_end - lam0|
     #                                (gelshell.fracture.initiation; 0: the step's load)
 
