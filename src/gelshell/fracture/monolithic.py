@@ -281,10 +281,12 @@ class CoupledSystem:
         and n_neg = 0; mu > 1 means the staggered iteration started next to it moves
         away (the unstable diffuse branch of a localising strip,
         docs/phasefield.md#which-equilibrium). J_pu's rows vanish where the history is
-        inactive, so only the loading vertices feed back. ``solver`` factorises J_uu
+        inactive, so only the loading vertices feed back. AT1 unknowns held at a bound
+        (``pt.at_bound``: p = 1 below the threshold, p = p_n where the damage would heal)
+        do not move under a small perturbation of a solution with strict
+        complementarity, so Phi is taken on the others only. ``solver`` factorises J_uu
         (a symmetric one reports its inertia); Phi is applied matrix-free (one solve with
-        J_uu and one with D0 a product) inside ARPACK (``tol`` on mu). AT1 unknowns at
-        their bounds are not handled: the caller does not test bounded models."""
+        J_uu and one with D0 a product) inside ARPACK (``tol`` on mu)."""
         import scipy.sparse.linalg as spla
 
         J = self.jacobian(pt)
@@ -293,8 +295,13 @@ class CoupledSystem:
         Jup = J[:ny, ny:].tocsr()
         Jpu = J[ny:, :ny].tocsr()
         diag = 2.0 * (self.pf.d[f] + 0.5 * self.c * pt.H[f])
-        D0 = (self.Pt @ (sp.diags(diag) + 2.0 * self.Lff) @ self.P).tocsc()
+        D0 = (self.Pt @ (sp.diags(diag) + 2.0 * self.Lff) @ self.P).tocsr()
         D1 = (J[ny:, ny:] - D0).tocsr()
+        if pt.at_bound is not None:  # AT1: the unknowns off their bounds only
+            F = np.flatnonzero(~pt.at_bound)
+            Jup, Jpu = Jup[:, F], Jpu[F]
+            D0, D1 = D0[F][:, F], D1[F][:, F]
+        D0 = D0.tocsc()
         fac = solver.factorize(Juu)
         d0 = spla.splu(D0)
 
@@ -302,13 +309,15 @@ class CoupledSystem:
             v = np.asarray(v, float).reshape(-1)
             return d0.solve(Jpu @ fac.solve(Jup @ v) - D1 @ v)
 
-        n = self.n_q
+        n = int(D0.shape[0])
+        v0 = np.ones(n)  # deterministic start (ARPACK's default is random)
         if n < 3:  # ARPACK needs k < n - 1: a dense eigenvalue problem
             M = np.column_stack([phi(e) for e in np.eye(n)]) if n else np.zeros((0, 0))
             mu = float(np.max(np.linalg.eigvals(M).real, initial=0.0))
+        elif not np.any(phi(v0)):  # nothing feeds back (no loading vertex): Phi = 0
+            mu = 0.0
         else:
             op = spla.LinearOperator((n, n), matvec=phi, dtype=float)
-            v0 = np.ones(n)  # deterministic start (ARPACK's default is random)
             vals = spla.eigs(op, k=1, which="LR", tol=tol, v0=v0,
                              ncv=min(n - 1, 20), return_eigenvectors=False)
             mu = float(np.max(vals.real))
@@ -568,11 +577,10 @@ class Monolithic:
         root is near, and past a softening bifurcation the diffuse-damage root is still
         near while the staggered scheme (and the physics: any perturbation) localises the
         damage into a crack (docs/phasefield.md#which-equilibrium). Not tested with
-        ``stable_only`` off and for models with AT1 bounds (the linearisation of the
-        bound-constrained map is not implemented)."""
+        ``stable_only`` off."""
         cs = self.system
         assert cs is not None
-        if not opts.stable_only or cs.bounded:
+        if not opts.stable_only:
             return False
         if self._stab_solver is None:
             self._stab_solver = make_solver(opts.newton.linear_solver)
@@ -580,6 +588,11 @@ class Monolithic:
         try:
             pt = cs.point(st.H, lam, np.asarray(out.y, float), cs.q_of(out.p))  # type: ignore[arg-type]
             mu, neg = cs.staggered_rate(pt, self._stab_solver)
+        except Exception as exc:  # noqa: BLE001 - ARPACK's errors, a singular J_uu: the
+            # increment stays accepted (as without the test), the log says why
+            log.warning("stability test of the increment to lam = %.6g failed (%s): "
+                        "accepted untested", lam, exc)
+            return False
         finally:
             cs.contact_state = None
         self.rates.append(mu)

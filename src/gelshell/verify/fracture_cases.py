@@ -258,8 +258,12 @@ def _homogeneous_strip(fine: bool, model: str, smax: float,
     out: list[FractureResult] = []
     state = None
     for lam_end, dlam_max in legs:
+        # past the peak the homogeneous branch is a solution but an unstable one (the bar
+        # localises it); the check is that the equations are solved on it, so the
+        # monolithic scheme's stability test, which would cut those increments
+        # (docs/phasefield.md#which-equilibrium), is off
         opts = FractureOptions(newton=NewtonOptions(rtol=1e-11), tol_p=1e-9, tol_r=1e-9,
-                               dlam_max=dlam_max, scheme=scheme)
+                               dlam_max=dlam_max, scheme=scheme, stable_only=False)
         out.append(run_fracture(model_, lam_end, n_steps=8, options=opts, state=state))
         state = out[-1].state
         if not out[-1].completed:
