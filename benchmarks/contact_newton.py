@@ -24,16 +24,22 @@ Cases:
 * ``sphere``: the Reissner sphere-plate verification (:func:`gelshell.verify.contact.
   sphere_plate`, n = 16, grade 2.5, delta = 0.01 t and a static path to 2 t).
 
+``--feasible-start both`` runs each penalty without and with the feasible start of the
+mechanics Newton (:meth:`gelshell.contact.Contact.feasible_start`), one after the other in
+this process: the before / after of session 12.
+
 Usage::
 
     python benchmarks/contact_newton.py compression shear --penalties 100 30 10 3 1
+    python benchmarks/contact_newton.py compression-full --penalties 10 --feasible-start both
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -46,11 +52,28 @@ CASES: dict[str, tuple[str, list[str], float, int]] = {
 }
 
 
+@contextlib.contextmanager
+def feasible_start(on: bool) -> Iterator[None]:
+    """With ``on`` False, the mechanics Newton starts where the predictor put it, new
+    penetrations included (``newton._contact_start`` returns its start unchanged): the
+    code before session 12, for a before / after in one process."""
+    import gelshell.newton as N
+
+    orig = N._contact_start
+    if not on:
+        N._contact_start = lambda problem, amap, y, lam, E, r: (y, E, r)
+    try:
+        yield
+    finally:
+        N._contact_start = orig
+
+
 def run_fracture_case(case: str, penalties: list[float], lam_end: float | None = None,
-                      steps: int | None = None, extra: list[str] | None = None
-                      ) -> list[dict[str, Any]]:
-    """One row per penalty of a fracture case of :data:`CASES` (``extra``: more config
-    overrides, e.g. ``solver.dlam_max=...`` for the same steps at every penalty)."""
+                      steps: int | None = None, extra: list[str] | None = None,
+                      modes: tuple[bool, ...] = (True,)) -> list[dict[str, Any]]:
+    """One row per penalty and start mode (:func:`feasible_start`) of a fracture case of
+    :data:`CASES` (``extra``: more config overrides, e.g. ``solver.dlam_max=...`` for the
+    same steps at every penalty)."""
     from gelshell.config import load_config
     from gelshell.examples import example_path
     from gelshell.fracture import run_fracture
@@ -60,7 +83,7 @@ def run_fracture_case(case: str, penalties: list[float], lam_end: float | None =
     lam_end = lam0 if lam_end is None else lam_end
     steps = n0 if steps is None else steps
     rows = []
-    for k, pen in enumerate(penalties):
+    for k, (pen, mode) in enumerate((p, m) for p in penalties for m in modes):
         cfg = load_config(example_path(name),
                           over + list(extra or []) + [f"obstacle[0].penalty={pen!r}"])
         mesh = build_mesh(cfg)
@@ -69,11 +92,13 @@ def run_fracture_case(case: str, penalties: list[float], lam_end: float | None =
         if k == 0:  # compile the kernels outside the measured runs
             run_fracture(model, 1e-3 * cfg.solver.lam_end, 1, opts)
         t0, c0 = time.perf_counter(), time.process_time()
-        res = run_fracture(model, lam_end, steps, opts)
+        with feasible_start(mode):
+            res = run_fracture(model, lam_end, steps, opts)
         cpu, wall = time.process_time() - c0, time.perf_counter() - t0
         h, st = res.history, res.state
         gap = model.contact.gaps(st.u, st.lam) / (2.0 * model.contact.h)  # type: ignore[union-attr]
-        rows.append(dict(case=case, tri=mesh.n_triangles, penalty=pen, steps=len(h) - 1,
+        rows.append(dict(case=case, tri=mesh.n_triangles, penalty=pen, feasible=mode,
+                         steps=len(h) - 1,
                          newton=res.newton_iterations, stagger=res.stagger_iterations,
                          tangents=sum(r.tangents for r in h), cpu=cpu, wall=wall,
                          lam=h[-1].lam, force=h[-1].force, min_gap=float(gap.min()),
@@ -139,7 +164,7 @@ def run_sphere(penalties: list[float]) -> list[dict[str, Any]]:
 
 
 def print_table(rows: list[dict[str, Any]]) -> None:
-    head = ("case (triangles)", "penalty", "steps", "Newton", "staggered / updates",
+    head = ("case (triangles)", "penalty", "start", "steps", "Newton", "staggered / updates",
             "tangents", "CPU s", "lam", "force at the end", "vs first", "normal force",
             "vs first", "min gap / t", "in contact (stuck)", "end")
     print("| " + " | ".join(head) + " |")
@@ -149,7 +174,8 @@ def print_table(rows: list[dict[str, Any]]) -> None:
         r0 = first.setdefault(r["case"], r)
         rel = (r["force"] - r0["force"]) / abs(r0["force"]) if r0["force"] else 0.0
         reln = (r["normal"] - r0["normal"]) / abs(r0["normal"]) if r0["normal"] else 0.0
-        print(f"| {r['case']} ({r['tri']}) | {r['penalty']:g} | {r['steps']} | "
+        mode = {True: "feasible", False: "predictor"}.get(r.get("feasible"), "-")
+        print(f"| {r['case']} ({r['tri']}) | {r['penalty']:g} | {mode} | {r['steps']} | "
               f"{r['newton']} | {r['stagger']} | {r['tangents']} | {r['cpu']:.1f} | "
               f"{r['lam']:.4g} | {r['force']:.7e} | {rel:+.1e} | {r['normal']:.7e} | "
               f"{reln:+.1e} | {r['min_gap']:+.1e} | {r['contact']} ({r['stuck']}) | "
@@ -164,11 +190,15 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=None, help="steps (fracture cases)")
     ap.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                     help="a config override (fracture cases; repeatable)")
+    ap.add_argument("--feasible-start", choices=["on", "off", "both"], default="on",
+                    help="new penetrations of the predictor projected onto the obstacle "
+                         "(both: off, then on, per penalty; fracture cases)")
     args = ap.parse_args()
+    modes = {"on": (True,), "off": (False,), "both": (False, True)}[args.feasible_start]
     rows: list[dict[str, Any]] = []
     for case in args.cases:
         rows += run_sphere(args.penalties) if case == "sphere" else \
-            run_fracture_case(case, args.penalties, args.lam, args.steps, args.set)
+            run_fracture_case(case, args.penalties, args.lam, args.steps, args.set, modes)
         print_table([r for r in rows if r["case"] == case])
 
 

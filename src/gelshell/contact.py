@@ -538,6 +538,27 @@ class Contact:
                           shape=(self.dofs.n_dof, self.dofs.n_dof))
         return E, grad, K
 
+    # ------------------------------------------------------------------ Newton start
+    def feasible_start(self, u: np.ndarray, lam: float, cs: ContactState) -> np.ndarray:
+        """u (n_dof,) with the vertices of the pairs that penetrate their obstacle but carry
+        no force yet (lam_n = 0, not bonded: new contacts) moved onto the contact face
+        along the obstacle's normal (a copy; u itself if there is none).
+
+        Why: the secant predictor of a step extrapolates the growth of the contact region
+        and moves the vertices just outside it through the obstacle (coarse
+        capsule-compression: 5-50 pairs by 0.1-0.7 t); their penalty energy is what the
+        first Newton step then corrects, with a large step that on the capsule overshot
+        into the inverted cap's basin (docs/contact.md, "Entering contact inside a
+        Newton step")."""
+        x, g, n, H, T = self._geometry(u, lam)
+        new = (g < 0) & ~(cs.lam_n > 0) & ~self._bound(cs)
+        if not new.any():
+            return u
+        out = np.array(u, float)
+        np.add.at(out, self._vdofs.reshape(-1, 3)[new].ravel(),
+                  (-g[new, None] * n[new]).ravel())
+        return out
+
     # ------------------------------------------------------------------ Uzawa
     def update(self, u: np.ndarray, lam: float, cs: ContactState
                ) -> tuple[ContactState, UzawaReport]:

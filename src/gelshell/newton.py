@@ -769,6 +769,27 @@ class ModifiedNewtonResult:
     r0: float             # |r| at the start
 
 
+def _contact_start(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, lam: float,
+                   E: float, r: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """(y, E, r) of the start y (n_free,) with the contact's new penetrations projected
+    onto the contact face (:meth:`gelshell.contact.Contact.feasible_start`) if that lowers
+    the energy E; else the start as it is (E, r its energy and reduced residual)."""
+    contact = getattr(problem, "contact", None)
+    cs = getattr(problem, "contact_state", None)
+    if contact is None or cs is None:
+        return y, E, r
+    u = amap.expand(y, lam)
+    u2 = contact.feasible_start(u, lam, cs)
+    if u2 is u:
+        return y, E, r
+    y2 = amap.reduce(u2)
+    E2, g2 = problem.energy_gradient(amap.expand(y2, lam), lam)
+    log.debug("modified newton: feasible start, energy %.6e -> %.6e", E, E2)
+    if not E2 < E:
+        return y, E, r
+    return y2, float(E2), amap.reduce_vector(g2)
+
+
 def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam: float,
                     options: NewtonOptions, cache: TangentCache, force_scale: float,
                     rtol: float, contraction: float,
@@ -796,11 +817,12 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
         r = amap.reduce_vector(g)
     else:
         E, r = start
+    r0 = float(np.linalg.norm(r))
+    y, E, r = _contact_start(problem, amap, y, lam, E, r)
     rn = float(np.linalg.norm(r))
-    r0 = rn
-    tol = tol_base = options.atol + rtol * max(rn, force_scale)
+    tol = tol_base = options.atol + rtol * max(r0, force_scale)
     if reduction > 0:
-        tol = tol_base = max(tol, reduction * rn)
+        tol = tol_base = max(tol, reduction * r0)
     its, tangents = 0, 0
     fresh = False  # the cached tangent was assembled at the current y
     while rn > tol and its < options.max_iter:
