@@ -21,6 +21,7 @@ Cases:
   its first 8 steps (lam 8/60; ``--lam 0.05 --steps 3``: the first 3);
 * ``compression-full``: the coarse ``capsule-compression`` run of ``gelshell run`` (to the
   break; the row's end names where and when the crack started);
+* ``shear-full``: the coarse ``capsule-shear`` run of ``gelshell run`` (to the break);
 * ``sphere``: the Reissner sphere-plate verification (:func:`gelshell.verify.contact.
   sphere_plate`, n = 16, grade 2.5, delta = 0.01 t and a static path to 2 t).
 
@@ -49,6 +50,7 @@ CASES: dict[str, tuple[str, list[str], float, int]] = {
     "shear": ("capsule-shear", ["geometry.params.size=0.06"], 0.35, 14),
     "seed": ("capsule-compression", [], 8 / 60, 8),
     "compression-full": ("capsule-compression", ["geometry.params.size=0.05"], 1.0, 60),
+    "shear-full": ("capsule-shear", ["geometry.params.size=0.06"], 1.0, 40),
 }
 
 
@@ -70,10 +72,12 @@ def feasible_start(on: bool) -> Iterator[None]:
 
 def run_fracture_case(case: str, penalties: list[float], lam_end: float | None = None,
                       steps: int | None = None, extra: list[str] | None = None,
-                      modes: tuple[bool, ...] = (True,)) -> list[dict[str, Any]]:
+                      modes: tuple[bool, ...] = (True,), history: str | None = None
+                      ) -> list[dict[str, Any]]:
     """One row per penalty and start mode (:func:`feasible_start`) of a fracture case of
     :data:`CASES` (``extra``: more config overrides, e.g. ``solver.dlam_max=...`` for the
-    same steps at every penalty)."""
+    same steps at every penalty; ``history``: a folder for one CSV of the steps per
+    row)."""
     from gelshell.config import load_config
     from gelshell.examples import example_path
     from gelshell.fracture import run_fracture
@@ -97,6 +101,13 @@ def run_fracture_case(case: str, penalties: list[float], lam_end: float | None =
         cpu, wall = time.process_time() - c0, time.perf_counter() - t0
         h, st = res.history, res.state
         gap = model.contact.gaps(st.u, st.lam) / (2.0 * model.contact.h)  # type: ignore[union-attr]
+        if history:  # per step: lam, force, Newton, staggered, tangents, pairs in contact
+            tag = f"{case}-p{pen:g}-{'feasible' if mode else 'predictor'}"
+            np.savetxt(f"{history}/{tag}.csv", [
+                (r.lam, r.force, r.newton_iterations, r.stagger_iterations, r.tangents,
+                 next(iter(r.obstacles.values()))[-1] if r.obstacles else 0)
+                for r in h], delimiter=",",
+                header="lam,force,newton,stagger,tangents,contact", comments="")
         rows.append(dict(case=case, tri=mesh.n_triangles, penalty=pen, feasible=mode,
                          steps=len(h) - 1,
                          newton=res.newton_iterations, stagger=res.stagger_iterations,
@@ -193,12 +204,15 @@ def main() -> None:
     ap.add_argument("--feasible-start", choices=["on", "off", "both"], default="on",
                     help="new penetrations of the predictor projected onto the obstacle "
                          "(both: off, then on, per penalty; fracture cases)")
+    ap.add_argument("--history", default=None, metavar="DIR",
+                    help="write each fracture row's steps to DIR/CASE-pPENALTY-START.csv")
     args = ap.parse_args()
     modes = {"on": (True,), "off": (False,), "both": (False, True)}[args.feasible_start]
     rows: list[dict[str, Any]] = []
     for case in args.cases:
         rows += run_sphere(args.penalties) if case == "sphere" else \
-            run_fracture_case(case, args.penalties, args.lam, args.steps, args.set, modes)
+            run_fracture_case(case, args.penalties, args.lam, args.steps, args.set, modes,
+                              args.history)
         print_table([r for r in rows if r["case"] == case])
 
 

@@ -62,6 +62,13 @@ How it is enforced: augmented Lagrangian (Uzawa), why
     at u/R 0.156 instead of 0.122): a smaller default needs a stepping that does not step
     over that branch first.
 
+    Where a vertex enters contact the tangent has no stiffness for it yet, so a Newton step
+    (and the secant predictor of a step) moves it through the obstacle; the penalty
+    energy of that penetration is what cut the line search. The mechanics Newton
+    therefore starts from :meth:`Contact.feasible_start` (new penetrations projected onto
+    the contact face; measured in session 12, docs/contact.md "Entering contact inside a
+    Newton step": 0.4x the tangents of the coarse capsule-compression's loading).
+
 The state of the multipliers is a plain :class:`ContactState` (part of the fracture
 restart state and of the checkpoint).
 """

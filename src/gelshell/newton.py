@@ -773,7 +773,16 @@ def _contact_start(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, lam: 
                    E: float, r: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
     """(y, E, r) of the start y (n_free,) with the contact's new penetrations projected
     onto the contact face (:meth:`gelshell.contact.Contact.feasible_start`) if that lowers
-    the energy E; else the start as it is (E, r its energy and reduced residual)."""
+    the energy E; else the start as it is (E, r its energy and reduced residual). Only for
+    a problem with a ``contact`` and its ``contact_state`` (gelshell.problem.ShellProblem).
+
+    Why the energy test: the projection moves vertex positions only (not the edge
+    angles), so it adds bending energy while it removes penalty energy; a start with
+    more energy than the predictor's would be a worse start for a minimiser. Why in the
+    solver and not in the predictor: every start of a mechanics solve (the stepping's
+    secant and linear predictors, the staggered scheme's fallback start) gets it, and
+    the later solves of an increment, which start at an equilibrium of other
+    multipliers, have no new penetrations and are left as they are."""
     contact = getattr(problem, "contact", None)
     cs = getattr(problem, "contact_state", None)
     if contact is None or cs is None:
@@ -809,7 +818,12 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
     minimisation: an indefinite tangent is shifted so that it only descends), to
     ``options.rtol`` (the caller's ``rtol`` and ``reduction`` do not reach it). ``start`` =
     (E, r) at y0 if already known (r reduced, (n_free,)). ``reduction`` > 0 also accepts a
-    residual below ``reduction`` times the starting one (an inexact solve).
+    residual below ``reduction`` times the starting one (an inexact solve); both
+    tolerances are relative to the residual at y0. With contact, the iteration starts from
+    y0 with the new penetrations projected onto the obstacles when that lowers the energy
+    (:func:`_contact_start`: a predictor that moved vertices through a plate otherwise
+    cost 10-23 iterations with cut steps and fresh tangents, docs/contact.md, "Entering
+    contact inside a Newton step").
     """
     y = np.array(y0, float)
     if start is None:
