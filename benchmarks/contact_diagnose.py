@@ -87,7 +87,6 @@ def main() -> None:
         return alpha
 
     def mn(problem: Any, amap: Any, y0: np.ndarray, lam: float, *a: Any, **kw: Any) -> Any:
-        cache = a[1]
         cs = problem.contact_state
         g = C.gaps(amap.expand(y0, lam), lam)
         newpen = (g < 0) & ~(cs.lam_n > 0)
