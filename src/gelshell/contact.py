@@ -67,7 +67,7 @@ How it is enforced: augmented Lagrangian (Uzawa), why
     energy of that penetration is what cut the line search. The mechanics Newton
     therefore starts from :meth:`Contact.feasible_start` (new penetrations projected onto
     the contact face; measured in session 12, docs/contact.md "Entering contact inside a
-    Newton step": 0.4x the tangents of the coarse capsule-compression's loading).
+    Newton step": 0.4-0.5x the tangents of the coarse capsule-compression's loading).
 
 The state of the multipliers is a plain :class:`ContactState` (part of the fracture
 restart state and of the checkpoint).
@@ -553,10 +553,12 @@ class Contact:
 
         Why: the secant predictor of a step extrapolates the growth of the contact region
         and moves the vertices just outside it through the obstacle (coarse
-        capsule-compression: 5-50 pairs by 0.1-0.7 t); their penalty energy is what the
-        first Newton step then corrects, with a large step that on the capsule overshot
-        into the inverted cap's basin (docs/contact.md, "Entering contact inside a
-        Newton step")."""
+        capsule-compression: 5-50 pairs by 0.1-0.7 t); from there the first line search of
+        every step was cut to 1/64-1/256 and followed by a fresh tangent, and the steps
+        after it too while those vertices were pushed back (docs/contact.md, "Entering
+        contact inside a Newton step"). Only pairs without a force: a pair that has one
+        penetrates by the penalty's force / rho at the frozen multipliers, which is its
+        equilibrium, not an error of the start."""
         x, g, n, H, T = self._geometry(u, lam)
         new = (g < 0) & ~(cs.lam_n > 0) & ~self._bound(cs)
         if not new.any():
