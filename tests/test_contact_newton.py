@@ -27,12 +27,13 @@ def _sheet_contact(friction: str = "frictionless"):
 
 
 def test_feasible_start_moves_only_the_new_penetrations_onto_the_contact_face():
-    """Vertices pushed up through the plate: those with no force yet land on the contact
-    face (gap 0) by a move along the normal alone; a pair that already carries a force
-    (its penetration is the penalty's, force / rho) and a bonded pair that is stuck
-    (its anchor holds it) keep theirs; the other vertices and the edge angles do not
-    move; without a new penetration u itself comes back."""
-    mesh, model, c = _sheet_contact("bonded")
+    """Vertices pushed up through a frictionless plate: those with no force yet land on
+    the contact face (gap 0) by a move along the normal alone; a pair that already
+    carries a force (its penetration is the penalty's, force / rho) keeps its own; the
+    other vertices and the edge angles do not move; without a new penetration u itself
+    comes back, and a rough or bonded plate's pairs are never moved (their anchors are
+    set at the iterates)."""
+    mesh, model, c = _sheet_contact()
     n = mesh.n_vertices
     rng = np.random.default_rng(3)
     u = 1e-3 * rng.standard_normal(model.n_dof)
@@ -40,22 +41,23 @@ def test_feasible_start_moves_only_the_new_penetrations_onto_the_contact_face():
     up = rng.choice(n, 9, replace=False)
     u[3 * up + 2] = 0.01 + 0.02 * rng.random(9)  # ... but 9, 0.01-0.03 above it
     cs = ContactState.zeros(c.n_pairs)
-    pressed, bonded, new = up[:2], up[2:4], up[4:]
+    pressed, new = up[:2], up[2:]
     cs.lam_n[pressed] = 1.0
-    cs.stuck[bonded] = True
     g0 = c.gaps(u, 0.0)
     assert np.all(g0[up] < 0)
     out = c.feasible_start(u, 0.0, cs)
     g1 = c.gaps(out, 0.0)
     np.testing.assert_allclose(g1[new], 0.0, atol=1e-15)
     np.testing.assert_array_equal(g1[pressed], g0[pressed])
-    np.testing.assert_array_equal(g1[bonded], g0[bonded])
     moved = np.zeros(model.n_dof, bool)
     moved[3 * new + 2] = True
     np.testing.assert_array_equal(out[~moved], u[~moved])  # only z of the new ones
     quiet = np.array(u)
     quiet[3 * up + 2] = -0.01  # all below the face
     assert c.feasible_start(quiet, 0.0, cs) is quiet
+    for friction in ("rough", "bonded"):
+        c = _sheet_contact(friction)[2]
+        assert c.feasible_start(u, 0.0, ContactState.zeros(c.n_pairs)) is u
 
 
 def _capsule(start_feasible: bool):

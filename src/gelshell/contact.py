@@ -547,9 +547,9 @@ class Contact:
 
     # ------------------------------------------------------------------ Newton start
     def feasible_start(self, u: np.ndarray, lam: float, cs: ContactState) -> np.ndarray:
-        """u (n_dof,) with the vertices of the pairs that penetrate their obstacle but carry
-        no force yet (lam_n = 0, not bonded: new contacts) moved onto the contact face
-        along the obstacle's normal (a copy; u itself if there is none).
+        """u (n_dof,) with the vertices of the frictionless pairs that penetrate their
+        obstacle but carry no force yet (lam_n = 0: new contacts) moved onto the contact
+        face along the obstacle's normal (a copy; u itself if there is none).
 
         Why: the secant predictor of a step extrapolates the growth of the contact region
         and moves the vertices just outside it through the obstacle (coarse
@@ -558,9 +558,14 @@ class Contact:
         after it too while those vertices were pushed back (docs/contact.md, "Entering
         contact inside a Newton step"). Only pairs without a force: a pair that has one
         penetrates by the penalty's force / rho at the frozen multipliers, which is its
-        equilibrium, not an error of the start."""
+        equilibrium, not an error of the start. Only frictionless pairs: a rough or bonded
+        pair is anchored at the iterate of the update in which it first presses, so a
+        start that changes the iterates (and the larger steps that cheaper solves bring)
+        moves the stuck patch: measured on the coarse capsule-shear (bonded), the crack at
+        the same vertex but at a slide 13 % later and a slide force 7 % higher
+        (docs/contact.md)."""
         x, g, n, H, T = self._geometry(u, lam)
-        new = (g < 0) & ~(cs.lam_n > 0) & ~self._bound(cs)
+        new = (g < 0) & ~(cs.lam_n > 0) & ~self.sticky
         if not new.any():
             return u
         out = np.array(u, float)
