@@ -65,8 +65,8 @@ How it is enforced: augmented Lagrangian (Uzawa), why
     Where a vertex enters contact the tangent has no stiffness for it yet, so a Newton step
     (and the secant predictor of a step) moves it through the obstacle; the penalty
     energy of that penetration is what cut the line search. The mechanics Newton
-    therefore starts from :meth:`Contact.feasible_start` (new penetrations projected onto
-    the contact face; measured in session 12, docs/contact.md "Entering contact inside a
+    therefore starts from :meth:`Contact.feasible_start` (new penetrations of frictionless
+    pairs projected onto the contact face; measured in session 12, docs/contact.md "Entering contact inside a
     Newton step": 0.4-0.5x the tangents of the coarse capsule-compression's loading).
 
 The state of the multipliers is a plain :class:`ContactState` (part of the fracture
