@@ -62,6 +62,13 @@ How it is enforced: augmented Lagrangian (Uzawa), why
     at u/R 0.156 instead of 0.122): a smaller default needs a stepping that does not step
     over that branch first.
 
+    Where a vertex enters contact the tangent has no stiffness for it yet, so a Newton step
+    (and the secant predictor of a step) moves it through the obstacle; the penalty
+    energy of that penetration is what cut the line search. The mechanics Newton
+    therefore starts from :meth:`Contact.feasible_start` (new penetrations of frictionless
+    pairs projected onto the contact face; measured in session 12, docs/contact.md "Entering contact inside a
+    Newton step": 0.4-0.5x the tangents of the coarse capsule-compression's loading).
+
 The state of the multipliers is a plain :class:`ContactState` (part of the fracture
 restart state and of the checkpoint).
 """
@@ -537,6 +544,34 @@ class Contact:
         K = sp.csr_matrix((blocks.ravel(), (self._rows, self._cols)),
                           shape=(self.dofs.n_dof, self.dofs.n_dof))
         return E, grad, K
+
+    # ------------------------------------------------------------------ Newton start
+    def feasible_start(self, u: np.ndarray, lam: float, cs: ContactState) -> np.ndarray:
+        """u (n_dof,) with the vertices of the frictionless pairs that penetrate their
+        obstacle but carry no force yet (lam_n = 0: new contacts) moved onto the contact
+        face along the obstacle's normal (a copy; u itself if there is none).
+
+        Why: the secant predictor of a step extrapolates the growth of the contact region
+        and moves the vertices just outside it through the obstacle (coarse
+        capsule-compression: 5-50 pairs by 0.1-0.7 t); from there the first line search of
+        every step was cut to 1/64-1/256 and followed by a fresh tangent, and the steps
+        after it too while those vertices were pushed back (docs/contact.md, "Entering
+        contact inside a Newton step"). Only pairs without a force: a pair that has one
+        penetrates by the penalty's force / rho at the frozen multipliers, which is its
+        equilibrium, not an error of the start. Only frictionless pairs: a rough or bonded
+        pair is anchored at the iterate of the update in which it first presses, so a
+        start that changes the iterates (and the larger steps that cheaper solves bring)
+        moves the stuck patch: measured on the coarse capsule-shear (bonded), the crack at
+        the same vertex but at a slide 13 % later and a slide force 7 % higher
+        (docs/contact.md)."""
+        x, g, n, H, T = self._geometry(u, lam)
+        new = (g < 0) & ~(cs.lam_n > 0) & ~self.sticky
+        if not new.any():
+            return u
+        out = np.array(u, float)
+        np.add.at(out, self._vdofs.reshape(-1, 3)[new].ravel(),
+                  (-g[new, None] * n[new]).ravel())
+        return out
 
     # ------------------------------------------------------------------ Uzawa
     def update(self, u: np.ndarray, lam: float, cs: ContactState

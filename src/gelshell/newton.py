@@ -769,6 +769,36 @@ class ModifiedNewtonResult:
     r0: float             # |r| at the start
 
 
+def _contact_start(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, lam: float,
+                   E: float, r: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """(y, E, r) of the start y (n_free,) with the contact's new penetrations projected
+    onto the contact face (:meth:`gelshell.contact.Contact.feasible_start`) if that lowers
+    the energy E; else the start as it is (E, r its energy and reduced residual). Only for
+    a problem with a ``contact`` and its ``contact_state`` (gelshell.problem.ShellProblem).
+
+    Why the energy test: the projection moves vertex positions only (not the edge
+    angles), so it adds bending energy while it removes penalty energy; a start with
+    more energy than the predictor's would be a worse start for a minimiser. Why in the
+    solver and not in the predictor: every start of a mechanics solve (the stepping's
+    secant and linear predictors, the staggered scheme's fallback start) gets it, and
+    the later solves of an increment, which start at an equilibrium of other
+    multipliers, have no new penetrations and are left as they are."""
+    contact = getattr(problem, "contact", None)
+    cs = getattr(problem, "contact_state", None)
+    if contact is None or cs is None:
+        return y, E, r
+    u = amap.expand(y, lam)
+    u2 = contact.feasible_start(u, lam, cs)
+    if u2 is u:
+        return y, E, r
+    y2 = amap.reduce(u2)
+    E2, g2 = problem.energy_gradient(amap.expand(y2, lam), lam)
+    log.debug("modified newton: feasible start, energy %.6e -> %.6e", E, E2)
+    if not E2 < E:
+        return y, E, r
+    return y2, float(E2), amap.reduce_vector(g2)
+
+
 def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam: float,
                     options: NewtonOptions, cache: TangentCache, force_scale: float,
                     rtol: float, contraction: float,
@@ -788,7 +818,12 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
     minimisation: an indefinite tangent is shifted so that it only descends), to
     ``options.rtol`` (the caller's ``rtol`` and ``reduction`` do not reach it). ``start`` =
     (E, r) at y0 if already known (r reduced, (n_free,)). ``reduction`` > 0 also accepts a
-    residual below ``reduction`` times the starting one (an inexact solve).
+    residual below ``reduction`` times the starting one (an inexact solve); both
+    tolerances are relative to the residual at y0. With contact, the iteration starts from
+    y0 with the new penetrations projected onto the obstacles when that lowers the energy
+    (:func:`_contact_start`: a predictor that moved vertices through a plate otherwise
+    cost 10-23 iterations with cut steps and fresh tangents, docs/contact.md, "Entering
+    contact inside a Newton step").
     """
     y = np.array(y0, float)
     if start is None:
@@ -796,11 +831,12 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
         r = amap.reduce_vector(g)
     else:
         E, r = start
+    r0 = float(np.linalg.norm(r))
+    y, E, r = _contact_start(problem, amap, y, lam, E, r)
     rn = float(np.linalg.norm(r))
-    r0 = rn
-    tol = tol_base = options.atol + rtol * max(rn, force_scale)
+    tol = tol_base = options.atol + rtol * max(r0, force_scale)
     if reduction > 0:
-        tol = tol_base = max(tol, reduction * rn)
+        tol = tol_base = max(tol, reduction * r0)
     its, tangents = 0, 0
     fresh = False  # the cached tangent was assembled at the current y
     while rn > tol and its < options.max_iter:
