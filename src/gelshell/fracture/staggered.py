@@ -7,11 +7,10 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from ..newton import ModifiedNewtonResult, TangentCache, _energy_backtrack, modified_newton
+from ..newton import ModifiedNewtonResult, TangentCache, modified_newton
 from ..problem import ShellProblem
 from .model import FractureModel
 from .state import FractureOptions, FractureState
@@ -161,7 +160,6 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
     dp = np.inf
     accel = _Anderson(opts.anderson if can_cut else 0, pf.free)
     hist: list[float] = []  # fixed-point residuals max|G(p_k) - p_k|
-    y_prev: np.ndarray | None = None
     k = 0
     while True:
         k += 1
@@ -180,8 +178,7 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
             if verdict == "break":
                 break
         mech = _mechanics(problem, amap, y, y_fallback, lam, opts, tan, fscale, level, k,
-                          dp, can_cut, E, rr, u, out, y_prev)
-        y_prev = y
+                          dp, can_cut, E, rr, u, out)
         out.stagger = k
         if not mech.converged:
             out.status, out.reason = "failed", f"Newton: {mech.reason}"
@@ -273,7 +270,7 @@ def _mechanics(problem: ShellProblem, amap: object, y: np.ndarray,
                y_fallback: np.ndarray | None, lam: float, opts: FractureOptions,
                tan: TangentCache, fscale: float, level: float, k: int, dp: float,
                can_cut: bool, E: float, rr: np.ndarray, u: np.ndarray,
-               out: Attempt, y_prev: np.ndarray | None = None) -> ModifiedNewtonResult:
+               out: Attempt) -> ModifiedNewtonResult:
     """The mechanics solve of staggered iteration k at the frozen p of ``problem``, from y
     (n_free,) where the strain energy is E and the reduced residual rr (n_free,); counts
     its iterations and tangents into ``out``."""
@@ -292,36 +289,6 @@ def _mechanics(problem: ShellProblem, amap: object, y: np.ndarray,
     # inexact inner solves: the staggered test asks for tol_r at the end, so the mechanics
     # of one staggered iteration needs no more than a tenth of it
     rtol = max(opts.newton.rtol, 0.1 * opts.tol_r)
-    if inexact > 0 and opts.running_extrapolate != 0 and y_prev is not None:
-        yp = y + abs(opts.running_extrapolate) * (y - y_prev)
-        Ep, gp = problem.energy_gradient(amap.expand(yp, lam), lam)  # type: ignore[attr-defined]
-        rp = amap.reduce_vector(gp)  # type: ignore[attr-defined]
-        rn, rpn = float(np.linalg.norm(rr)), float(np.linalg.norm(rp))
-        KSTATS["extrap"] += 1
-        if Ep <= Ew and rpn < rn:
-            KSTATS["taken"] += 1
-            KSTATS["ratio"].append(rpn / rn)
-            y, Ew, rr, inexact = yp, Ep, rp, inexact * rn / rpn
-            if opts.running_extrapolate < 0:
-                inexact = min(inexact, 0.5)
-            if rpn <= opts.running_reduction * rn and opts.running_extrapolate > 0:
-                return ModifiedNewtonResult(y, True, 0, 0, "extrapolated", rpn)
-    if inexact > 0 and opts.running_steps > 0:
-        mech = _few_steps(problem, amap, y, lam, opts, tan, Ew, rr, out)
-        if mech is not None:
-            return mech
-    if inexact > 0 and opts.running_prefresh:
-        tol = max(opts.newton.atol + rtol * max(float(np.linalg.norm(rr)), scale),
-                  inexact * float(np.linalg.norm(rr)))
-        mech = _two_level(problem, amap, y, lam, opts, tan, Ew, rr, tol, out)
-        if mech is not None:
-            return mech
-    if inexact > 0 and opts.running_krylov > 0:
-        tol = max(opts.newton.atol + rtol * max(float(np.linalg.norm(rr)), scale),
-                  inexact * float(np.linalg.norm(rr)))
-        mech = _newton_krylov(problem, amap, y, lam, opts, tan, Ew, rr, tol, out)
-        if mech is not None:
-            return mech
     mech = modified_newton(problem, amap, y, lam, opts.newton, tan, scale, rtol,  # type: ignore[arg-type]
                            opts.tangent_contraction, start=(Ew, rr), reduction=inexact)
     if not mech.converged and k == 1 and y_fallback is not None:
@@ -332,191 +299,6 @@ def _mechanics(problem: ShellProblem, amap: object, y: np.ndarray,
     out.newton += mech.iterations
     out.tangents += mech.tangents
     return mech
-
-
-def _few_steps(problem: ShellProblem, amap: object, y: np.ndarray, lam: float,
-               opts: FractureOptions, tan: TangentCache, E: float, rr: np.ndarray,
-               out: Attempt) -> ModifiedNewtonResult | None:
-    """At most ``opts.running_steps`` Newton steps with the cached tangent (re-assembled
-    only where it gives no descent or its step fails the line search), from y (n_free,)
-    with energy E and reduced residual rr; None when even a fresh tangent gives no step
-    (the caller then solves in full)."""
-    amap_ = amap  # type: Any
-    r0 = float(np.linalg.norm(rr))
-    its = 0
-    for _ in range(opts.running_steps):
-        for attempt in range(2):
-            fresh = tan.fac is None
-            if fresh:
-                _, _, K = problem.energy_gradient_hessian(amap_.expand(y, lam), lam)
-                out.tangents += 1
-                tan.factorize(amap_, K, origin=(problem, y.copy(), lam))
-            dy = -tan.fac.solve(rr)  # type: ignore[union-attr]
-            slope = float(rr @ dy)
-            alpha = None
-            if np.all(np.isfinite(dy)) and slope < 0:
-                alpha = _energy_backtrack(problem, amap_, y, lam, dy, E, slope, opts.newton)
-            if alpha is not None:
-                break
-            tan.fac = None
-            if fresh:
-                return None
-        else:
-            return None
-        y = y + alpha * dy
-        its += 1
-        out.newton += 1
-        if alpha < 1.0:
-            tan.fac = None
-        if its < opts.running_steps:
-            E, g = problem.energy_gradient(amap_.expand(y, lam), lam)
-            rr = amap_.reduce_vector(g)
-    return ModifiedNewtonResult(y, True, its, 0, "steps", r0)
-
-
-KSTATS = {"extrap": 0, "taken": 0, "ratio": [], "prefresh": 0, "full": 0, "newton": 0, "krylov": 0, "fresh": 0, "fail": 0, "kits": []}
-
-
-def _gmres(apply_A, apply_M, b: np.ndarray, rtol: float, maxiter: int
-           ) -> tuple[np.ndarray, int, bool]:
-    """Right-preconditioned GMRES (flexible form: the preconditioned vectors are kept) for
-    A x = b from x = 0; (x, iterations, converged to rtol |b|)."""
-    beta = float(np.linalg.norm(b))
-    n = len(b)
-    V = np.zeros((maxiter + 1, n))
-    Z = np.zeros((maxiter, n))
-    Hm = np.zeros((maxiter + 1, maxiter))
-    V[0] = b / beta
-    e1 = np.zeros(maxiter + 1)
-    e1[0] = beta
-    x = np.zeros(n)
-    for j in range(maxiter):
-        Z[j] = apply_M(V[j])
-        w = apply_A(Z[j])
-        for i in range(j + 1):  # modified Gram-Schmidt
-            Hm[i, j] = float(w @ V[i])
-            w = w - Hm[i, j] * V[i]
-        Hm[j + 1, j] = float(np.linalg.norm(w))
-        if Hm[j + 1, j] > 0:
-            V[j + 1] = w / Hm[j + 1, j]
-        c, res, *_ = np.linalg.lstsq(Hm[:j + 2, :j + 1], e1[:j + 2], rcond=None)
-        rel = float(np.linalg.norm(Hm[:j + 2, :j + 1] @ c - e1[:j + 2])) / beta
-        if rel <= rtol or Hm[j + 1, j] == 0:
-            return Z[:j + 1].T @ c, j + 1, True
-    return Z.T @ c, maxiter, False
-
-
-def _newton_krylov(problem: ShellProblem, amap: object, y: np.ndarray, lam: float,
-                   opts: FractureOptions, tan: TangentCache, E: float, rr: np.ndarray,
-                   tol: float, out: Attempt) -> ModifiedNewtonResult | None:
-    """Newton steps whose direction solves the current tangent system by GMRES with a
-    finite-difference tangent (one gradient per product) preconditioned by the cached
-    factorised tangent; None when it gives no step (the caller then solves in full)."""
-    am = amap  # type: Any
-    r0 = rn = float(np.linalg.norm(rr))
-    mags = am.reduce_abs(problem.dof_magnitudes(am.expand(y, lam)))
-    mnorm = float(np.linalg.norm(mags))
-    its = 0
-    while rn > tol and its < opts.newton.max_iter:
-        fresh = tan.fac is None
-        if fresh:
-            _, _, K = problem.energy_gradient_hessian(am.expand(y, lam), lam)
-            out.tangents += 1
-            KSTATS["fresh"] += 1
-            tan.factorize(am, K, origin=(problem, y.copy(), lam))
-
-        def apply_A(v: np.ndarray, y=y, rr=rr) -> np.ndarray:
-            h = 1.5e-8 * mnorm / max(float(np.linalg.norm(v)), 1e-300)
-            _, g = problem.energy_gradient(am.expand(y + h * v, lam), lam)
-            KSTATS["krylov"] += 1
-            return (am.reduce_vector(g) - rr) / h
-
-        dy, kits, ok = _gmres(apply_A, tan.fac.solve, -rr, opts.running_krylov_rtol,  # type: ignore[union-attr]
-                              opts.running_krylov)
-        slope = float(rr @ dy)
-        KSTATS["kits"].append(kits if ok else -kits)
-        if not ok and not fresh:
-            tan.fac = None
-            continue
-        if not (np.all(np.isfinite(dy)) and slope < 0):
-            tan.fac = None
-            if fresh:
-                KSTATS["fail"] += 1
-                return None
-            continue
-        alpha = _energy_backtrack(problem, am, y, lam, dy, E, slope, opts.newton)
-        if alpha is None:
-            tan.fac = None
-            if fresh:
-                KSTATS["fail"] += 1
-                return None
-            continue
-        y = y + alpha * dy
-        its += 1
-        out.newton += 1
-        KSTATS["newton"] += 1
-        E, g = problem.energy_gradient(am.expand(y, lam), lam)
-        rr = am.reduce_vector(g)
-        rn = float(np.linalg.norm(rr))
-        if kits > opts.running_krylov_refresh:
-            tan.fac = None
-    if rn > tol:
-        return None
-    return ModifiedNewtonResult(y, True, its, 0, "residual", r0)
-
-
-def _two_level(problem: ShellProblem, amap: object, y: np.ndarray, lam: float,
-               opts: FractureOptions, tan: TangentCache, E: float, rr: np.ndarray,
-               tol: float, out: Attempt) -> ModifiedNewtonResult | None:
-    """The modified Newton of a running iteration whose first re-assembly keeps the
-    cached tangent's u and takes the current p (the tip softened; u far from it barely
-    moved); a slow step of that tangent re-assembles at the current u."""
-    am = amap  # type: Any
-    r0 = rn = float(np.linalg.norm(rr))
-    its = 0
-    kind = "stale"
-    escalate = False
-    while rn > tol and its < opts.newton.max_iter:
-        if tan.fac is None:
-            if not escalate and tan.origin is not None:
-                y0 = tan.origin[1]
-                kind = "p"
-                KSTATS["prefresh"] += 1
-            else:
-                y0 = y.copy()
-                kind = "full"
-                KSTATS["full"] += 1
-            _, _, K = problem.energy_gradient_hessian(am.expand(y0, lam), lam)
-            out.tangents += 1
-            tan.factorize(am, K, origin=(problem, y0, lam))
-            just = True
-        else:
-            just = False
-        dy = -tan.fac.solve(rr)  # type: ignore[union-attr]
-        slope = float(rr @ dy)
-        alpha = None
-        if np.all(np.isfinite(dy)) and slope < 0:
-            alpha = _energy_backtrack(problem, am, y, lam, dy, E, slope, opts.newton)
-        if alpha is None:
-            if kind == "full" and just:
-                return None
-            tan.fac = None
-            escalate = kind == "p" and just
-            continue
-        y = y + alpha * dy
-        its += 1
-        out.newton += 1
-        E, g = problem.energy_gradient(am.expand(y, lam), lam)
-        rr = am.reduce_vector(g)
-        rn_new = float(np.linalg.norm(rr))
-        slow = rn_new > opts.tangent_contraction * rn or alpha < 1.0
-        rn = rn_new
-        if slow and rn > tol:
-            tan.fac = None
-            escalate = kind == "p" and just
-    if rn > tol:
-        return None
-    return ModifiedNewtonResult(y, True, its, 0, "residual", r0)
 
 
 def _watch(out: Attempt, watch: np.ndarray, p_new: np.ndarray, k: int,

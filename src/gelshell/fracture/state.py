@@ -51,13 +51,6 @@ class FractureOptions:
     anderson: int = 3             # depth of the Anderson acceleration of p (0: plain)
     relax_running: float = 1.9    # over-relaxation of p while a crack runs, in [1, 2)
     running_reduction: float = 0.1  # inexact mechanics while a crack runs (0: exact)
-    running_steps: int = 0        # while a crack runs: at most this many cached-tangent
-    #                               Newton steps per mechanics solve (0: to running_reduction)
-    running_krylov: int = 0
-    running_krylov_rtol: float = 0.1
-    running_krylov_refresh: int = 3
-    running_prefresh: bool = False
-    running_extrapolate: float = 0.0
     crack_threshold: float = 0.05
     broken_fraction: float = 0.05
     stop_when_broken: bool = True
