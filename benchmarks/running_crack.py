@@ -26,6 +26,13 @@ deterministic; CPU seconds depend on the machine's load.
 
 A variant is a name of :data:`VARIANTS` (a dict of ``FractureOptions`` overrides) or
 ``key=value[,key=value]`` of FractureOptions fields.
+
+``run --profile`` also prints, per variant, where the increment's CPU time goes: calls and
+exclusive CPU seconds of each part of a staggered iteration (:data:`PARTS`: tangent
+assembly, factorisation, back-solves, gradients, line-search energies, the residual at the
+updated p, the phase-field solve, the history, the break test, the contact update), from
+wrappers around those functions (a part's time excludes the parts it calls, so the parts
+add up; the rest is "other").
 """
 
 from __future__ import annotations
@@ -47,6 +54,79 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "relax1.9": {"relax_running": 1.9},
     "cap400": {"max_stagger_running": 400},
 }
+
+
+#: the parts of a running staggered iteration timed by ``--profile``: (label, module,
+#: class, method); the residual at the updated p is FractureModel.forces without its
+#: gradient, which counts as a gradient
+PARTS: list[tuple[str, str, str, str]] = [
+    ("tangent assembly", "gelshell.shell.model", "ShellModel", "energy_gradient_hessian"),
+    ("factorisation", "gelshell.linsolve", "PardisoSolver", "factorize"),
+    ("factorisation", "gelshell.linsolve", "SuperLUSolver", "factorize"),
+    ("back-solve", "gelshell.linsolve", "_PardisoFactor", "solve"),
+    ("back-solve", "gelshell.linsolve", "_SuperLUFactor", "solve"),
+    ("gradient", "gelshell.shell.model", "ShellModel", "energy_gradient"),
+    ("energy (line search)", "gelshell.shell.model", "ShellModel", "energy"),
+    ("residual at the new p", "gelshell.fracture.model", "FractureModel", "forces"),
+    ("phase-field solve", "gelshell.phasefield", "PhaseField", "solve"),
+    ("history H", "gelshell.shell.model", "ShellModel", "driving_energy"),
+    ("history H", "gelshell.phasefield", "PhaseField", "update_history"),
+    ("break test", "gelshell.fracture.model", "FractureModel", "broken_by"),
+    ("contact update", "gelshell.contact", "Contact", "update"),
+]
+
+
+class PartProfile:
+    """Calls and exclusive CPU seconds (``time.process_time``: all threads) of the
+    :data:`PARTS` while active (a context manager that wraps and restores the methods)."""
+
+    def __init__(self) -> None:
+        self.calls: dict[str, int] = {}
+        self.cpu: dict[str, float] = {}
+        self._saved: list[tuple[type, str, Any]] = []
+        self._stack: list[float] = []  # CPU seconds of the nested parts of each open call
+
+    def _wrap(self, label: str, fn: Any) -> Any:
+        def timed(*args: Any, **kw: Any) -> Any:
+            t0 = time.process_time()
+            self._stack.append(0.0)
+            try:
+                return fn(*args, **kw)
+            finally:
+                dt = time.process_time() - t0
+                inner = self._stack.pop()
+                self.cpu[label] = self.cpu.get(label, 0.0) + dt - inner
+                self.calls[label] = self.calls.get(label, 0) + 1
+                if self._stack:
+                    self._stack[-1] += dt
+        return timed
+
+    def __enter__(self) -> "PartProfile":
+        import importlib
+
+        for label, mod, cls, meth in PARTS:
+            c = getattr(importlib.import_module(mod), cls, None)
+            if c is None or meth not in vars(c):
+                continue
+            self._saved.append((c, meth, vars(c)[meth]))
+            setattr(c, meth, self._wrap(label, vars(c)[meth]))
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        for c, meth, fn in reversed(self._saved):
+            setattr(c, meth, fn)
+        self._saved.clear()
+
+    def table(self, total: float) -> str:
+        """The parts, their calls, CPU seconds and share of ``total`` CPU seconds."""
+        lines = [f"  {'part':<24} {'calls':>6} {'CPU s':>7} {'share':>6}"]
+        for label in dict.fromkeys(p[0] for p in PARTS):
+            if label in self.calls:
+                lines.append(f"  {label:<24} {self.calls[label]:>6} {self.cpu[label]:>7.2f} "
+                             f"{self.cpu[label] / total:>6.1%}")
+        rest = total - sum(self.cpu.values())
+        lines.append(f"  {'other':<24} {'':>6} {rest:>7.2f} {rest / total:>6.1%}")
+        return "\n".join(lines)
 
 
 def _build(name: str, sets: list[str]) -> tuple[Any, Any, Any]:
@@ -170,9 +250,10 @@ def variant_options(opts: Any, v: str) -> Any:
     return dataclasses.replace(opts, **kw)
 
 
-def run_variants(path: str, variants: list[str], fresh_tangent: bool = False
-                 ) -> list[dict[str, Any]]:
-    """One row per variant (see the module docstring); printed as they come."""
+def run_variants(path: str, variants: list[str], fresh_tangent: bool = False,
+                 profile: bool = False) -> list[dict[str, Any]]:
+    """One row per variant (see the module docstring); printed as they come; with
+    ``profile`` each followed by its :class:`PartProfile` table."""
     from gelshell.fracture import run_fracture
 
     cfg, model, opts, st, ref = load(path)
@@ -188,8 +269,14 @@ def run_variants(path: str, variants: list[str], fresh_tangent: bool = False
     rows = []
     for v in variants:
         o = variant_options(opts, v)
-        rec, new, att, cpu = running_increment(cfg, model, o, st, float(ref["lam"]),
-                                               fresh_tangent)
+        prof = PartProfile()
+        if profile:
+            with prof:
+                rec, new, att, cpu = running_increment(cfg, model, o, st, float(ref["lam"]),
+                                                       fresh_tangent)
+        else:
+            rec, new, att, cpu = running_increment(cfg, model, o, st, float(ref["lam"]),
+                                                   fresh_tangent)
         cr = set(int(i) for i in _cracked(model, new.p, o))
         row = dict(variant=v, status=att.status, stagger=rec.stagger_iterations,
                    newton=rec.newton_iterations, tangents=rec.tangents, cpu=cpu,
@@ -202,6 +289,8 @@ def run_variants(path: str, variants: list[str], fresh_tangent: bool = False
               f"{row['tangents']:>5} {cpu:>7.1f} {rec.force:>11.5g} {row['energy']:>13.8g} "
               f"{row['crack']:>11.5g} {row['cracked']:>7} {row['common']:>6} "
               f"{len(cr & first):>6}", flush=True)
+        if profile:
+            print(prof.table(cpu), flush=True)
     if len(rows) > 1:
         base = rows[0]["p"]
         for r in rows[1:]:
@@ -222,6 +311,8 @@ def main() -> None:
     b.add_argument("--variant", nargs="+", default=["plain"])
     b.add_argument("--fresh-tangent", action="store_true",
                    help="start without the restored tangent (see running_increment)")
+    b.add_argument("--profile", action="store_true",
+                   help="print where each variant's CPU time goes (PartProfile)")
     ap.add_argument("-v", action="store_true", help="INFO logging")
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO if args.v else logging.WARNING,
@@ -229,7 +320,7 @@ def main() -> None:
     if args.cmd == "prepare":
         prepare(args.config, args.sets, args.out)
     else:
-        run_variants(args.state, args.variant, args.fresh_tangent)
+        run_variants(args.state, args.variant, args.fresh_tangent, args.profile)
 
 
 if __name__ == "__main__":
