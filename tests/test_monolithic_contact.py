@@ -15,15 +15,17 @@ def test_monolithic_capsule_plates_run_continued_from_its_last_state_is_bit_for_
     Step 3's cached Jacobian was assembled at multipliers whose contact set
     (lam_n - rho g > 0) is not that of the initial (zero) multipliers; rebuilt at the
     initial ones (the old restore) the resumed step 4 cut back to lam = 0.0404 instead of
-    reaching 0.0457 (~2 s after the first compilation)."""
+    reaching 0.0457 (session 11; since the monolithic Newton starts from a feasible point,
+    session 12, the steps are the four of 0.01875 to lam_end = 0.075; ~2 s after the
+    first compilation)."""
     from gelshell.config import load_config
     from gelshell.examples import example_path
     from gelshell.fracture import FractureState, run_fracture
     from gelshell.run import _options, build_mesh, build_model
 
     cfg = load_config(example_path("capsule-compression"),
-                      ["geometry.params.size=0.14", "solver.lam_end=0.05625",
-                       "solver.steps=3", "solver.dlam_max=0.01875",
+                      ["geometry.params.size=0.14", "solver.lam_end=0.075",
+                       "solver.steps=4", "solver.dlam_max=0.01875",
                        "solver.scheme=monolithic",
                        # the step sequence below was measured at the library's penalty
                        # (the config's own 10 takes step 4 to lam_end in fewer steps)

@@ -40,7 +40,7 @@ import scipy.sparse as sp
 from ..assembly import product_map
 from ..contact import ContactState
 from ..linsolve import Factorization, LinearSolver, make_general_solver, make_solver
-from ..newton import TangentCache
+from ..newton import TangentCache, _contact_start
 from ..shell.coupling import coupling_terms, element_columns
 from .model import FractureModel
 from .staggered import LEVEL_FLOOR, Attempt, _watch, stagger
@@ -652,7 +652,29 @@ class Monolithic:
         out = Attempt("failed")
         if cs.bounded:
             cs.set_bounds(st.p)
-        pt = cs.point(st.H, lam, np.array(y0, float), cs.q_of(st.p if p0 is None else p0))
+        p0 = st.p if p0 is None else p0
+        y0 = np.array(y0, float)
+        y1 = self._feasible(lam, y0, p0)
+        if y1 is not y0:  # from the projected start, and if that fails from y0 itself
+            out = self._newton_from(st, lam, y1, p0, opts, can_cut, watch)
+            if out.status != "failed":
+                return out
+            log.debug("monolithic Newton from the feasible start failed (%s): from the "
+                      "predictor", out.reason)
+            again = self._newton_from(st, lam, y0, p0, opts, can_cut, watch)
+            again.newton += out.newton
+            again.tangents += out.tangents
+            return again
+        return self._newton_from(st, lam, y0, p0, opts, can_cut, watch)
+
+    def _newton_from(self, st: FractureState, lam: float, y0: np.ndarray, p0: np.ndarray,
+                     opts: FractureOptions, can_cut: bool,
+                     watch: np.ndarray | None) -> Attempt:
+        """:meth:`_newton` from exactly (y0, q(p0))."""
+        cs = self.system
+        assert cs is not None and self.solver is not None
+        out = Attempt("failed")
+        pt = cs.point(st.H, lam, y0, cs.q_of(p0))
         tol_u = opts.tol_r * pt.level + opts.newton.atol
         merits: list[float] = []
         fresh = False
@@ -707,6 +729,30 @@ class Monolithic:
             log.debug("monolithic it %d at lam = %.6g: |R_u| = %.3e (tol %.3e), "
                       "max|R_p/2diag| = %.3e, alpha = %.3g", k, lam, pt.rn, tol_u,
                       float(np.max(np.abs(pt.Rp / (2 * pt.diag)), initial=0.0)), alpha)
+
+    def _feasible(self, lam: float, y: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """The start y (n_free,) of a Newton solve with the obstacles' new penetrations
+        projected onto their contact faces when that lowers the mechanics' energy at the
+        phase field p (n,) (:func:`gelshell.newton._contact_start`, the staggered
+        mechanics' start; y itself without obstacles). Why: a predictor that moves
+        vertices through a plate made the coarse capsule-compression's monolithic Newton
+        stagnate after 3 iterations at most increments (merit 1e7-1e8: the residual of
+        the pairs entering contact), so its increments were cut to a tenth of the
+        staggered scheme's (docs/contact.md, "Entering contact inside a Newton step")."""
+        cs = self.system
+        assert cs is not None
+        model = cs.model
+        if model.contact is None or cs.contact_state is None:
+            return y
+        problem = model.problem.with_phase(cs.pf.element_field(p)).with_contact(
+            cs.contact_state)
+        E, g = problem.energy_gradient(model.amap.expand(y, lam), lam)
+        r = model.amap.reduce_vector(g)
+        y2, _, r2 = _contact_start(problem, model.amap, y, lam, float(E), r)
+        # the merit here is the residual, not the energy: a projection that lowers the
+        # energy but raises the residual made the 0.14-size capsule's first increment
+        # stagnate (tests/test_monolithic_contact.py)
+        return y2 if np.linalg.norm(r2) < np.linalg.norm(r) else y
 
     def _transient(self, st: FractureState, lam: float, y0: np.ndarray,
                    opts: FractureOptions, watch: np.ndarray | None,
