@@ -372,7 +372,26 @@ def test_capsule_plates_run_continued_from_its_last_state_is_bit_for_bit():
     np.testing.assert_array_equal(more.state.u, full.state.u)
 
 
-def test_capsule_shear_bonded_run_continued_from_its_last_state_is_bit_for_bit():
+@pytest.fixture(scope="module")
+def shear_squeeze():
+    """capsule-shear (bonded plates, half-turn cut) on a coarse quarter (h = 0.14 R), the
+    default squeeze and a little slide (lam_end 0.32, 2 steps, dlam_max 0.3; measured:
+    steps at lam 0.08, 0.2, 0.28, 0.2998, 0.32): (result, mesh, config, model, step 3's
+    state arrays as the run's checkpoint takes them). One run for the two tests below
+    (the resume and the squeeze's pre-damage: ~10 s CPU each on their own)."""
+    ck = {}
+
+    def checkpoint(rec, st):  # step 3's arrays, taken as the run's checkpoint takes them
+        if rec.step == 3:
+            ck.update({k: np.array(v) for k, v in st.to_arrays().items()})
+
+    res, mesh, cfg, model = _capsule_run("capsule-shear", [
+        "geometry.params.size=0.14", "solver.lam_end=0.32", "solver.steps=2",
+        "solver.dlam_max=0.3"], checkpoint)
+    return res, mesh, cfg, model, ck
+
+
+def test_capsule_shear_bonded_run_continued_from_its_last_state_is_bit_for_bit(shear_squeeze):
     """capsule-shear (bonded plates, half-turn cut) on a coarse quarter (h = 0.14 R): a run
     cut in the squeeze (step 3's state arrays, as the run's checkpoint takes them) and
     continued from them takes the uninterrupted run's remaining steps, into the slide,
@@ -383,15 +402,7 @@ def test_capsule_shear_bonded_run_continued_from_its_last_state_is_bit_for_bit()
 
     # (measured: steps at lam 0.08, 0.2, 0.28, 0.3 (the end of the squeeze), 0.32 (a slide
     # of 0.013 R); 18 vertices bonded at the cut, 38 at the end)
-    over = ["geometry.params.size=0.14", "solver.lam_end=0.32", "solver.steps=2",
-            "solver.dlam_max=0.3"]
-    ck = {}
-
-    def checkpoint(rec, st):  # step 3's arrays, taken as the run's checkpoint takes them
-        if rec.step == 3:
-            ck.update({k: np.array(v) for k, v in st.to_arrays().items()})
-
-    full, mesh, cfg, model = _capsule_run("capsule-shear", over, checkpoint)
+    full, mesh, cfg, model, ck = shear_squeeze
     assert full.completed and full.history[-1].lam > 0.3  # into the slide
     opts = _options(cfg)
     assert ck["contact_stuck"].any() and float(ck["lam"]) < 0.3  # bonded, in the squeeze
@@ -407,6 +418,41 @@ def test_capsule_shear_bonded_run_continued_from_its_last_state_is_bit_for_bit()
         np.testing.assert_array_equal(getattr(a.contact, k), getattr(b.contact, k))
     # the continued steps bond more vertices (the bonded set is not frozen at the cut)
     assert b.contact.stuck.sum() > ck["contact_stuck"].sum()
+
+
+def _first_ring_rim(mesh, name: str) -> np.ndarray:
+    """(k, 3) the rim of a first-ring hole (hole_0 at azimuth 45 deg on the slide's
+    leading side +x, hole_12 at 135 deg on the trailing side)."""
+    return mesh.points[mesh.vertex_sets[name]]
+
+
+def test_capsule_shear_deep_squeeze_damages_the_first_ring_of_holes(shear_squeeze):
+    """The default squeeze of capsule-shear (0.11 R, up to lam = 0.3) on a coarse quarter
+    (h = 0.14 R; the run of the resume test above, at its last step of the squeeze, lam
+    0.2998): the bonded contact region has reached the first ring of
+    holes (a bonded vertex within l of hole_0's rim) and the least intact vertex is on
+    the rim of a first-ring hole, the two (hole_0, hole_12: mirror images about x = 0,
+    which the squeeze does not tell apart) equally damaged: the pre-damage from which the
+    slide cracks a hole (docs/seed_devices.md; the shallow squeeze of session 9 leaves
+    the least intact vertex inside the bonded region: the +x edge test below). Which of
+    the two holes the slide then cracks needs h < l (the slow test). (Measured: a bonded
+    vertex 0.70 l from hole_0's rim, min p 0.58 on a first-ring rim, p alike to 2e-15;
+    a run of its own to lam = 0.3 in six steps: 0.70 l, 0.59, 4e-15.)"""
+    res, mesh, cfg, model, _ = shear_squeeze
+    assert res.completed
+    k = max(i for i, r in enumerate(res.history) if r.lam <= 0.3)  # the squeeze's end
+    assert res.history[k].lam > 0.299  # (the slide starts at lam = 0.3)
+    l = cfg.parts[0].l
+    st, rec = res.states[k], res.history[k]
+    bonded = mesh.points[model.contact.v[st.contact.stuck]]
+    r0, r12 = _first_ring_rim(mesh, "hole_0"), _first_ring_rim(mesh, "hole_12")
+    gap = np.linalg.norm(bonded[:, None, :] - r0[None, :, :], axis=2).min()
+    assert gap < l
+    x = np.asarray(rec.min_p_point)
+    assert min(np.linalg.norm(r - x, axis=1).min() for r in (r0, r12)) < 0.5 * l
+    p0 = st.p[mesh.vertex_sets["hole_0"]].min()
+    p12 = st.p[mesh.vertex_sets["hole_12"]].min()
+    assert rec.min_p < 0.8 and abs(p0 - p12) < 1e-2  # damaged, alike
 
 
 @pytest.mark.parametrize("size", [0.14])
@@ -647,38 +693,6 @@ def test_capsule_shear_shallow_squeeze_cracks_at_the_bonded_patch_edge():
     assert x[0] > mesh.points[bonded, 0].max() - l  # at the patch's +x edge
     f = res.column("force")
     assert f[:k + 1].min() < f.max() and f[k] < 0.75 * f.max()
-
-
-def _first_ring_rim(mesh, name: str) -> np.ndarray:
-    """(k, 3) the rim of a first-ring hole (hole_0 at azimuth 45 deg on the slide's
-    leading side +x, hole_12 at 135 deg on the trailing side)."""
-    return mesh.points[mesh.vertex_sets[name]]
-
-
-def test_capsule_shear_deep_squeeze_damages_the_first_ring_of_holes():
-    """The default squeeze of capsule-shear (0.11 R, up to lam = 0.3) on a coarse quarter
-    (h = 0.14 R, ~10 s CPU): the bonded contact region has reached the first ring of
-    holes (a bonded vertex within l of hole_0's rim) and the least intact vertex is on
-    the rim of a first-ring hole, the two (hole_0, hole_12: mirror images about x = 0,
-    which the squeeze does not tell apart) equally damaged: the pre-damage from which the
-    slide cracks a hole (docs/seed_devices.md; the shallow squeeze of session 9 leaves
-    the least intact vertex inside the bonded region: the +x edge test above). Which of
-    the two holes the slide then cracks needs h < l (the slow test)."""
-    res, mesh, cfg, model = _capsule_run("capsule-shear", [
-        "geometry.params.size=0.14", "solver.lam_end=0.3", "solver.steps=3",
-        "solver.dlam_max=0.15"])
-    assert res.completed
-    l = cfg.parts[0].l
-    st, rec = res.state, res.history[-1]
-    bonded = mesh.points[model.contact.v[st.contact.stuck]]
-    r0, r12 = _first_ring_rim(mesh, "hole_0"), _first_ring_rim(mesh, "hole_12")
-    gap = np.linalg.norm(bonded[:, None, :] - r0[None, :, :], axis=2).min()
-    assert gap < l
-    x = np.asarray(rec.min_p_point)
-    assert min(np.linalg.norm(r - x, axis=1).min() for r in (r0, r12)) < 0.5 * l
-    p0 = st.p[mesh.vertex_sets["hole_0"]].min()
-    p12 = st.p[mesh.vertex_sets["hole_12"]].min()
-    assert rec.min_p < 0.8 and abs(p0 - p12) < 1e-2  # damaged, alike
 
 
 @pytest.mark.slow
