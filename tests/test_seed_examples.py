@@ -153,15 +153,24 @@ def test_capsule_half_is_the_full_models_upper_half():
     assert (half.points[half.vertex_sets["sym_y"], 1] == 0.0).all()
 
 
+def _stop_at_initiation(rec, st) -> bool:
+    """run_fracture callback: end the run with the step at which the crack starts (its
+    initiation is located within that step's increment, before the callback sees it)."""
+    return rec.initiation is not None
+
+
 def _initiation(name: str, overrides: list[str]) -> tuple[object, np.ndarray, object]:
-    """(FractureResult, initiation point (3,), mesh) of a run of a built-in config."""
+    """(FractureResult, initiation point (3,), mesh) of a run of a built-in config, up to
+    the step at which the crack starts (the steps after it change nothing of the
+    initiation: the coarse biosensor run's 18 steps to lam = 1 took 6 more after it)."""
     from gelshell.fracture import run_fracture
     from gelshell.run import _options
 
     cfg = load_config(example_path(name), overrides)
     mesh = build_mesh(cfg)
     model = build_model(cfg, mesh)
-    res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg))
+    res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg),
+                       callback=_stop_at_initiation)
     assert res.initiation is not None, res.reason
     return res, res.initiation.point, mesh
 
@@ -186,8 +195,9 @@ def test_biosensor_cracks_first_at_its_corner_nearest_the_base_coarse():
     sensor turned 0.5 rad, so one corner lies nearest the base, where the vessel's
     dilation strains the wall most): the first cracked vertex is the sensor's corner
     (u, v) = (3, 1.875) to the snap onto the heart's facets, within the load path; p only
-    decreases (history). The aligned sensor starts mid base-side edge instead
-    (docs/seed_devices.md). ~60 s."""
+    decreases (history, up to the initiation: the run stops there). The aligned sensor
+    starts mid base-side edge instead (docs/seed_devices.md). (Measured: initiation at
+    step 11, lam 0.3169; ~15 s CPU.)"""
     res, x, mesh = _initiation("biosensor-gc0.3", RUN)
     cfg = load_config(example_path("biosensor-gc0.3"), RUN)
     corners = mesh.points[mesh.vertex_sets["sensor/corners"]]
