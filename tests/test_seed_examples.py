@@ -4,6 +4,8 @@ behaviour. Measured runs at the seed's sizes: docs/seed_devices.md."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -240,19 +242,29 @@ def _elastic_reaction(mesh, bcs, monitor: str, direction, lam: float) -> float:
     return float(sol.reaction(monitor) @ np.asarray(direction, float))
 
 
+@functools.lru_cache(maxsize=None)
+def _full_sphere(size: float):
+    """The full capsule of the two reaction checks below (one mesh for both: generated
+    and its kernels compiled once)."""
+    from gelshell.geometry import generate
+
+    return generate("capsule-full", size=size, load_cap=0.45)
+
+
 def test_capsule_eighth_reaction_matches_the_full_sphere():
     """Issue 5: the reduced model's reaction matches a full-sphere coarse run (within 2 %;
-    the meshes are exact mirror copies, so the match is to the solver tolerance). Intact
-    shell, the compression set-up at 1/4 of the travel (beyond the linear range)."""
+    the meshes are exact mirror copies, so the match is to the solver tolerance at any
+    size: measured 1e-14 at h = 0.14 and at h = 0.1). Intact shell, the compression
+    set-up at 1/4 of the travel (beyond the linear range)."""
     from gelshell.bcs import Displacement, Symmetry
     from gelshell.geometry import generate
 
-    size, u = 0.1, 0.02
+    size, u = 0.14, 0.02
     eighth = generate("capsule-eighth", size=size, load_cap=0.45)
     bcs8 = [Symmetry("sym_x", (1, 0, 0)), Symmetry("sym_y", (0, 1, 0)),
             Symmetry("sym_z", (0, 0, 1)), Displacement.prescribed("top", z=-u)]
     r8 = _elastic_reaction(eighth, bcs8, "top", (0, 0, -1), 1.0)
-    full = generate("capsule-full", size=size, load_cap=0.45)
+    full = _full_sphere(size)
     on_x = np.nonzero(np.all(np.isclose(full.points, [1.0, 0.0, 0.0], atol=1e-12), axis=1))[0]
     vs = dict(full.vertex_sets)
     vs["x_axis"] = on_x
@@ -414,7 +426,7 @@ def test_capsule_half_shear_reaction_matches_the_full_sphere():
     bcs_h = [Symmetry("sym_y", (0, 1, 0)), Displacement.prescribed("top", x=u, z=0.0),
              Displacement.prescribed("bottom", x=-u, z=0.0)]
     r_h = _elastic_reaction(half, bcs_h, "top", (1, 0, 0), 1.0)
-    full = generate("capsule-full", size=size, load_cap=0.45)
+    full = _full_sphere(size)
     bcs_f = [Displacement.prescribed("top", x=u, z=0.0),
              Displacement.prescribed("bottom", x=-u, z=0.0),
              Displacement.fixed("pole_top", "y")]  # the rigid motion along y only
