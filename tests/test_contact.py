@@ -304,24 +304,34 @@ def test_obstacle_penalty_key_reaches_the_contact_pairs():
     np.testing.assert_allclose(model.contact.rho, 7.0 * diag[model.contact.v], rtol=1e-12)
 
 
-def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
+@pytest.fixture(scope="module")
+def plates_run():
+    """capsule-compression (plates) on a coarse mesh (h = 0.1 R), three steps: (result,
+    model, config, step 2's state arrays as the run's checkpoint takes them). One run for
+    the two tests below."""
+    ck = {}
+
+    def checkpoint(rec, st):  # step 2's arrays, taken as the run's checkpoint takes them
+        if rec.step == 2:
+            ck.update({k: np.array(v) for k, v in st.to_arrays().items()})
+
+    res, _, cfg, model = _capsule_run("capsule-compression", [
+        "geometry.params.size=0.1", "solver.lam_end=0.05625", "solver.steps=3",
+        "solver.dlam_max=0.01875"], checkpoint)
+    return res, model, cfg, ck
+
+
+def test_capsule_plates_config_contact_grows_and_resume_continues_exactly(plates_run):
     """capsule-compression (plates) on a coarse mesh (h = 0.1 R), three steps: the plate's
     force and its contact region grow, nothing penetrates by more than the tolerance
     (1e-6 t), the history has the obstacle's columns, and a run continued from the
     checkpoint arrays of step 1 (the multipliers are part of the state) reproduces
     steps 2-3 (~10 s)."""
-    from gelshell.config import load_config
-    from gelshell.examples import example_path
     from gelshell.fracture import FractureState, run_fracture
-    from gelshell.run import _options, _row, build_mesh, build_model
+    from gelshell.run import _options, _row
 
-    cfg = load_config(example_path("capsule-compression"),
-                      ["geometry.params.size=0.1", "solver.lam_end=0.05625",
-                       "solver.steps=3", "solver.dlam_max=0.01875"])
-    mesh = build_mesh(cfg)
-    model = build_model(cfg, mesh)
+    res, model, cfg, _ = plates_run
     opts = _options(cfg)
-    res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts)
     f = res.column("force")
     n_in = [r.obstacles["plate"][4] for r in res.history]
     assert np.all(np.diff(f) > 0) and n_in[-1] > n_in[1] >= 1
@@ -344,26 +354,19 @@ def test_capsule_plates_config_contact_grows_and_resume_continues_exactly():
     np.testing.assert_allclose(again.column("force")[1:], f[2:], rtol=1e-4)
 
 
-def test_capsule_plates_run_continued_from_its_last_state_is_bit_for_bit():
-    """A run stopped by max_steps and continued from its last state (restart entries
+def test_capsule_plates_run_continued_from_its_last_state_is_bit_for_bit(plates_run):
+    """A run cut at step 2 and continued from its state there (restart entries
     included, as a checkpoint holds them) takes the uninterrupted run's steps bit for bit:
     the cached tangent is rebuilt at the contact multipliers it was assembled at
     (restart ``tan_contact_*``; rebuilt without them the coarse capsule's resumed run
-    went to another branch, docs/results.md#exact-resume) (~10 s)."""
-    from gelshell.config import load_config
-    from gelshell.examples import example_path
+    went to another branch, docs/results.md#exact-resume) (the run of the test above,
+    its step 2's arrays taken in the run's callback as the checkpoint writer takes them)."""
     from gelshell.fracture import FractureState, run_fracture
-    from gelshell.run import _options, build_mesh, build_model
+    from gelshell.run import _options
 
-    cfg = load_config(example_path("capsule-compression"),
-                      ["geometry.params.size=0.1", "solver.lam_end=0.05625",
-                       "solver.steps=3", "solver.dlam_max=0.01875"])
-    model = build_model(cfg, build_mesh(cfg))
+    full, model, cfg, ck = plates_run
     opts = _options(cfg)
-    full = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts)
-    cut = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts, max_steps=2)
-    ck = {k: np.asarray(v) for k, v in cut.state.to_arrays().items()}
-    assert any(k.startswith("restart.tan_contact_") for k in ck)
+    assert int(ck["step"]) == 2 and any(k.startswith("restart.tan_contact_") for k in ck)
     more = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts,
                         state=FractureState.from_arrays(ck))
     assert [r.step for r in more.history] == [2, 3]
