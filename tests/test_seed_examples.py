@@ -4,6 +4,8 @@ behaviour. Measured runs at the seed's sizes: docs/seed_devices.md."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -153,15 +155,24 @@ def test_capsule_half_is_the_full_models_upper_half():
     assert (half.points[half.vertex_sets["sym_y"], 1] == 0.0).all()
 
 
+def _stop_at_initiation(rec, st) -> bool:
+    """run_fracture callback: end the run with the step at which the crack starts (its
+    initiation is located within that step's increment, before the callback sees it)."""
+    return rec.initiation is not None
+
+
 def _initiation(name: str, overrides: list[str]) -> tuple[object, np.ndarray, object]:
-    """(FractureResult, initiation point (3,), mesh) of a run of a built-in config."""
+    """(FractureResult, initiation point (3,), mesh) of a run of a built-in config, up to
+    the step at which the crack starts (the steps after it change nothing of the
+    initiation: the coarse biosensor run's 18 steps to lam = 1 took 6 more after it)."""
     from gelshell.fracture import run_fracture
     from gelshell.run import _options
 
     cfg = load_config(example_path(name), overrides)
     mesh = build_mesh(cfg)
     model = build_model(cfg, mesh)
-    res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg))
+    res = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, _options(cfg),
+                       callback=_stop_at_initiation)
     assert res.initiation is not None, res.reason
     return res, res.initiation.point, mesh
 
@@ -186,8 +197,9 @@ def test_biosensor_cracks_first_at_its_corner_nearest_the_base_coarse():
     sensor turned 0.5 rad, so one corner lies nearest the base, where the vessel's
     dilation strains the wall most): the first cracked vertex is the sensor's corner
     (u, v) = (3, 1.875) to the snap onto the heart's facets, within the load path; p only
-    decreases (history). The aligned sensor starts mid base-side edge instead
-    (docs/seed_devices.md). ~60 s."""
+    decreases (history, up to the initiation: the run stops there). The aligned sensor
+    starts mid base-side edge instead (docs/seed_devices.md). (Measured: initiation at
+    step 11, lam 0.3169; ~15 s CPU.)"""
     res, x, mesh = _initiation("biosensor-gc0.3", RUN)
     cfg = load_config(example_path("biosensor-gc0.3"), RUN)
     corners = mesh.points[mesh.vertex_sets["sensor/corners"]]
@@ -230,19 +242,29 @@ def _elastic_reaction(mesh, bcs, monitor: str, direction, lam: float) -> float:
     return float(sol.reaction(monitor) @ np.asarray(direction, float))
 
 
+@functools.lru_cache(maxsize=None)
+def _full_sphere(size: float):
+    """The full capsule of the two reaction checks below (one mesh for both: generated
+    and its kernels compiled once)."""
+    from gelshell.geometry import generate
+
+    return generate("capsule-full", size=size, load_cap=0.45)
+
+
 def test_capsule_eighth_reaction_matches_the_full_sphere():
     """Issue 5: the reduced model's reaction matches a full-sphere coarse run (within 2 %;
-    the meshes are exact mirror copies, so the match is to the solver tolerance). Intact
-    shell, the compression set-up at 1/4 of the travel (beyond the linear range)."""
+    the meshes are exact mirror copies, so the match is to the solver tolerance at any
+    size: measured 1e-14 at h = 0.14 and at h = 0.1). Intact shell, the compression
+    set-up at 1/4 of the travel (beyond the linear range)."""
     from gelshell.bcs import Displacement, Symmetry
     from gelshell.geometry import generate
 
-    size, u = 0.1, 0.02
+    size, u = 0.14, 0.02
     eighth = generate("capsule-eighth", size=size, load_cap=0.45)
     bcs8 = [Symmetry("sym_x", (1, 0, 0)), Symmetry("sym_y", (0, 1, 0)),
             Symmetry("sym_z", (0, 0, 1)), Displacement.prescribed("top", z=-u)]
     r8 = _elastic_reaction(eighth, bcs8, "top", (0, 0, -1), 1.0)
-    full = generate("capsule-full", size=size, load_cap=0.45)
+    full = _full_sphere(size)
     on_x = np.nonzero(np.all(np.isclose(full.points, [1.0, 0.0, 0.0], atol=1e-12), axis=1))[0]
     vs = dict(full.vertex_sets)
     vs["x_axis"] = on_x
@@ -404,7 +426,7 @@ def test_capsule_half_shear_reaction_matches_the_full_sphere():
     bcs_h = [Symmetry("sym_y", (0, 1, 0)), Displacement.prescribed("top", x=u, z=0.0),
              Displacement.prescribed("bottom", x=-u, z=0.0)]
     r_h = _elastic_reaction(half, bcs_h, "top", (1, 0, 0), 1.0)
-    full = generate("capsule-full", size=size, load_cap=0.45)
+    full = _full_sphere(size)
     bcs_f = [Displacement.prescribed("top", x=u, z=0.0),
              Displacement.prescribed("bottom", x=-u, z=0.0),
              Displacement.fixed("pole_top", "y")]  # the rigid motion along y only
