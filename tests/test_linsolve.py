@@ -153,3 +153,26 @@ def test_the_mkl_library_is_looked_up_once_per_process(monkeypatch):
     monkeypatch.setenv("PYPARDISO_MKL_RT", own)
     assert pardiso_handle(-2).libmkl._name == own
     assert os.environ["PYPARDISO_MKL_RT"] == own
+
+
+def test_pardiso_solve_phase_matches_pypardiso_and_a_stale_factor_stays_right():
+    """A factor of the solver's latest factorisation solves by PARDISO's solve phase
+    alone: the same bits as pypardiso's checked ``solve``. Factors made before another
+    factorisation of the same solver still solve their own matrices, in any order (each
+    is factorised again when needed)."""
+    if "pardiso" not in available_solvers():
+        pytest.skip("pypardiso not available on this platform")
+    solver = make_solver("pardiso")
+    A = _indefinite(250)
+    B = (A + sp.diags(np.linspace(0.0, 0.3, A.shape[0]))).tocsr()
+    x = np.random.default_rng(2).normal(size=A.shape[0])
+    fa = solver.factorize(A)
+    fast = fa.solve(A @ x)
+    slow = solver._handle.solve(fa._A, A @ x)  # noqa: SLF001 - pypardiso's own path
+    np.testing.assert_array_equal(fast, slow)
+    np.testing.assert_allclose(fast, x, rtol=1e-10, atol=1e-10)
+    fb = solver.factorize(B)  # the handle now holds B's factors
+    for fac, M in ((fa, A), (fb, B), (fb, B), (fa, A), (fb, B)):
+        np.testing.assert_allclose(fac.solve(M @ x), x, rtol=1e-10, atol=1e-10)
+    with pytest.raises(ValueError, match="right-hand side of shape"):
+        fb.solve(np.ones(3))

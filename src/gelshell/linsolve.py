@@ -84,15 +84,39 @@ class SuperLUSolver:
 
 # ----------------------------------------------------------------------------- PARDISO
 class _PardisoFactor:
-    def __init__(self, solver: object, A: sp.csr_matrix) -> None:
-        self._solver = solver
+    """The factors of ``A`` (as PARDISO stores it) made by ``owner``, a
+    :class:`PardisoSolver`, valid while its handle has factorised nothing else since
+    (``generation`` counts the owner's factorisations).
+
+    Why the generation: while it is the owner's, :meth:`solve` runs PARDISO's solve phase
+    (33) at once. pypardiso's own ``solve`` first checks A (sorted indices, empty rows) and
+    compares it entry by entry with the matrix it factorised last (0.2 of 4.2 ms CPU per
+    solve of the coarse capsule's 6k-DOF tangent, docs/seed_devices.md, session 12), and
+    it cannot tell which of two factors holds the handle's factors. A factor of an older generation has lost its factors to a later factorisation: it
+    factorises its matrix again (through the owner, so that the owner's kept analysis
+    and pattern stay consistent) and becomes the owner's current factor. (pypardiso's
+    ``solve`` of an older matrix factorised it again too, but left the handle's record of
+    the factorised matrix at the later one, whose next solve then used the older
+    matrix's factors.)"""
+
+    def __init__(self, owner: "PardisoSolver", A: sp.csr_matrix, generation: int) -> None:
+        self._owner = owner
         self._A = A
-        it = solver.iparm  # type: ignore[attr-defined]
+        self._generation = generation
+        it = owner._handle.iparm  # type: ignore[attr-defined]
         self._inertia = (int(it[21]), int(it[22]))  # iparm(22), iparm(23): +/- pivots
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         b = np.asarray(b, float)
-        x = self._solver.solve(self._A, b)  # type: ignore[attr-defined]
+        if b.shape[:1] != (self._A.shape[0],):
+            raise ValueError(f"right-hand side of shape {b.shape} for a matrix of "
+                             f"{self._A.shape[0]} rows")
+        if self._owner.generation != self._generation:
+            log.debug("PARDISO: factorising a stale factor's matrix again")
+            self._generation = self._owner.factorize(self._A)._generation  # noqa: SLF001
+        h = self._owner._handle  # noqa: SLF001
+        h.set_phase(33)
+        x = h._call_pardiso(self._A, np.asfortranarray(b))  # noqa: SLF001
         return np.asarray(x).reshape(b.shape)
 
     @property
@@ -138,6 +162,7 @@ class PardisoSolver:
         self._pattern: tuple[tuple[int, int], np.ndarray, np.ndarray] | None = None
         self._triu: tuple | None = None  # (shape, indptr, indices, mask, upper idx, ptr)
         self.threads = set_pardiso_threads(self._handle, pardiso_threads())
+        self.generation = 0  # factorisations made (a factor is valid while it is the last)
 
     def factorize(self, A: sp.spmatrix) -> _PardisoFactor:
         """Factorise A (its upper triangle). The symbolic analysis (fill-reducing ordering,
@@ -168,15 +193,17 @@ class PardisoSolver:
                 h.free_memory(everything=True)
             h.factorize(upper)  # phase 12: analysis + numerical factorisation
         self._pattern = (upper.shape, upper.indptr.copy(), upper.indices.copy())
-        return self._factor(h, upper)
+        self.generation += 1
+        return self._factor(self, upper, self.generation)
 
     def _stored(self, A: sp.spmatrix) -> sp.csr_matrix:
         """The part of A that PARDISO reads: the upper triangle (CSR, sorted indices)."""
         return self._upper(A)
 
     @staticmethod
-    def _factor(handle: object, stored: sp.csr_matrix) -> "_PardisoFactor":
-        return _PardisoFactor(handle, stored)
+    def _factor(owner: "PardisoSolver", stored: sp.csr_matrix,
+                generation: int) -> "_PardisoFactor":
+        return _PardisoFactor(owner, stored, generation)
 
     def _upper(self, A: sp.spmatrix) -> sp.csr_matrix:
         """The upper triangle of A as sorted CSR. For a CSR A with the pattern of the
@@ -295,8 +322,9 @@ class GeneralPardisoSolver(PardisoSolver):
         return full
 
     @staticmethod
-    def _factor(handle: object, stored: sp.csr_matrix) -> _PardisoFactor:
-        return _GeneralPardisoFactor(handle, stored)
+    def _factor(owner: PardisoSolver, stored: sp.csr_matrix,
+                generation: int) -> _PardisoFactor:
+        return _GeneralPardisoFactor(owner, stored, generation)
 
 
 class GeneralSuperLUSolver:
