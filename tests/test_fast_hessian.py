@@ -103,6 +103,24 @@ def test_forms_jacobian_and_hessian_match_ad(variant: str) -> None:
         assert np.all(J[dead][:, :, cols] == 0.0) and np.all(H[dead][:, cols] == 0.0)
 
 
+@pytest.mark.parametrize("variant", ["sin", "tan"])
+def test_forms_alone_are_those_of_forms_jacobian_to_the_bit(variant: str) -> None:
+    """The forms-only kernel (energies, tangents) repeats forms_jacobian's operations: the
+    same f bit for bit, for every slot kind, and f is not a trivial one (checked against
+    the AD reference)."""
+    rng = np.random.default_rng(5)
+    m = 60
+    x, X, sign, kind, pp, pn = _random_elements(m, rng)
+    u, dmap, ids = x.reshape(-1), np.arange(m * 21).reshape(m, 21), rng.permutation(m)
+    f, J, f0 = np.empty((m, 6)), np.empty((m, 6, 21)), np.empty((m, 6))
+    ff.forms_jacobian(u, dmap, X, sign, kind, pp, pn, ids, variant == "tan", f, J, 3)
+    ff.forms(u, dmap, X, sign, kind, pp, pn, ids, variant == "tan", f0, 3)
+    np.testing.assert_array_equal(f0, f)
+    forms, _ = smod._split_energy_fns(Hydrogel, 4, variant)
+    f_ad = np.array(jax.jit(jax.vmap(forms))(x, X, sign, kind, pp, pn))
+    assert _rel(f0, f_ad[ids]).max() <= RTOL
+
+
 @pytest.fixture(scope="module")
 def quarter():
     """The capsule's shear quarter: a symmetry plane (mirror slots), a half-turn cut

@@ -47,8 +47,8 @@ except ImportError as exc:  # pragma: no cover - depends on the environment
         "gelshell's fast tangent needs numba: pip install 'numba==0.68.0' (without it "
         "gelshell uses the slower JAX kernels)") from exc
 
-__all__ = ["forms_jacobian", "element_hessians", "scatter_add", "vector_add", "gradient_add",
-           "kernel_threads", "use_threads"]
+__all__ = ["forms", "forms_jacobian", "element_hessians", "scatter_add", "vector_add",
+           "gradient_add", "kernel_threads", "use_threads"]
 
 
 def kernel_threads() -> int:
@@ -586,3 +586,123 @@ def gradient_add(dmap, ids, Jf, lam, out):
             for c in range(6):
                 acc += Jf[k, c, a] * lam[k, c]
             out[d[a]] += acc
+
+
+# ----------------------------------------------------------------------------- forms only
+# The energy of a line-search trial needs the forms f only, not their Jacobian: computing
+# J as well made the forms pass (:func:`forms_jacobian`) about three quarters of an
+# energy evaluation of the coarse capsule (docs/seed_devices.md, session 12). The functions
+# below compute f by the very operations of :func:`_element` / :func:`_edge_q` /
+# :func:`_edge_w`, in the same order (fastmath off: no reassociation, no fused
+# multiply-add), so f is the same to the bit; tests/test_fast_hessian.py checks that.
+
+@nb.njit(**_OPTS)
+def _edge_value(n, npr, e, phi, s, free, tan):
+    """II = 2 h F(psi) of one edge in w = (n, n', e, phi): the value of :func:`_edge_w`."""
+    N = np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    E2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
+    E = np.sqrt(E2)
+    r = 1.0 / E
+    h = N * r
+    if not free:
+        x = n[0] * npr[0] + n[1] * npr[1] + n[2] * npr[2]
+        c0 = npr[1] * e[2] - npr[2] * e[1]
+        c1 = npr[2] * e[0] - npr[0] * e[2]
+        c2 = npr[0] * e[1] - npr[1] * e[0]
+        T = n[0] * c0 + n[1] * c1 + n[2] * c2
+        y = -T * r
+        psi = 0.5 * np.arctan2(y, x) + s * phi
+    else:
+        psi = s * phi
+    if tan:
+        F = np.tan(psi)
+    else:
+        F = np.sin(psi)
+    return 2.0 * h * F
+
+
+@nb.njit(**_OPTS)
+def _edge_q_value(q, i, phi_i, s_i, kind_i, pp_i, pn_i, tan, w):
+    """II_i of edge i from the six stencil positions q (6, 3): the value of
+    :func:`_edge_q` (w (12, 4) scratch)."""
+    st = (i + 1) % 3
+    en = (i + 2) % 3
+    free = kind_i == 1
+    o = w[0]
+    if kind_i == 2:
+        d = 0.0
+        for a in range(3):
+            d += (q[i, a] - pp_i[a]) * pn_i[a]
+        for a in range(3):
+            o[a] = q[i, a] - 2.0 * d * pn_i[a]
+    elif kind_i == 3:
+        d = 0.0
+        for a in range(3):
+            d += (q[3 + i, a] - pp_i[a]) * pn_i[a]
+        for a in range(3):
+            o[a] = 2.0 * pp_i[a] - (q[3 + i, a] - 2.0 * d * pn_i[a])
+    else:
+        for a in range(3):
+            o[a] = q[3 + i, a]
+    n = w[5]
+    npr = w[6]
+    e = w[7]
+    ea = w[8]
+    eb = w[9]
+    ea2 = w[10]
+    eb2 = w[11]
+    for a in range(3):
+        ea[a] = q[1, a] - q[0, a]
+        eb[a] = q[2, a] - q[0, a]
+        e[a] = q[en, a] - q[st, a]
+        ea2[a] = -e[a]
+        eb2[a] = o[a] - q[en, a]
+    n[0] = ea[1] * eb[2] - ea[2] * eb[1]
+    n[1] = ea[2] * eb[0] - ea[0] * eb[2]
+    n[2] = ea[0] * eb[1] - ea[1] * eb[0]
+    npr[0] = ea2[1] * eb2[2] - ea2[2] * eb2[1]
+    npr[1] = ea2[2] * eb2[0] - ea2[0] * eb2[2]
+    npr[2] = ea2[0] * eb2[1] - ea2[1] * eb2[0]
+    return _edge_value(n, npr, e, phi_i, s_i, free, tan)
+
+
+@nb.njit(**_OPTS)
+def _element_forms(x, X, sign, kind, pp, pn, tan, f, q, w):
+    """Forms f (6,) of one element: those of :func:`_element`, without derivatives."""
+    for v in range(6):
+        for a in range(3):
+            q[v, a] = X[v, a] + x[3 * v + a]
+    a11 = 0.0
+    a12 = 0.0
+    a22 = 0.0
+    for a in range(3):
+        e1 = q[1, a] - q[0, a]
+        e2 = q[2, a] - q[0, a]
+        a11 += e1 * e1
+        a12 += e1 * e2
+        a22 += e2 * e2
+    f[0] = a11
+    f[1] = a12
+    f[2] = a22
+    ii0 = _edge_q_value(q, 0, x[18], sign[0], kind[0], pp[0], pn[0], tan, w)
+    ii1 = _edge_q_value(q, 1, x[19], sign[1], kind[1], pp[1], pn[1], tan, w)
+    ii2 = _edge_q_value(q, 2, x[20], sign[2], kind[2], pp[2], pn[2], tan, w)
+    f[3] = ii0 + ii1
+    f[4] = ii0
+    f[5] = ii0 + ii2
+
+
+@nb.njit(parallel=True, **_OPTS)
+def forms(u, dmap, X, sign, kind, pp, pn, ids, tan, f, nblk):
+    """Forms f (n, 6) of the elements ids (n,) (filled in place): those of
+    :func:`forms_jacobian` to the bit, without the Jacobian; arguments as there."""
+    n = ids.shape[0]
+    nblk = max(1, min(n, nblk))
+    for blk in nb.prange(nblk):
+        q = np.empty((6, 3))
+        w = np.empty((12, 4))
+        xe = np.empty(21)
+        for k in range(blk * n // nblk, (blk + 1) * n // nblk):
+            el = ids[k]
+            _gather(u, dmap[el], xe)
+            _element_forms(xe, X[el], sign[el], kind[el], pp[el], pn[el], tan, f[k], q, w)

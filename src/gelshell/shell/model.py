@@ -442,15 +442,21 @@ class ShellModel:
         """Element blocks per numba kernel call (8 per thread), after setting the threads."""
         return 8 * self._fast.use_threads()
 
-    def _chunk_forms(self, u: np.ndarray, ch: _Chunk, at_rest: bool = True
-                     ) -> tuple[np.ndarray, np.ndarray]:
-        """Forms f (n, 6) and their Jacobians (n, 6, 21) of a chunk's elements."""
+    def _chunk_forms(self, u: np.ndarray, ch: _Chunk, at_rest: bool = True,
+                     jacobian: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """Forms f (n, 6) and (``jacobian``) their Jacobians (n, 6, 21) of a chunk's
+        elements (None without: an energy or a tangent needs f only, and the forms
+        alone cost about a quarter of forms and Jacobian, docs/seed_devices.md)."""
         n = len(ch.ids)
         f = np.empty((n, 6))
-        J = np.empty((n, 6, 21))
-        self._fast.forms_jacobian(u, self._dmap, self._X, self._sign, self._kind, self._pp,
-                                  self._pn, ch.ids, self.variant == "tan", f, J,
-                                  self._nblk())
+        J = None
+        args = (u, self._dmap, self._X, self._sign, self._kind, self._pp, self._pn, ch.ids,
+                self.variant == "tan")
+        if jacobian:
+            J = np.empty((n, 6, 21))
+            self._fast.forms_jacobian(*args, f, J, self._nblk())
+        else:
+            self._fast.forms(*args, f, self._nblk())
         # an element at rest (all its DOFs exactly 0) gets the reference forms bit for
         # bit: the hand-written forms differ from the JAX reference ones by round-off
         # (~1e-17), and within round-off of the identity the split density's eigen-gap
@@ -508,7 +514,7 @@ class ShellModel:
             for grp in self._groups:
                 mk = _material_kernels(grp.material, grp.n_gauss)
                 for ch in grp.chunks:
-                    f, _ = self._chunk_forms(u, ch)
+                    f, _ = self._chunk_forms(u, ch, jacobian=False)
                     ev = np.asarray(mk["value"](*self._material_args(ch, f, p_elem)))
                     out[ch.ids] = ev[:len(ch.ids)]
             return out
@@ -592,7 +598,7 @@ class ShellModel:
                 # its tangent is taken from the forms as computed (at rest a damaged
                 # element sits on the split's kink, where W is C1 only, so any tangent
                 # there is one-sided; undamaged, it equals the JAX kernels' to 1e-15)
-                f, _ = self._chunk_forms(u, ch, at_rest=False)
+                f, _ = self._chunk_forms(u, ch, at_rest=False, jacobian=False)
                 e, dphi, hphi = mk["value_grad_hess"](*self._material_args(ch, f, p_elem))
                 E += float(np.sum(np.asarray(e)[:n]))
                 g, h = gbuf[:n], hbuf[:n]
