@@ -262,3 +262,33 @@ def test_damaged_reference_state_is_force_free(quarter) -> None:
         _, gh, K = model.energy_gradient_hessian(u, p)
         gs = 1e-15 * abs(K).max()
         assert np.abs(g).max() <= gs and np.abs(gh).max() <= gs
+
+
+def test_a_gradient_at_the_same_u_reuses_its_forms_with_the_same_bits(quarter,
+                                                                     monkeypatch) -> None:
+    """The forms and Jacobians of the last gradient are reused for a gradient at the same
+    u (another phase field: the staggered iteration's pair of gradients), recomputed
+    when u changes, even in place; the results are those of a model that keeps nothing,
+    bit for bit."""
+    mesh, mirror, _ = quarter
+    sec = Section(0.03, Hydrogel(1.0, 2.17, 1e-3))
+    model = ShellModel(mesh, sec, mirror_edges=mirror)
+    fresh = ShellModel(mesh, sec, mirror_edges=mirror)
+    rng = np.random.default_rng(8)
+    u = _state(model, rng, 0.01)
+    p1, p2 = (rng.uniform(0.2, 1.0, mesh.n_triangles) for _ in range(2))
+    calls = []
+    inner = model._chunk_forms
+    monkeypatch.setattr(model, "_chunk_forms", lambda *a, **k: calls.append(1) or inner(*a, **k))
+    model.energy_gradient(u, p1)
+    n1 = len(calls)
+    E2, g2 = model.energy_gradient(u.copy(), p2)
+    assert len(calls) == n1  # reused
+    E2f, g2f = fresh.energy_gradient(u, p2)
+    assert E2 == E2f and np.array_equal(g2, g2f)
+    u[5] += 1e-3  # in place: the same array object, other values
+    E3, g3 = model.energy_gradient(u, p2)
+    assert len(calls) == 2 * n1
+    fresh._kept_forms = None
+    E3f, g3f = fresh.energy_gradient(u, p2)
+    assert E3 == E3f and np.array_equal(g3, g3f) and not np.array_equal(g3, g2)

@@ -59,6 +59,10 @@ class Section:
 #: element Hessians of one chunk take CHUNK * 441 * 8 bytes, 58 MB) on any mesh size
 CHUNK = 16384
 
+#: meshes of at most this many triangles keep the forms and their Jacobians of the last
+#: gradient (1 KB per triangle, 32 MB at the bound; see ShellModel._gradient_forms)
+GRADIENT_FORMS_KEPT = 32768
+
 
 def _bucket(m: int) -> int:
     """Padded batch size: 256, then m rounded up to a multiple of 2^(floor(log2 m) - 3)
@@ -380,6 +384,8 @@ class ShellModel:
         self._pn = np.ascontiguousarray(st.plane_normal, dtype=float)
         self._dmap = np.ascontiguousarray(self.dof_map, dtype=np.int64)
         self._scatter = self.pattern.scatter.reshape(-1, 21 * 21)
+        # ((variant, bytes of u), [(f, J) per chunk]) of the last gradient
+        self._kept_forms: tuple[tuple[str, bytes], list] | None = None
         self._build_groups()
         self._reference_forms()
         self._build_chunks()
@@ -529,6 +535,26 @@ class ShellModel:
         """Total strain energy."""
         return float(self.element_energies(u, p_elem).sum())
 
+    def _gradient_forms(self, u: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(f, J) of every chunk (in group order) at u, for a gradient.
+
+        Why kept: a staggered iteration evaluates the gradient twice at the same u, at the
+        end of the mechanics solve (frozen p) and at the start of the next iteration (the
+        new p: the residual of the convergence test), and the kinematics f(u), J(u) do not
+        depend on p. So the (f, J) of the last gradient are kept with the bits of u and
+        reused when u is the same to the bit (on meshes of at most GRADIENT_FORMS_KEPT
+        triangles: J takes 1 KB per triangle); they are about half of a gradient of the
+        coarse capsule (docs/seed_devices.md, session 12)."""
+        keep = self.mesh.n_triangles <= GRADIENT_FORMS_KEPT
+        key = (self.variant, u.tobytes()) if keep else None
+        kept = self._kept_forms
+        if keep and kept is not None and kept[0] == key:
+            return kept[1]
+        forms = [self._chunk_forms(u, ch) for grp in self._groups for ch in grp.chunks]
+        if keep:
+            self._kept_forms = (key, forms)  # type: ignore[assignment]
+        return forms  # type: ignore[return-value]
+
     def energy_gradient(self, u: np.ndarray,
                         p_elem: np.ndarray | None = None) -> tuple[float, np.ndarray]:
         """Strain energy and its gradient (n_dof,) (the internal force vector)."""
@@ -536,11 +562,12 @@ class ShellModel:
             u = self._check_u(u)
             E = 0.0
             out = np.zeros(self.n_dof)
+            forms = iter(self._gradient_forms(u))
             for grp in self._groups:
                 mk = _material_kernels(grp.material, grp.n_gauss)
                 for ch in grp.chunks:
                     n = len(ch.ids)
-                    f, J = self._chunk_forms(u, ch)
+                    f, J = next(forms)
                     e, dphi = mk["value_grad"](*self._material_args(ch, f, p_elem))
                     E += float(np.sum(np.asarray(e)[:n]))
                     self._fast.gradient_add(self._dmap, ch.ids, J, np.asarray(dphi)[:n], out)
