@@ -92,12 +92,12 @@ class _PardisoFactor:
     (33) at once. pypardiso's own ``solve`` first checks A (sorted indices, empty rows) and
     compares it entry by entry with the matrix it factorised last (0.2 of 4.2 ms CPU per
     solve of the coarse capsule's 6k-DOF tangent, docs/seed_devices.md, session 12), and
-    it cannot tell which of two factors holds the handle's factors. A factor of an older generation has lost its factors to a later factorisation: it
-    factorises its matrix again (through the owner, so that the owner's kept analysis
-    and pattern stay consistent) and becomes the owner's current factor. (pypardiso's
-    ``solve`` of an older matrix factorised it again too, but left the handle's record of
-    the factorised matrix at the later one, whose next solve then used the older
-    matrix's factors.)"""
+    it cannot tell which of two factors holds the handle's factors. A factor of an older
+    generation has lost its factors to a later factorisation: it factorises its matrix
+    again (through the owner, so that the owner's kept analysis and pattern stay
+    consistent) and becomes the owner's current factor. (pypardiso's ``solve`` of an
+    older matrix factorised it again too, but left the handle's record of the factorised
+    matrix at the later one, whose next solve then used the older matrix's factors.)"""
 
     def __init__(self, owner: "PardisoSolver", A: sp.csr_matrix, generation: int) -> None:
         self._owner = owner
