@@ -176,3 +176,24 @@ def test_pardiso_solve_phase_matches_pypardiso_and_a_stale_factor_stays_right():
         np.testing.assert_allclose(fac.solve(M @ x), x, rtol=1e-10, atol=1e-10)
     with pytest.raises(ValueError, match="right-hand side of shape"):
         fb.solve(np.ones(3))
+
+
+def test_pardiso_refines_a_solve_only_after_perturbed_pivots():
+    """iparm(8) = 0: no iterative refinement step (iparm(7) counts those made) when no
+    pivot was perturbed, and the solution is still right to round-off; MKL's default
+    (2) makes two on every solve."""
+    if "pardiso" not in available_solvers():
+        pytest.skip("pypardiso not available on this platform")
+    from gelshell.linsolve import PardisoSolver
+
+    A = _indefinite(300)
+    x = np.random.default_rng(4).normal(size=A.shape[0])
+    solver = make_solver("pardiso")
+    fac = solver.factorize(A)
+    np.testing.assert_allclose(fac.solve(A @ x), x, rtol=1e-10, atol=1e-10)
+    assert solver._handle.iparm[13] == 0  # no perturbed pivot  # noqa: SLF001
+    assert solver._handle.iparm[6] == 0  # noqa: SLF001
+    default = PardisoSolver()
+    default.refinement = None
+    default.factorize(A).solve(A @ x)
+    assert default._handle.iparm[6] == 2  # noqa: SLF001

@@ -153,8 +153,10 @@ class PardisoSolver:
     name = "pardiso"
     mtype = -2  # real symmetric indefinite; the general solver below uses 11
     #: PARDISO's iparm(8), the iterative refinement steps of a solve: 0 refines (two
-    #: steps) only when the factorisation perturbed pivots. pypardiso sets 2, which
-    #: refines every solve: three solves and two products with A instead of one solve,
+    #: steps) only when the factorisation perturbed pivots. MKL's default for the
+    #: symmetric indefinite type is 2 (pypardiso lets PARDISO fill in its defaults at the
+    #: first factorisation, so this is set after each), which refines every solve: three
+    #: solves and two products with A instead of one solve,
     #: 3.4x the time of a solve of the coarse capsule's 6k-DOF tangent (4.4 against 1.3
     #: ms) for a solution that differed by 4e-14 relative (residual 3e-14 against
     #: 2e-14 relative) when no pivot was perturbed (docs/seed_devices.md, session 12).
@@ -166,8 +168,6 @@ class PardisoSolver:
 
         self._handle = pardiso_handle(self.mtype)
         self._handle.set_statistical_info_off()
-        if self.refinement is not None:
-            self._handle.set_iparm(8, self.refinement)
         # (shape, indptr, indices) of the analysed pattern; None before the first factorize
         self._pattern: tuple[tuple[int, int], np.ndarray, np.ndarray] | None = None
         self._triu: tuple | None = None  # (shape, indptr, indices, mask, upper idx, ptr)
@@ -203,6 +203,8 @@ class PardisoSolver:
                 h.free_memory(everything=True)
             h.factorize(upper)  # phase 12: analysis + numerical factorisation
         self._pattern = (upper.shape, upper.indptr.copy(), upper.indices.copy())
+        if self.refinement is not None:
+            h.iparm[7] = self.refinement  # iparm(8), read by the solve phase
         self.generation += 1
         return self._factor(self, upper, self.generation)
 
@@ -324,7 +326,7 @@ class GeneralPardisoSolver(PardisoSolver):
 
     name = "pardiso-general"
     mtype = 11
-    refinement = None  # pypardiso's (see PardisoSolver.refinement)
+    refinement = None  # MKL's default (see PardisoSolver.refinement)
 
     def _stored(self, A: sp.spmatrix) -> sp.csr_matrix:
         full = sp.csr_matrix(A, dtype=float, copy=True)
