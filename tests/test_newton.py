@@ -326,6 +326,53 @@ def test_modified_newton_reuses_the_tangent_and_reaches_newtons_solution():
     assert np.linalg.eigvalsh(prob.energy_gradient_hessian(fb.y)[2].toarray()).min() > 0
 
 
+def test_modified_newton_takes_an_accepted_full_step_for_one_gradient():
+    """An accepted full step costs one energy-and-gradient evaluation and no separate
+    energy (the line search's first trial is the gradient the next iteration needs),
+    until a step of the call has been halved; the iterates are those of the plain
+    energy-then-gradient search."""
+    from gelshell import newton as nw
+    from gelshell.linsolve import make_solver
+
+    class Counted:
+        """The chain, counting the solver's energy and gradient evaluations."""
+
+        def __init__(self, inner):
+            self.inner, self.calls = inner, {"energy": 0, "energy_gradient": 0}
+
+        def energy(self, u, lam=0.0):
+            self.calls["energy"] += 1
+            return self.inner.energy(u, lam)
+
+        def energy_gradient(self, u, lam=0.0):
+            self.calls["energy_gradient"] += 1
+            return self.inner.energy_gradient(u, lam)
+
+        def energy_gradient_hessian(self, u, lam=0.0):
+            return self.inner.energy_gradient_hessian(u, lam)
+
+    ch = Counted(Chain(8))
+    amap = _bc(ch.inner, 0.2)
+    y0 = 0.01 * np.random.default_rng(3).normal(size=amap.n_free)
+    opts = NewtonOptions(rtol=1e-12)
+    m = nw.modified_newton(ch, amap, y0, 1.0, opts, nw.TangentCache(make_solver("superlu")),
+                           0.0, rtol=1e-12, contraction=0.25)
+    assert m.converged and m.iterations >= 3
+    # the start's gradient and one per accepted full step; energies only for halvings
+    assert ch.calls["energy"] == 0
+    assert ch.calls["energy_gradient"] == 1 + m.iterations
+    # the same iterates as the energy-first search
+    plain = nw._energy_backtrack
+    try:
+        nw._energy_backtrack = lambda *a, first_gradient=False, **k: plain(*a, **k)
+        ref = nw.modified_newton(Chain(8), amap, y0, 1.0, opts,
+                                 nw.TangentCache(make_solver("superlu")), 0.0, rtol=1e-12,
+                                 contraction=0.25)
+    finally:
+        nw._energy_backtrack = plain
+    assert ref.iterations == m.iterations and np.array_equal(ref.y, m.y)
+
+
 @pytest.mark.xfail(strict=True, reason="known: the fallback solves to options.rtol; the "
                    "fix (branch contact, commit 197dfc0) moves the bonded capsule-shear's "
                    "anchors so that tests/test_contact.py's drag test fails; lead's call "

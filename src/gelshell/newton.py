@@ -369,12 +369,17 @@ def _line_search(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, lam: fl
 
 
 def _energy_backtrack(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, lam: float,
-                      dy: np.ndarray, E0: float, slope: float,
-                      options: NewtonOptions) -> float | None:
-    """Step length along the descent direction dy for :func:`modified_newton`: the first of
-    1, 1/2, 1/4, ... (``options.max_backtracks`` halvings) whose energy satisfies Armijo
-    ``E <= E0 + armijo alpha slope`` or equals E0 to round-off (1e-13 relative); None if
-    none does.
+                      dy: np.ndarray, E0: float, slope: float, options: NewtonOptions,
+                      first_gradient: bool = False
+                      ) -> tuple[float | None, tuple[float, np.ndarray] | None]:
+    """(step length, (E, full gradient) there or None) along the descent direction dy for
+    :func:`modified_newton`: the first of 1, 1/2, 1/4, ... (``options.max_backtracks``
+    halvings) whose energy satisfies Armijo ``E <= E0 + armijo alpha slope`` or equals E0
+    to round-off (1e-13 relative); (None, None) if none does. With ``first_gradient`` the
+    full step is tried with the energy and gradient, returned when it is accepted: the
+    caller needs the gradient there next, and most full steps are accepted (coarse
+    capsule: ~94 %), so an accepted one costs one gradient instead of an energy and a
+    gradient (docs/seed_devices.md, session 12).
 
     Why not :func:`_line_search`: a trial costs one energy evaluation only (no gradient,
     whose residual test :func:`_line_search` needs), and a failed search is cheap to
@@ -383,13 +388,15 @@ def _energy_backtrack(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, la
     acceptance.
     """
     alpha = 1.0
-    for _ in range(options.max_backtracks + 1):
-        E_try = problem.energy(amap.expand(y + alpha * dy, lam), lam)
+    for k in range(options.max_backtracks + 1):
+        u_try = amap.expand(y + alpha * dy, lam)
+        at = problem.energy_gradient(u_try, lam) if k == 0 and first_gradient else None
+        E_try = at[0] if at is not None else problem.energy(u_try, lam)
         if np.isfinite(E_try) and (E_try <= E0 + options.armijo * alpha * slope
                                    or abs(E_try - E0) <= 1e-13 * (abs(E0) + abs(E_try))):
-            return alpha
+            return alpha, at
         alpha *= 0.5
-    return None
+    return None, None
 
 
 # ----------------------------------------------------------------------------- load path
@@ -803,6 +810,7 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
         tol = tol_base = max(tol, reduction * rn)
     its, tangents = 0, 0
     fresh = False  # the cached tangent was assembled at the current y
+    halved = False  # a step of this call was halved (or none was found)
     while rn > tol and its < options.max_iter:
         if cache.fac is None:
             u = amap.expand(y, lam)
@@ -823,7 +831,10 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
             continue
         # (a stale tangent whose full step fails Armijo is halved like a fresh one, not
         # re-assembled at once: measured, docs/contact.md "A stale tangent's first step")
-        alpha = _energy_backtrack(problem, amap, y, lam, dy, E, slope, options)
+        # (the full step with its gradient until a step of this call has been halved)
+        alpha, at = _energy_backtrack(problem, amap, y, lam, dy, E, slope, options,
+                                      first_gradient=not halved)
+        halved = halved or alpha is None or alpha < 1.0
         if alpha is None:
             if fresh:
                 break
@@ -831,7 +842,7 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
             continue
         y = y + alpha * dy
         its += 1
-        E, g = problem.energy_gradient(amap.expand(y, lam), lam)
+        E, g = at if at is not None else problem.energy_gradient(amap.expand(y, lam), lam)
         r = amap.reduce_vector(g)
         rn_new = float(np.linalg.norm(r))
         if not np.isfinite(rn_new):
