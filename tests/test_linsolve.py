@@ -179,21 +179,22 @@ def test_pardiso_solve_phase_matches_pypardiso_and_a_stale_factor_stays_right():
 
 
 def test_pardiso_refines_a_solve_only_after_perturbed_pivots():
-    """iparm(8) = 0: no iterative refinement step (iparm(7) counts those made) when no
-    pivot was perturbed, and the solution is still right to round-off; MKL's default
-    (2) makes two on every solve."""
+    """refinement = 0 (iparm(8)): no iterative refinement step (iparm(7) counts those
+    made) when no pivot was perturbed, and the solution is still right to round-off;
+    MKL's default (2, refinement None) makes two on every solve."""
     if "pardiso" not in available_solvers():
         pytest.skip("pypardiso not available on this platform")
     from gelshell.linsolve import PardisoSolver
 
     A = _indefinite(300)
     x = np.random.default_rng(4).normal(size=A.shape[0])
-    solver = make_solver("pardiso")
+    solver = PardisoSolver()
+    solver.refinement = 0
     fac = solver.factorize(A)
     np.testing.assert_allclose(fac.solve(A @ x), x, rtol=1e-10, atol=1e-10)
     assert solver._handle.iparm[13] == 0  # no perturbed pivot  # noqa: SLF001
     assert solver._handle.iparm[6] == 0  # noqa: SLF001
-    default = PardisoSolver()
-    default.refinement = None
+    default = make_solver("pardiso")
+    assert default.refinement is None
     default.factorize(A).solve(A @ x)
     assert default._handle.iparm[6] == 2  # noqa: SLF001

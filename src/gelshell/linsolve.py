@@ -152,16 +152,19 @@ class PardisoSolver:
 
     name = "pardiso"
     mtype = -2  # real symmetric indefinite; the general solver below uses 11
-    #: PARDISO's iparm(8), the iterative refinement steps of a solve: 0 refines (two
-    #: steps) only when the factorisation perturbed pivots. MKL's default for the
-    #: symmetric indefinite type is 2 (pypardiso lets PARDISO fill in its defaults at the
-    #: first factorisation, so this is set after each), which refines every solve: three
-    #: solves and two products with A instead of one solve,
-    #: 3.4x the time of a solve of the coarse capsule's 6k-DOF tangent (4.4 against 1.3
-    #: ms) for a solution that differed by 4e-14 relative (residual 3e-14 against
-    #: 2e-14 relative) when no pivot was perturbed (docs/seed_devices.md, session 12).
-    #: The general solver keeps pypardiso's 2 (not measured there).
-    refinement: int | None = 0
+    #: PARDISO's iparm(8), the iterative refinement steps of a solve, set after each
+    #: factorisation (pypardiso lets PARDISO fill in MKL's defaults at the first one);
+    #: None keeps MKL's default for the symmetric indefinite type, 2, which refines every
+    #: solve: three solves and two products with A instead of one. 0 refines (two steps)
+    #: only when the factorisation perturbed pivots: a solve of the coarse capsule's
+    #: 6k-DOF tangent 3.4x faster (1.3 against 4.4 ms CPU), solutions different by 4e-14
+    #: relative (residual 3e-14 against 2e-14). Not the default: that round-off changes
+    #: the notched plate's path at the level of the staggered tolerances from its fifth
+    #: step on (force +3e-4 relative there; peak force +0.17 %, dissipated energy -1.6 %,
+    #: 86 instead of 99 cracked vertices where the run stops inside the running crack),
+    #: while the coarse glued capsule keeps every count with differences at round-off
+    #: (docs/seed_devices.md, session 12). The general solver keeps MKL's default too.
+    refinement: int | None = None
 
     def __init__(self) -> None:
         import pypardiso  # noqa: F401  (ImportError -> caller falls back)
