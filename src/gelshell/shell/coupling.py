@@ -8,8 +8,7 @@ element phase field p_e (the mean of the element's three nodal values):
   derivative d2 E_e / (dx dp_e) (the degradation g(p_e) scales W+, and the plane-stress
   thickness stretch depends on it);
 * ``W`` (m,): the element driving energy Wbar+ (thickness average of the undegraded
-  tensile density, :meth:`ShellModel.driving_energy` to round-off: that one takes the
-  forms from the numba kinematics, this one from the JAX kinematics), with its gradients
+  tensile density, exactly :meth:`ShellModel.driving_energy`), with its gradients
   ``dW_dx`` (m, 21) w.r.t. the element DOFs and ``dW_dpe`` (m,) w.r.t. p_e (W+ depends on
   g through lambda3).
 

@@ -213,9 +213,8 @@ def _material_kernels(material: type[Material], n_gauss: int) -> dict[str, Any]:
     """The material half Phi(f) of the element energy (:func:`_split_energy_fns`), vmapped
     over elements of padded batches: ``value`` e, ``value_grad`` (e, dPhi/df (6,)),
     ``value_grad_hess`` (e, dPhi/df, d2Phi/df2 (6, 6)), each of (f (M, 6), abar, bbar,
-    thickness, params, pe, weight), and ``driving`` (W+ (n_gauss,), the quadrature weights
-    (n_gauss,)) of the same arguments, for :meth:`ShellModel.driving_energy`. The
-    kinematics f(x) and its derivatives come from :mod:`gelshell.shell.fastforms`.
+    thickness, params, pe, weight). The kinematics f(x) and its derivatives come from
+    :mod:`gelshell.shell.fastforms`.
 
     The Hessian is chained once more, through the thickness points: Phi(f) =
     sum_k w_k W(gbar_k, g_k(f)) with g_k = a - 2 z_k b + z_k^2 b a^-1 b (3 components)
@@ -261,19 +260,8 @@ def _material_kernels(material: type[Material], n_gauss: int) -> dict[str, Any]:
             hess = jnp.einsum("kia,kij,kjb->ab", G, w[:, None, None] * hw, G) + hg
             return weight * e, weight * grad, weight * hess
 
-        def driving(f, abar, bbar, t, params, pe, weight):
-            # W+ and the quadrature weights at the thickness points, as _fields_fn has them
-            a = jnp.stack([jnp.stack([f[0], f[1]]), jnp.stack([f[1], f[2]])])
-            b = jnp.stack([jnp.stack([f[3], f[4]]), jnp.stack([f[4], f[5]])])
-            gbar, g, w = kin.thickness_quadrature(a, b, abar, bbar, t, n_gauss)
-            gp = material.kernel_degradation(params, pe)
-            wplus = jax.vmap(lambda gb, gg: material.tensile_density(gb, gg, gp, params))(
-                gbar, g)
-            return wplus, w
-
         axes = (0,) * 7
         _MATERIAL_KERNELS[key] = {
-            "driving": jax.jit(jax.vmap(driving, in_axes=axes)),
             "value": jax.jit(jax.vmap(from_forms, in_axes=axes)),
             "value_grad": jax.jit(jax.vmap(jax.value_and_grad(from_forms), in_axes=axes)),
             "value_grad_hess": jax.jit(jax.vmap(value_grad_hess, in_axes=axes)),
@@ -675,25 +663,7 @@ class ShellModel:
     def driving_energy(self, u: np.ndarray, p_elem: np.ndarray | None = None) -> np.ndarray:
         """(m,) thickness average of W+ per element (Wbar+,
         docs/theory.md#hydrogel), weighted by the
-        thickness quadrature (the exact average of the interpolated W+ over the volume).
-
-        With the numba kernels: from the forms of :mod:`gelshell.shell.fastforms` and a
-        material kernel of W+ alone, not :meth:`point_fields` (the JAX kinematics and the
-        stresses and stretches of the output as well: 2x the time of this, measured on the
-        coarse capsule, docs/seed_devices.md, session 12); the same W+ to round-off (the
-        forms of the two kinematics differ by ~1e-16 relative)."""
-        if self._fast is not None:
-            u = self._check_u(u)
-            out = np.zeros(self.mesh.n_triangles)
-            for grp in self._groups:
-                mk = _material_kernels(grp.material, grp.n_gauss)
-                for ch in grp.chunks:
-                    n = len(ch.ids)
-                    fo, _ = self._chunk_forms(u, ch, jacobian=False)
-                    wp, w = (np.asarray(a)[:n] for a in
-                             mk["driving"](*self._material_args(ch, fo, p_elem)))
-                    out[ch.ids] = np.sum(wp * w, axis=1) / np.sum(w, axis=1)
-            return out
+        thickness quadrature (the exact average of the interpolated W+ over the volume)."""
         f = self.point_fields(u, p_elem)
         w = np.nan_to_num(f["weight"])
         return np.nansum(f["Wplus"] * w, axis=1) / w.sum(axis=1)
