@@ -15,7 +15,9 @@ noisy: read ratios, not digits.
 Then the rest of a modified-Newton iteration (docs/seed_devices.md, session 12: about
 half of a staggered run's time): the energy of a line-search trial (``energy``), a
 gradient (``energy_gradient``) and one back-substitution with the factorised tangent
-(``solve``); ``iteration`` is their sum, what an iteration costs that reuses its tangent.
+(``solve``); ``iteration`` is their sum, what an iteration that reuses its tangent cost
+with the energy-first line search (since session 12 an accepted full step evaluates the
+gradient only: gradient + solve).
 ``--no-old`` skips the JAX chained-AD tangent (its compilation takes minutes at the
 finest size); ``--cpu`` times CPU seconds of the process (all threads) instead of wall.
 """
