@@ -377,9 +377,11 @@ def _energy_backtrack(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, la
     halvings) whose energy satisfies Armijo ``E <= E0 + armijo alpha slope`` or equals E0
     to round-off (1e-13 relative); (None, None) if none does. With ``first_gradient`` the
     full step is tried with the energy and gradient, returned when it is accepted: the
-    caller needs the gradient there next, and most full steps are accepted (coarse
-    capsule: ~94 %), so an accepted one costs one gradient instead of an energy and a
-    gradient (docs/seed_devices.md, session 12).
+    caller needs the gradient there next, and most full steps are accepted (all but 14 of
+    ~790 on the coarse glued capsule), so an accepted one costs one gradient instead of
+    an energy and a gradient (docs/seed_devices.md, session 12). The energy from the
+    gradient kernel differs from the energy kernel's by round-off (up to 4e-14 per
+    element), enough to flip an Armijo test only at a tie.
 
     Why not :func:`_line_search`: a trial costs one energy evaluation only (no gradient,
     whose residual test :func:`_line_search` needs), and a failed search is cheap to
