@@ -103,6 +103,24 @@ def test_forms_jacobian_and_hessian_match_ad(variant: str) -> None:
         assert np.all(J[dead][:, :, cols] == 0.0) and np.all(H[dead][:, cols] == 0.0)
 
 
+@pytest.mark.parametrize("variant", ["sin", "tan"])
+def test_forms_alone_are_those_of_forms_jacobian_to_the_bit(variant: str) -> None:
+    """The forms-only kernel (energies, tangents) repeats forms_jacobian's operations: the
+    same f bit for bit, for every slot kind, and f is not a trivial one (checked against
+    the AD reference)."""
+    rng = np.random.default_rng(5)
+    m = 60
+    x, X, sign, kind, pp, pn = _random_elements(m, rng)
+    u, dmap, ids = x.reshape(-1), np.arange(m * 21).reshape(m, 21), rng.permutation(m)
+    f, J, f0 = np.empty((m, 6)), np.empty((m, 6, 21)), np.empty((m, 6))
+    ff.forms_jacobian(u, dmap, X, sign, kind, pp, pn, ids, variant == "tan", f, J, 3)
+    ff.forms(u, dmap, X, sign, kind, pp, pn, ids, variant == "tan", f0, 3)
+    np.testing.assert_array_equal(f0, f)
+    forms, _ = smod._split_energy_fns(Hydrogel, 4, variant)
+    f_ad = np.array(jax.jit(jax.vmap(forms))(x, X, sign, kind, pp, pn))
+    assert _rel(f0, f_ad[ids]).max() <= RTOL
+
+
 @pytest.fixture(scope="module")
 def quarter():
     """The capsule's shear quarter: a symmetry plane (mirror slots), a half-turn cut
@@ -244,3 +262,33 @@ def test_damaged_reference_state_is_force_free(quarter) -> None:
         _, gh, K = model.energy_gradient_hessian(u, p)
         gs = 1e-15 * abs(K).max()
         assert np.abs(g).max() <= gs and np.abs(gh).max() <= gs
+
+
+def test_a_gradient_at_the_same_u_reuses_its_forms_with_the_same_bits(quarter,
+                                                                     monkeypatch) -> None:
+    """The forms and Jacobians of the last gradient are reused for a gradient at the same
+    u (another phase field: the staggered iteration's pair of gradients), recomputed
+    when u changes, even in place; the results are those of a model that keeps nothing,
+    bit for bit."""
+    mesh, mirror, _ = quarter
+    sec = Section(0.03, Hydrogel(1.0, 2.17, 1e-3))
+    model = ShellModel(mesh, sec, mirror_edges=mirror)
+    fresh = ShellModel(mesh, sec, mirror_edges=mirror)
+    rng = np.random.default_rng(8)
+    u = _state(model, rng, 0.01)
+    p1, p2 = (rng.uniform(0.2, 1.0, mesh.n_triangles) for _ in range(2))
+    calls = []
+    inner = model._chunk_forms
+    monkeypatch.setattr(model, "_chunk_forms", lambda *a, **k: calls.append(1) or inner(*a, **k))
+    model.energy_gradient(u, p1)
+    n1 = len(calls)
+    E2, g2 = model.energy_gradient(u.copy(), p2)
+    assert len(calls) == n1  # reused
+    E2f, g2f = fresh.energy_gradient(u, p2)
+    assert E2 == E2f and np.array_equal(g2, g2f)
+    u[5] += 1e-3  # in place: the same array object, other values
+    E3, g3 = model.energy_gradient(u, p2)
+    assert len(calls) == 2 * n1
+    fresh._kept_forms = None
+    E3f, g3f = fresh.energy_gradient(u, p2)
+    assert E3 == E3f and np.array_equal(g3, g3f) and not np.array_equal(g3, g2)
