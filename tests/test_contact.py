@@ -309,12 +309,7 @@ def plates_run():
     """capsule-compression (plates) on a coarse mesh (h = 0.1 R), three steps: (result,
     model, config, step 2's state arrays as the run's checkpoint takes them). One run for
     the two tests below."""
-    ck = {}
-
-    def checkpoint(rec, st):  # step 2's arrays, taken as the run's checkpoint takes them
-        if rec.step == 2:
-            ck.update({k: np.array(v) for k, v in st.to_arrays().items()})
-
+    ck, checkpoint = _arrays_at(2)
     res, _, cfg, model = _capsule_run("capsule-compression", [
         "geometry.params.size=0.1", "solver.lam_end=0.05625", "solver.steps=3",
         "solver.dlam_max=0.01875"], checkpoint)
@@ -382,12 +377,7 @@ def shear_squeeze():
     steps at lam 0.08, 0.2, 0.28, 0.2998, 0.32): (result, mesh, config, model, step 3's
     state arrays as the run's checkpoint takes them). One run for the two tests below
     (the resume and the squeeze's pre-damage: ~10 s CPU each on their own)."""
-    ck = {}
-
-    def checkpoint(rec, st):  # step 3's arrays, taken as the run's checkpoint takes them
-        if rec.step == 3:
-            ck.update({k: np.array(v) for k, v in st.to_arrays().items()})
-
+    ck, checkpoint = _arrays_at(3)
     res, mesh, cfg, model = _capsule_run("capsule-shear", [
         "geometry.params.size=0.14", "solver.lam_end=0.32", "solver.steps=2",
         "solver.dlam_max=0.3"], checkpoint)
@@ -524,6 +514,18 @@ def test_monolithic_scheme_with_bonded_plates_and_the_half_turn_cut_gives_the_st
         assert abs(tb - ta) <= 3e-3 * na, lam
         np.testing.assert_array_equal(sa, sb)
     assert a[0.04][0][1] > 0.5 * a[0.04][0][0]  # a real tangential force to compare
+
+
+def _arrays_at(step: int):
+    """(arrays, callback): the callback fills ``arrays`` with the state arrays of step
+    ``step``, copied, as a run's checkpoint writer takes them (the run goes on)."""
+    arrays: dict = {}
+
+    def callback(rec, st):
+        if rec.step == step:
+            arrays.update({k: np.array(v) for k, v in st.to_arrays().items()})
+
+    return arrays, callback
 
 
 def _capsule_run(name: str, overrides: list[str], callback=None):

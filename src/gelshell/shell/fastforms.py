@@ -233,6 +233,50 @@ def _cross_hess(H, lam, ca, cb, s):
                 _cadd(H, 3 * v, 3 * u, lam, c)
 
 
+@nb.njit(inline="always", **_OPTS)
+def _far_vertex(q, i, kind_i, pp_i, pn_i, o):
+    """o (3,): the far vertex of edge i from the stencil positions q (6, 3): the
+    neighbour q[3 + i]; for a ghost (kind 2) the reflection of q_i across the plane
+    (pp, unit pn), o = (I - 2 m m^T) q_i + c; for a half-turn image (kind 3) about the
+    axis (pp, unit pn), o = 2 c - reflect(q[3 + i])."""
+    if kind_i == 2:
+        d = 0.0
+        for a in range(3):
+            d += (q[i, a] - pp_i[a]) * pn_i[a]
+        for a in range(3):
+            o[a] = q[i, a] - 2.0 * d * pn_i[a]
+    elif kind_i == 3:
+        d = 0.0
+        for a in range(3):
+            d += (q[3 + i, a] - pp_i[a]) * pn_i[a]
+        for a in range(3):
+            o[a] = 2.0 * pp_i[a] - (q[3 + i, a] - 2.0 * d * pn_i[a])
+    else:
+        for a in range(3):
+            o[a] = q[3 + i, a]
+
+
+@nb.njit(inline="always", **_OPTS)
+def _edge_vectors(q, o, st, en, w):
+    """The intermediates of edge (st, en) with far vertex o into the scratch w: w[8], w[9]
+    = q1 - q0, q2 - q0; w[7] = e = q_en - q_st; w[10], w[11] = q_st - q_en, o - q_en;
+    w[5] = n = (q1 - q0) x (q2 - q0), w[6] = n' = (q_st - q_en) x (o - q_en)."""
+    n, npr, e = w[5], w[6], w[7]
+    ea, eb, ea2, eb2 = w[8], w[9], w[10], w[11]
+    for a in range(3):
+        ea[a] = q[1, a] - q[0, a]
+        eb[a] = q[2, a] - q[0, a]
+        e[a] = q[en, a] - q[st, a]
+        ea2[a] = -e[a]
+        eb2[a] = o[a] - q[en, a]
+    n[0] = ea[1] * eb[2] - ea[2] * eb[1]
+    n[1] = ea[2] * eb[0] - ea[0] * eb[2]
+    n[2] = ea[0] * eb[1] - ea[1] * eb[0]
+    npr[0] = ea2[1] * eb2[2] - ea2[2] * eb2[1]
+    npr[1] = ea2[2] * eb2[0] - ea2[0] * eb2[2]
+    npr[2] = ea2[0] * eb2[1] - ea2[1] * eb2[0]
+
+
 @nb.njit(**_OPTS)
 def _edge_q(q, i, phi_i, s_i, kind_i, pp_i, pn_i, tan, want_h, w, ww, g10, H10, J,
             g13, H13, idx, sv, sm):
@@ -244,35 +288,25 @@ def _edge_q(q, i, phi_i, s_i, kind_i, pp_i, pn_i, tan, want_h, w, ww, g10, H10, 
     free = kind_i == 1
     # local 13: q0, q1, q2, o (9..11), phi (12); the far vertex o and its map A
     o = w[0]
-    A = ww
+    _far_vertex(q, i, kind_i, pp_i, pn_i, o)
+    A = ww  # do / dz of the far vertex
     for a in range(3):
         for b in range(3):
             A[a, b] = 0.0
-    if kind_i == 2:
-        # ghost: reflection of q_i across the plane (pp, unit pn): o = (I - 2 m m^T) q_i + c
-        d = 0.0
+    if kind_i == 2:  # the ghost's reflection: A = I - 2 m m^T
         for a in range(3):
-            d += (q[i, a] - pp_i[a]) * pn_i[a]
-        for a in range(3):
-            o[a] = q[i, a] - 2.0 * d * pn_i[a]
             for b in range(3):
                 A[a, b] = -2.0 * pn_i[a] * pn_i[b]
             A[a, a] += 1.0
         zbase = 3 * i
-    elif kind_i == 3:
-        # half-turn image about the axis (pp, unit pn): o = 2 c - reflect(q[3+i])
-        d = 0.0
+    elif kind_i == 3:  # the half-turn image: A = 2 m m^T - I
         for a in range(3):
-            d += (q[3 + i, a] - pp_i[a]) * pn_i[a]
-        for a in range(3):
-            o[a] = 2.0 * pp_i[a] - (q[3 + i, a] - 2.0 * d * pn_i[a])
             for b in range(3):
                 A[a, b] = 2.0 * pn_i[a] * pn_i[b]
             A[a, a] -= 1.0
         zbase = 9 + 3 * i
     else:
         for a in range(3):
-            o[a] = q[3 + i, a]
             A[a, a] = 1.0
         zbase = 9 + 3 * i
     for a in range(9):
@@ -294,25 +328,9 @@ def _edge_q(q, i, phi_i, s_i, kind_i, pp_i, pn_i, tan, want_h, w, ww, g10, H10, 
     cb[0], cb[2] = -1.0, 1.0
     ca2[st], ca2[en] = 1.0, -1.0
     cb2[3], cb2[en] = 1.0, -1.0
-    n = w[5]
-    npr = w[6]
-    e = w[7]
-    ea = w[8]
-    eb = w[9]
-    ea2 = w[10]
-    eb2 = w[11]
-    for a in range(3):
-        ea[a] = q[1, a] - q[0, a]
-        eb[a] = q[2, a] - q[0, a]
-        e[a] = q[en, a] - q[st, a]
-        ea2[a] = -e[a]
-        eb2[a] = o[a] - q[en, a]
-    n[0] = ea[1] * eb[2] - ea[2] * eb[1]
-    n[1] = ea[2] * eb[0] - ea[0] * eb[2]
-    n[2] = ea[0] * eb[1] - ea[1] * eb[0]
-    npr[0] = ea2[1] * eb2[2] - ea2[2] * eb2[1]
-    npr[1] = ea2[2] * eb2[0] - ea2[0] * eb2[2]
-    npr[2] = ea2[0] * eb2[1] - ea2[1] * eb2[0]
+    _edge_vectors(q, o, st, en, w)
+    n, npr, e = w[5], w[6], w[7]
+    ea, eb, ea2, eb2 = w[8], w[9], w[10], w[11]
     val = _edge_w(n, npr, e, phi_i, s_i, free, tan, want_h, g10, H10, sv, sm)
     # J_w (10, 13)
     for a in range(10):
@@ -629,41 +647,9 @@ def _edge_q_value(q, i, phi_i, s_i, kind_i, pp_i, pn_i, tan, w):
     en = (i + 2) % 3
     free = kind_i == 1
     o = w[0]
-    if kind_i == 2:
-        d = 0.0
-        for a in range(3):
-            d += (q[i, a] - pp_i[a]) * pn_i[a]
-        for a in range(3):
-            o[a] = q[i, a] - 2.0 * d * pn_i[a]
-    elif kind_i == 3:
-        d = 0.0
-        for a in range(3):
-            d += (q[3 + i, a] - pp_i[a]) * pn_i[a]
-        for a in range(3):
-            o[a] = 2.0 * pp_i[a] - (q[3 + i, a] - 2.0 * d * pn_i[a])
-    else:
-        for a in range(3):
-            o[a] = q[3 + i, a]
-    n = w[5]
-    npr = w[6]
-    e = w[7]
-    ea = w[8]
-    eb = w[9]
-    ea2 = w[10]
-    eb2 = w[11]
-    for a in range(3):
-        ea[a] = q[1, a] - q[0, a]
-        eb[a] = q[2, a] - q[0, a]
-        e[a] = q[en, a] - q[st, a]
-        ea2[a] = -e[a]
-        eb2[a] = o[a] - q[en, a]
-    n[0] = ea[1] * eb[2] - ea[2] * eb[1]
-    n[1] = ea[2] * eb[0] - ea[0] * eb[2]
-    n[2] = ea[0] * eb[1] - ea[1] * eb[0]
-    npr[0] = ea2[1] * eb2[2] - ea2[2] * eb2[1]
-    npr[1] = ea2[2] * eb2[0] - ea2[0] * eb2[2]
-    npr[2] = ea2[0] * eb2[1] - ea2[1] * eb2[0]
-    return _edge_value(n, npr, e, phi_i, s_i, free, tan)
+    _far_vertex(q, i, kind_i, pp_i, pn_i, o)
+    _edge_vectors(q, o, st, en, w)
+    return _edge_value(w[5], w[6], w[7], phi_i, s_i, free, tan)
 
 
 @nb.njit(**_OPTS)
