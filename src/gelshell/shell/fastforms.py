@@ -234,6 +234,24 @@ def _cross_hess(H, lam, ca, cb, s):
 
 
 @nb.njit(inline="always", **_OPTS)
+def _first_form(q, f):
+    """f[0:3] = (a11, a12, a22), the first fundamental form of the element q[0:3] (e1 =
+    q1 - q0, e2 = q2 - q0; sums in the order of the components)."""
+    a11 = 0.0
+    a12 = 0.0
+    a22 = 0.0
+    for a in range(3):
+        e1 = q[1, a] - q[0, a]
+        e2 = q[2, a] - q[0, a]
+        a11 += e1 * e1
+        a12 += e1 * e2
+        a22 += e2 * e2
+    f[0] = a11
+    f[1] = a12
+    f[2] = a22
+
+
+@nb.njit(inline="always", **_OPTS)
 def _far_vertex(q, i, kind_i, pp_i, pn_i, o):
     """o (3,): the far vertex of edge i from the stencil positions q (6, 3): the
     neighbour q[3 + i]; for a ghost (kind 2) the reflection of q_i across the plane
@@ -413,15 +431,10 @@ def _element(x, X, sign, kind, pp, pn, tan, coef, want_h, f, Jf, Hk, q, w, ww, g
             for b in range(21):
                 Hk[a, b] = 0.0
     # first form: e1 = q1 - q0, e2 = q2 - q0
-    a11 = 0.0
-    a12 = 0.0
-    a22 = 0.0
+    _first_form(q, f)
     for a in range(3):
         e1 = q[1, a] - q[0, a]
         e2 = q[2, a] - q[0, a]
-        a11 += e1 * e1
-        a12 += e1 * e2
-        a22 += e2 * e2
         Jf[0, 3 + a] = 2.0 * e1
         Jf[0, a] = -2.0 * e1
         Jf[1, 3 + a] = e2
@@ -429,9 +442,6 @@ def _element(x, X, sign, kind, pp, pn, tan, coef, want_h, f, Jf, Hk, q, w, ww, g
         Jf[1, a] = -(e1 + e2)
         Jf[2, 6 + a] = 2.0 * e2
         Jf[2, a] = -2.0 * e2
-    f[0] = a11
-    f[1] = a12
-    f[2] = a22
     if want_h:
         # coef . a in (e1, e2) is [[2 c0, c1], [c1, 2 c2]] (x) I; e1 = q1 - q0, e2 = q2 - q0
         k11 = 2.0 * coef[0]
@@ -658,18 +668,7 @@ def _element_forms(x, X, sign, kind, pp, pn, tan, f, q, w):
     for v in range(6):
         for a in range(3):
             q[v, a] = X[v, a] + x[3 * v + a]
-    a11 = 0.0
-    a12 = 0.0
-    a22 = 0.0
-    for a in range(3):
-        e1 = q[1, a] - q[0, a]
-        e2 = q[2, a] - q[0, a]
-        a11 += e1 * e1
-        a12 += e1 * e2
-        a22 += e2 * e2
-    f[0] = a11
-    f[1] = a12
-    f[2] = a22
+    _first_form(q, f)
     ii0 = _edge_q_value(q, 0, x[18], sign[0], kind[0], pp[0], pn[0], tan, w)
     ii1 = _edge_q_value(q, 1, x[19], sign[1], kind[1], pp[1], pn[1], tan, w)
     ii2 = _edge_q_value(q, 2, x[20], sign[2], kind[2], pp[2], pn[2], tan, w)
