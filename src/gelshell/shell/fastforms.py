@@ -93,6 +93,18 @@ def _cadd(M, r0, c0, a, s):
     M[r0 + 2, c0 + 1] -= s * a[0]
 
 
+@nb.njit(inline="always", **_OPTS)
+def _angle_xT(n, npr, e):
+    """(x, T, c0, c1, c2) of the dihedral angle theta = atan2(-T / |e|, x) between the
+    normals n and n' about the edge e: x = n . n', c = n' x e, T = n . c."""
+    x = n[0] * npr[0] + n[1] * npr[1] + n[2] * npr[2]
+    c0 = npr[1] * e[2] - npr[2] * e[1]
+    c1 = npr[2] * e[0] - npr[0] * e[2]
+    c2 = npr[0] * e[1] - npr[1] * e[0]
+    T = n[0] * c0 + n[1] * c1 + n[2] * c2
+    return x, T, c0, c1, c2
+
+
 @nb.njit(**_OPTS)
 def _edge_w(n, npr, e, phi, s, free, tan, want_h, g, H, sv, sm):
     """II = 2 h F(psi) of one edge and its gradient g (10,) and (want_h) Hessian
@@ -129,12 +141,7 @@ def _edge_w(n, npr, e, phi, s, free, tan, want_h, g, H, sv, sm):
     # psi = theta / 2 + s phi
     gp[9] = s
     if not free:
-        x = n[0] * npr[0] + n[1] * npr[1] + n[2] * npr[2]
-        # T = n . (n' x e); y = -T / E
-        c0 = npr[1] * e[2] - npr[2] * e[1]
-        c1 = npr[2] * e[0] - npr[0] * e[2]
-        c2 = npr[0] * e[1] - npr[1] * e[0]
-        T = n[0] * c0 + n[1] * c1 + n[2] * c2
+        x, T, c0, c1, c2 = _angle_xT(n, npr, e)  # T = n . (n' x e); y = -T / E
         y = -T * r
         gT[0], gT[1], gT[2] = c0, c1, c2                       # n' x e
         gT[3] = e[1] * n[2] - e[2] * n[1]                      # e x n
@@ -633,11 +640,7 @@ def _edge_value(n, npr, e, phi, s, free, tan):
     r = 1.0 / E
     h = N * r
     if not free:
-        x = n[0] * npr[0] + n[1] * npr[1] + n[2] * npr[2]
-        c0 = npr[1] * e[2] - npr[2] * e[1]
-        c1 = npr[2] * e[0] - npr[0] * e[2]
-        c2 = npr[0] * e[1] - npr[1] * e[0]
-        T = n[0] * c0 + n[1] * c1 + n[2] * c2
+        x, T, _, _, _ = _angle_xT(n, npr, e)
         y = -T * r
         psi = 0.5 * np.arctan2(y, x) + s * phi
     else:
