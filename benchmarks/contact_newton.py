@@ -57,17 +57,17 @@ CASES: dict[str, tuple[str, list[str], float, int]] = {
 @contextlib.contextmanager
 def feasible_start(on: bool) -> Iterator[None]:
     """With ``on`` False, the mechanics Newton starts where the predictor put it, new
-    penetrations included (``newton._contact_start`` returns its start unchanged): the
+    penetrations included (``newton.contact_start`` returns its start unchanged): the
     code before session 12, for a before / after in one process."""
     import gelshell.newton as N
 
-    orig = N._contact_start
+    orig = N.contact_start
     if not on:
-        N._contact_start = lambda problem, amap, y, lam, E, r: (y, E, r)
+        N.contact_start = lambda problem, amap, y, lam, E, r: (y, E, r)
     try:
         yield
     finally:
-        N._contact_start = orig
+        N.contact_start = orig
 
 
 def run_fracture_case(case: str, penalties: list[float], lam_end: float | None = None,

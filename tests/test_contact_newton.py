@@ -1,6 +1,6 @@
 """The Newton cost of contact (docs/contact.md, "Entering contact inside a Newton step"):
 the feasible start of the mechanics Newton (gelshell.contact.Contact.feasible_start,
-newton._contact_start) and what it saves on the plate-loaded capsule."""
+newton.contact_start) and what it saves on the plate-loaded capsule."""
 
 from __future__ import annotations
 
@@ -70,14 +70,14 @@ def _capsule(start_feasible: bool):
         "geometry.params.size=0.1", "solver.lam_end=0.15", "solver.steps=3",
         "solver.dlam_max=0.05"])
     model = build_model(cfg, build_mesh(cfg))
-    orig = N._contact_start
+    orig = N.contact_start
     if not start_feasible:  # the code before session 12: start where the predictor is
-        N._contact_start = lambda problem, amap, y, lam, E, r: (y, E, r)
+        N.contact_start = lambda problem, amap, y, lam, E, r: (y, E, r)
     try:
         return run_fracture(model, cfg.solver.lam_end, cfg.solver.steps,
                             _options(cfg)), model.contact
     finally:
-        N._contact_start = orig
+        N.contact_start = orig
 
 
 def test_feasible_start_saves_tangents_on_the_capsule_to_the_same_forces():

@@ -63,6 +63,7 @@ __all__ = ["EnergyProblem", "NewtonOptions", "NewtonResult", "newton", "StepInfo
            "PathResult", "solve_path", "Control", "ControlledResult", "newton_controlled",
            "load_control", "arc_length_control", "load_gradient_derivative",
            "solve_arclength", "TangentCache", "ModifiedNewtonResult", "modified_newton",
+           "contact_start",
            "round_off_floor"]
 
 
@@ -778,7 +779,7 @@ class ModifiedNewtonResult:
     r0: float             # |r| at the start
 
 
-def _contact_start(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, lam: float,
+def contact_start(problem: EnergyProblem, amap: AffineMap, y: np.ndarray, lam: float,
                    E: float, r: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
     """(y, E, r) of the start y (n_free,) with the contact's new penetrations projected
     onto the contact face (:meth:`gelshell.contact.Contact.feasible_start`) if that lowers
@@ -830,7 +831,7 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
     residual below ``reduction`` times the starting one (an inexact solve); both
     tolerances are relative to the residual at y0. With contact, the iteration starts from
     y0 with the new penetrations projected onto the obstacles when that lowers the energy
-    (:func:`_contact_start`: a predictor that moved vertices through a plate otherwise
+    (:func:`contact_start`: a predictor that moved vertices through a plate otherwise
     cost 10-23 iterations with cut steps and fresh tangents, docs/contact.md, "Entering
     contact inside a Newton step").
     """
@@ -841,7 +842,7 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
     else:
         E, r = start
     r0 = float(np.linalg.norm(r))
-    y, E, r = _contact_start(problem, amap, y, lam, E, r)
+    y, E, r = contact_start(problem, amap, y, lam, E, r)
     rn = float(np.linalg.norm(r))
     tol = tol_base = options.atol + rtol * max(r0, force_scale)
     if reduction > 0:

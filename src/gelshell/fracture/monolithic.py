@@ -40,7 +40,7 @@ import scipy.sparse as sp
 from ..assembly import product_map
 from ..contact import ContactState
 from ..linsolve import Factorization, LinearSolver, make_general_solver, make_solver
-from ..newton import TangentCache, _contact_start
+from ..newton import TangentCache, contact_start
 from ..shell.coupling import coupling_terms, element_columns
 from .model import FractureModel
 from .staggered import LEVEL_FLOOR, Attempt, _watch, stagger
@@ -448,7 +448,6 @@ class Monolithic:
         self.fallbacks = 0
         self.transients = 0  # increments handed to the pseudo-transient continuation
         self.unstable = 0    # converged increments rejected as unstable (_unstable)
-        self.rates: list[float] = []  # mu of every tested increment (benchmarks, tests)
         self._stab_solver: LinearSolver | None = None  # factorises J_uu for the test
         self.jacobians = 0
 
@@ -595,7 +594,6 @@ class Monolithic:
             return False
         finally:
             cs.contact_state = None
-        self.rates.append(mu)
         log.debug("monolithic increment to lam = %.6g: staggered rate mu = %.4g, %s "
                   "negative pivots of J_uu", lam, mu, neg)
         if mu <= STABLE_RATE:
@@ -733,7 +731,7 @@ class Monolithic:
     def _feasible(self, lam: float, y: np.ndarray, p: np.ndarray) -> np.ndarray:
         """The start y (n_free,) of a Newton solve with the obstacles' new penetrations
         projected onto their contact faces when that lowers the mechanics' energy at the
-        phase field p (n,) (:func:`gelshell.newton._contact_start`, the staggered
+        phase field p (n,) (:func:`gelshell.newton.contact_start`, the staggered
         mechanics' start; y itself without obstacles). Why: a predictor that moves
         vertices through a plate made the coarse capsule-compression's monolithic Newton
         stagnate after 3 iterations at most increments (merit 1e7-1e8: the residual of
@@ -748,7 +746,7 @@ class Monolithic:
             cs.contact_state)
         E, g = problem.energy_gradient(model.amap.expand(y, lam), lam)
         r = model.amap.reduce_vector(g)
-        y2, _, r2 = _contact_start(problem, model.amap, y, lam, float(E), r)
+        y2, _, r2 = contact_start(problem, model.amap, y, lam, float(E), r)
         # the merit here is the residual, not the energy: a projection that lowers the
         # energy but raises the residual made the 0.14-size capsule's first increment
         # stagnate (tests/test_monolithic_contact.py)
