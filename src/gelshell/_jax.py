@@ -1,9 +1,14 @@
-"""One place that configures JAX for gelshell: CPU, float64.
+"""One place that configures JAX for gelshell: CPU, float64, and the on-disk kernel cache.
 
 Element kernels call :func:`jax_x64` before they build anything. Doing this in a function
 (not at import time) keeps ``import gelshell`` free of global side effects; the first kernel
 build switches JAX to double precision, which every kernel needs (single precision loses the
 small bending terms of thin shells).
+
+:class:`CachedKernel` is the jitted kernel of gelshell's element loops: a ``jax.jit`` whose
+compiled executables are also kept on disk (``GELSHELL_JAX_CACHE/executables``), so a new
+process with a warm cache neither traces nor compiles them
+(docs/theory.md#kernels-and-linear-solvers).
 
 Known trap (docs/theory.md#kernels-and-linear-solvers): jax 0.10.2 hangs when a vmapped
 kernel contains a LAPACK custom call (``jnp.linalg.solve``/``inv``/``eigh``) and the batch is
@@ -12,10 +17,32 @@ larger than ~1,500 elements. Kernels therefore write all 2x2 / 3x3 algebra out e
 
 from __future__ import annotations
 
+import hashlib
+import inspect
+import logging
 import os
+import pickle
+import tempfile
+from collections import Counter
+from pathlib import Path
 from types import ModuleType
+from typing import Any, Callable
+
+log = logging.getLogger(__name__)
 
 _CONFIGURED = False
+
+#: what the kernels of this process did, per outcome: "traced" (traced, lowered and
+#: compiled here: JAX's own persistent cache may still have saved the XLA compilation),
+#: "loaded" (an executable read from the disk cache: no tracing, no compilation),
+#: "stored" (an executable written to the disk cache), "load failed" (a cache file that
+#: could not be used: traced instead), "not cacheable" (traced; kept in memory only)
+KERNEL_STATS: Counter[str] = Counter()
+
+#: bump when the file format or what the key covers changes
+_FORMAT = "gelshell-executable-1"
+_PACKAGE_DIGEST: str | None = None
+_HOST: str | None = None
 
 
 def default_jax_cache() -> str:
@@ -25,8 +52,6 @@ def default_jax_cache() -> str:
     seed-size mesh takes about a minute on the 2-core machine; with the cache a second run
     of the same mesh does not compile again. (Only a path: :func:`jax_x64` reads the
     variable, nothing here sets it.)"""
-    from pathlib import Path
-
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return str(Path(base) / "gelshell" / "jax")
 
@@ -49,3 +74,221 @@ def jax_x64() -> ModuleType:
             jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
         _CONFIGURED = True
     return jax
+
+
+# ----------------------------------------------------------------------------- disk cache
+def _executables_dir() -> Path | None:
+    """``GELSHELL_JAX_CACHE/executables``, or None without a cache (a script that did not
+    ask for one: nothing is written)."""
+    cache = os.environ.get("GELSHELL_JAX_CACHE")
+    return Path(cache) / "executables" if cache else None
+
+
+def _package_digest() -> str:
+    """sha256 of every source file of the gelshell package (once per process).
+
+    Why the whole package and not the kernel's own functions: a kernel calls into
+    kinematics, materials and helpers whose set is not known without tracing, and an
+    executable compiled from old code must never be loaded. An installed package does not
+    change, so a user's cache stays warm; a developer's edit costs one tracing, as before."""
+    global _PACKAGE_DIGEST
+    if _PACKAGE_DIGEST is None:
+        h = hashlib.sha256()
+        root = Path(__file__).resolve().parent
+        for p in sorted(root.rglob("*.py")):
+            h.update(str(p.relative_to(root)).encode())
+            h.update(p.read_bytes())
+        _PACKAGE_DIGEST = h.hexdigest()
+    return _PACKAGE_DIGEST
+
+
+def _host() -> str:
+    """What an XLA CPU executable is compiled for: the machine, the CPU model and its
+    instruction-set flags (an executable built for AVX-512 would crash, not fail, on a
+    CPU without it, e.g. a home folder shared between machines), and XLA's flags."""
+    global _HOST
+    if _HOST is None:
+        import platform
+
+        cpu = ""
+        try:
+            with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
+                for line in fh:
+                    if line.startswith(("model name", "flags", "Features", "CPU part")):
+                        cpu += line
+                    if not line.strip() and cpu:
+                        break  # the first processor's block is enough
+        except OSError:
+            cpu = platform.processor()
+        _HOST = "\n".join([platform.machine(), platform.system(), cpu,
+                           os.environ.get("XLA_FLAGS", "")])
+    return _HOST
+
+
+def source_key(obj: Any) -> str:
+    """The identity of a class or function the kernel is built from, for the cache key:
+    its qualified name and, when it is defined outside gelshell (a user's own material),
+    the sha256 of its module's source; "" when that source cannot be read (then the
+    kernel is not cached on disk: an executable of unknown code must not be reused)."""
+    name = f"{getattr(obj, '__module__', '?')}.{getattr(obj, '__qualname__', repr(obj))}"
+    if name.startswith("gelshell."):
+        return name
+    try:
+        src = Path(inspect.getfile(obj)).read_bytes()
+    except (TypeError, OSError):
+        return ""
+    return f"{name}@{hashlib.sha256(src).hexdigest()}"
+
+
+#: XLA options of a :class:`CachedKernel` compilation: XLA's defaults (the executable is
+#: the one ``jax.jit`` compiles, bit for bit), but spelt out, so JAX's persistent cache
+#: keys them apart from a plain jit's compilation of the same function
+FRESH = {"xla_cpu_enable_fast_math": False}
+
+
+def _compile_fresh(jitted: Any, args: tuple) -> tuple[Any, bool]:
+    """(compiled executable, whether XLA compiled it here) of ``jitted`` for ``args``.
+
+    Why fresh: in jaxlib 0.10.2 an executable that JAX's persistent cache returned can
+    be serialized, but the copy fails when it runs ("NOT_FOUND: Function
+    bitcast_concatenate_fusion not found"); only a freshly compiled one serializes whole.
+    So the compilation uses the :data:`FRESH` options (a key no plain jit shares) with
+    JAX's cache writes held off (no entry under that key ever exists), and a cache hit
+    all the same (``/jax/compilation_cache/cache_hits``) is reported, so that such an
+    executable is used but never stored."""
+    import jax
+    import jax.monitoring
+
+    hits: list[str] = []
+
+    def on_event(event: str, **kw: Any) -> None:
+        if event == "/jax/compilation_cache/cache_hits":
+            hits.append(event)
+
+    lowered = jitted.lower(*args)
+    key = "jax_persistent_cache_min_compile_time_secs"
+    old = getattr(jax.config, key)
+    jax.monitoring.register_event_listener(on_event)
+    jax.config.update(key, float("inf"))
+    try:
+        compiled = lowered.compile(compiler_options=dict(FRESH))
+    finally:
+        jax.config.update(key, old)
+        jax.monitoring.unregister_event_listener(on_event)
+    return compiled, not hits
+
+
+class CachedKernel:
+    """``jax.jit(fn)`` for positional array arguments, with its executables on disk.
+
+    ``name`` and ``key`` (texts naming everything the traced function depends on beyond
+    gelshell's source: material class, quadrature order, variant; see :func:`source_key`)
+    identify the kernel. Per argument signature (shapes, dtypes, weak types) the first call
+    looks for ``GELSHELL_JAX_CACHE/executables/<sha256>.xla``, the key being the format, the
+    jax and jaxlib versions, the backend (platform, version, devices), the host
+    (:func:`_host`), gelshell's source (:func:`_package_digest`), ``name``, ``key`` and the
+    signature. Found: the executable is loaded (no tracing, no compilation); not found or
+    not loadable (any error: logged, never raised): the kernel is traced and compiled as by
+    ``jax.jit`` (with JAX's own persistent cache) and the executable is written for the
+    next process (a temporary file renamed over the target: concurrent processes are
+    safe, a kill leaves no partial file under the name).
+
+    Why: JAX's persistent cache saves the XLA compilation only; a new process still traces
+    and lowers every kernel to compute the cache key, 10-20 CPU s for the AD material
+    kernels on the 2-core machine (benchmarks/startup.py). The loaded executable is the
+    one a trace would compile, so the results are the same to the bit
+    (tests/test_startup.py). Trust: loading an executable runs machine code from the
+    cache folder, as JAX's own cache does; the folder is the user's
+    (``~/.cache/gelshell/jax`` by default).
+    """
+
+    def __init__(self, fn: Callable[..., Any], name: str, key: tuple[str, ...] = ()) -> None:
+        jax = jax_x64()
+        self.name = name
+        self.key = "|".join(key)
+        self.cacheable = all(key)  # a part "": code of unknown source (source_key)
+        self._jit = jax.jit(fn)
+        self._compiled: dict[tuple, Callable[..., Any]] = {}
+
+    def __call__(self, *args: Any) -> Any:
+        try:
+            sig = tuple((a.shape, a.dtype.str, bool(getattr(a, "weak_type", False)))
+                        for a in args)
+        except AttributeError:  # not all arrays: plain jit
+            return self._jit(*args)
+        fn = self._compiled.get(sig)
+        if fn is None:
+            fn = self._compiled[sig] = self._executable(sig, args)
+        return fn(*args)
+
+    # -------------------------------------------------------------- internals
+    def _digest(self, sig: tuple) -> str:
+        import jax
+        import jaxlib
+
+        dev = jax.devices()
+        text = "\n".join([_FORMAT, jax.__version__, jaxlib.__version__, dev[0].platform,
+                          dev[0].client.platform_version, f"{len(dev)} {dev[0].device_kind}",
+                          _host(), _package_digest(), self.name, self.key, repr(sig)])
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def _executable(self, sig: tuple, args: tuple) -> Callable[..., Any]:
+        folder = _executables_dir()
+        if folder is None or not self.cacheable:
+            KERNEL_STATS["not cacheable"] += 1
+            return self._jit
+        digest = self._digest(sig)
+        path = folder / f"{digest}.xla"
+        if path.is_file():
+            try:
+                fn = self._load(path, digest, args)
+                KERNEL_STATS["loaded"] += 1
+                return fn
+            except Exception as exc:  # noqa: BLE001 - any failure: trace instead
+                KERNEL_STATS["load failed"] += 1
+                log.debug("kernel %s: cached executable %s not used (%s: %s)", self.name,
+                          path.name, type(exc).__name__, exc)
+        compiled, fresh = _compile_fresh(self._jit, args)
+        KERNEL_STATS["traced"] += 1
+        if not fresh:  # pragma: no cover - only with a JAX cache entry of FRESH options
+            log.debug("kernel %s: compiled executable came from JAX's cache, not stored",
+                      self.name)
+            return compiled
+        try:
+            self._store(path, digest, compiled)
+            KERNEL_STATS["stored"] += 1
+        except Exception as exc:  # noqa: BLE001 - a cache that cannot be written: go on
+            log.debug("kernel %s: executable not cached (%s: %s)", self.name,
+                      type(exc).__name__, exc)
+        return compiled
+
+    def _load(self, path: Path, digest: str, args: tuple) -> Callable[..., Any]:
+        import jax
+        from jax.experimental.serialize_executable import deserialize_and_load
+
+        record = pickle.loads(path.read_bytes())
+        if record.get("digest") != digest:
+            raise ValueError("the file's key differs from its name")
+        in_tree = jax.tree_util.tree_structure((tuple(range(len(args))), {}))
+        out_tree = jax.tree_util.tree_structure(record["out"])
+        return deserialize_and_load(record["executable"], in_tree, out_tree)
+
+    def _store(self, path: Path, digest: str, compiled: Any) -> None:
+        import jax
+        from jax.experimental.serialize_executable import serialize
+
+        payload, _, out_tree = serialize(compiled)
+        out = jax.tree_util.tree_unflatten(out_tree, list(range(out_tree.num_leaves)))
+        data = pickle.dumps({"digest": digest, "executable": payload, "out": out})
+        # not gelshell._atomic: its write events are counted by the crash-consistency
+        # tests (a cache write must not shift them), and a cache file needs no fsync (a
+        # torn one fails to load and is compiled again)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{digest[:16]}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise

@@ -303,25 +303,24 @@ class Progress:
 def _compile_note() -> str | None:
     """The line saying that the element kernels will be compiled before step 0, or None.
 
-    numba: a cache miss (the kernels' on-disk cache index is missing, e.g. the first run
-    after installing; ~1 min on the 2-core machine). JAX: no persistent compilation cache
-    (``GELSHELL_JAX_CACHE`` unset, as in a script, or an empty folder), so this process
-    compiles its kernels itself. Why a check of the caches and not a timer: the line must
-    come before the silence, and only when a compilation will really happen (a JAX cache
-    that exists may still miss for a new mesh size: then nothing is said)."""
+    numba: the on-disk cache lacks a kernel the run calls, for its argument types
+    (:func:`gelshell.shell.fastforms.cached`; e.g. the first run after installing, ~15 CPU
+    s, started in the background before the mesh: :func:`gelshell.shell.model.compile_fast_kernels`).
+    JAX: no persistent compilation cache (``GELSHELL_JAX_CACHE`` unset, as in a script,
+    or an empty folder), so this process traces and compiles its kernels itself. Why a
+    check of the caches and not a timer: the line must come before the silence, and only
+    when a compilation will really happen (a JAX cache that exists may still miss for a
+    new mesh size: then nothing is said)."""
     import os
 
     try:
         from .shell import fastforms
+        from .shell.model import fast_kernel_calls
     except Exception:  # noqa: BLE001 - no kernels, nothing to say
         return None
-    for obj in vars(fastforms).values():
-        cache = getattr(obj, "_cache", None)
-        index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
-        inline = getattr(obj, "targetoptions", {}).get("inline") == "always"
-        if index is not None and not inline and not os.path.exists(index):
-            return ("compiling element kernels (first run on this machine, ~1 min) before "
-                    "step 0 ...")
+    if not fastforms.cached(fast_kernel_calls()):
+        return ("compiling element kernels (first run on this machine, ~30 s) before "
+                "step 0 ...")
     jax_cache = os.environ.get("GELSHELL_JAX_CACHE")
     if not jax_cache or not Path(jax_cache).is_dir() or not any(Path(jax_cache).iterdir()):
         return "compiling the JAX element kernels (no compilation cache yet) before step 0 ..."
@@ -435,6 +434,9 @@ def _run(cfg: SimulationConfig, rf: Any, quiet: bool, pictures: bool | None,
     config = _canonical(cfg)
     if rf.committed is not None:
         _check_resume(rf, config)
+    from .shell.model import compile_fast_kernels
+
+    compile_fast_kernels()  # numba compiles (or loads) while the mesh and model are built
     t0 = time.perf_counter()
     mesh = build_mesh(cfg)
     t_mesh = time.perf_counter() - t0

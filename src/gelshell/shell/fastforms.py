@@ -25,8 +25,9 @@ is written out instead, using the structure of the element:
   with z the gathered far vertex (interior: A = I; half-turn: A = 2 a a^T - I) or the
   triangle's own vertex q_i (mirror ghost: A = I - 2 m m^T); free slots have theta = 0.
 
-Every element is independent, so the batch loops run over blocks of elements in parallel
-(numba prange) with per-block scratch arrays (no allocation per element). The JAX AD
+Every element is independent, so the batch loops run over blocks of elements with
+per-block scratch arrays (no allocation per element), serial by default and in parallel
+(numba prange) with ``GELSHELL_KERNEL_THREADS`` > 1 (:func:`entry`). The JAX AD
 kernels of :mod:`gelshell.shell.model` stay the reference: tests/test_fast_hessian.py
 compares these derivatives with them for every slot kind and both variants.
 
@@ -36,7 +37,12 @@ lazily and falls back to the JAX kernels when numba is missing.
 
 from __future__ import annotations
 
+import atexit
+import logging
 import os
+import threading
+import types
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -48,7 +54,10 @@ except ImportError as exc:  # pragma: no cover - depends on the environment
         "gelshell uses the slower JAX kernels)") from exc
 
 __all__ = ["forms", "forms_jacobian", "element_hessians", "scatter_add", "vector_add",
-           "gradient_add", "kernel_threads", "use_threads"]
+           "gradient_add", "kernel_threads", "use_threads", "entry", "compile_for",
+           "cached", "compile_in_background"]
+
+log = logging.getLogger(__name__)
 
 
 def kernel_threads() -> int:
@@ -519,7 +528,7 @@ def _gather(u, dofs, xe):
         xe[a] = u[dofs[a]]
 
 
-@nb.njit(parallel=True, **_OPTS)
+@nb.njit(**_OPTS)  # serial; its parallel twin: _PARALLEL
 def forms_jacobian(u, dmap, X, sign, kind, pp, pn, ids, tan, f, Jf, nblk):
     """Forms f (n, 6) and Jacobians Jf (n, 6, 21) of the elements ids (n,) (filled in
     place).
@@ -542,7 +551,7 @@ def forms_jacobian(u, dmap, X, sign, kind, pp, pn, ids, tan, f, Jf, nblk):
                      f[k], Jf[k], Hk, q, w, ww, g10, H10, J, g13, H13, idx, sv, sm)
 
 
-@nb.njit(parallel=True, **_OPTS)
+@nb.njit(**_OPTS)  # serial; its parallel twin: _PARALLEL
 def element_hessians(u, dmap, X, sign, kind, pp, pn, ids, tan, lam, hphi, g, H, nblk):
     """Element gradients g (n, 21) = J^T lam and Hessians H (n, 21, 21) =
     J^T hphi J + sum_k lam_k d2 f_k (filled in place) of the elements ids (n,);
@@ -680,7 +689,7 @@ def _element_forms(x, X, sign, kind, pp, pn, tan, f, q, w):
     f[5] = ii0 + ii2
 
 
-@nb.njit(parallel=True, **_OPTS)
+@nb.njit(**_OPTS)  # serial; its parallel twin: _PARALLEL
 def forms(u, dmap, X, sign, kind, pp, pn, ids, tan, f, nblk):
     """Forms f (n, 6) of the elements ids (n,) (filled in place): those of
     :func:`forms_jacobian` to the bit, without the Jacobian; arguments as there."""
@@ -694,3 +703,100 @@ def forms(u, dmap, X, sign, kind, pp, pn, ids, tan, f, nblk):
             el = ids[k]
             _gather(u, dmap[el], xe)
             _element_forms(xe, X[el], sign[el], kind[el], pp[el], pn[el], tan, f[k], q, w)
+
+
+# ----------------------------------------------------------------------------- compiling
+# Compile strategy (docs/theory.md#kernels-and-linear-solvers). The three batch loops
+# above are compiled serial (prange runs as range); their parallel twins (the same
+# Python functions, compiled with parallel=True) are used only when
+# GELSHELL_KERNEL_THREADS > 1. Why: the default is one thread, and numba's parfor passes
+# made the first compilation ~1.5x dearer for no gain there; both give the same results
+# to the bit (the same loop body in the same order per element; tests/test_startup.py).
+
+#: the entry kernels :mod:`gelshell.shell.model` calls (the others are inlined or called
+#: from these and compiled with them)
+ENTRY = ("forms", "forms_jacobian", "element_hessians", "scatter_add", "vector_add",
+         "gradient_add")
+
+
+def _twin(fn: Any) -> Any:
+    """The parallel twin of a serial batch loop: the same code under its own name (numba
+    caches by the function's qualified name and bytecode, not its options, so the twin
+    must not share the serial one's name)."""
+    py = fn.py_func
+    name = f"{py.__name__}_parallel"
+    twin = types.FunctionType(py.__code__, py.__globals__, name, py.__defaults__,
+                              py.__closure__)
+    twin.__qualname__ = name
+    twin.__doc__ = py.__doc__
+    return nb.njit(parallel=True, **_OPTS)(twin)
+
+
+_PARALLEL = {name: _twin(globals()[name]) for name in ("forms", "forms_jacobian",
+                                                        "element_hessians")}
+_BACKGROUND: dict[str, Any] = {}
+
+
+def entry(name: str) -> Any:
+    """The dispatcher of entry kernel ``name`` for this thread's kernel threads
+    (:func:`use_threads`): the serial one for one thread, else the parallel twin."""
+    if name in _PARALLEL and use_threads() > 1:
+        return _PARALLEL[name]
+    return globals()[name]
+
+
+def compile_for(calls: Sequence[tuple[str, tuple]]) -> None:
+    """Compile the entry kernels (:func:`entry`) for the argument types of ``calls``
+    ((kernel name, example arguments) pairs), without running them: each signature is
+    loaded from numba's on-disk cache when it is there (``cache=True``), compiled and
+    cached if not."""
+    for name, args in calls:
+        if name not in ENTRY:
+            raise ValueError(f"compile_for: {name!r} is not an entry kernel {ENTRY}")
+        entry(name).compile(tuple(nb.typeof(a) for a in args))
+
+
+def cached(calls: Sequence[tuple[str, tuple]]) -> bool:
+    """Whether numba's on-disk cache holds the entry kernels of ``calls`` for their
+    argument types (loading nothing; for the run's "compiling" message)."""
+    for name, args in calls:
+        disp = entry(name)
+        sig = tuple(nb.typeof(a) for a in args)
+        if sig in disp.overloads:
+            continue
+        cache = getattr(disp, "_cache", None)
+        try:
+            key = cache._index_key(sig, disp.targetctx.codegen())
+            if cache._cache_file._load_index().get(key) is None:
+                return False
+        except Exception:  # noqa: BLE001 - numba internals changed: say "compiling"
+            return False
+    return True
+
+
+def compile_in_background(calls: Sequence[tuple[str, tuple]]) -> threading.Thread:
+    """Start :func:`compile_for` in a thread (once per process; later calls return the
+    same thread) and return it.
+
+    Why: a first run on a machine compiles the kernels for ~15 CPU s before its first
+    energy; started before the mesh and the JAX kernels are built, the compilation runs
+    while they do (gmsh and XLA release the GIL, so the second core works; numba's own
+    passes and JAX's tracing are Python and share the GIL). The thread only compiles (it
+    never runs a kernel, so no threading layer is touched from two threads); a call in
+    the main thread that needs a signature still being compiled waits for it on numba's
+    compiler lock, then finds it compiled. The process waits for the thread at exit
+    (atexit), so numba's cache files are never left half written."""
+    th = _BACKGROUND.get("thread")
+    if th is None:
+        def work() -> None:
+            try:
+                compile_for(calls)
+            except Exception as exc:  # noqa: BLE001 - the main thread compiles instead
+                _BACKGROUND["error"] = exc
+                log.debug("background compilation of the numba kernels failed: %s", exc)
+
+        th = threading.Thread(target=work, name="gelshell-numba-compile", daemon=True)
+        _BACKGROUND["thread"] = th
+        th.start()
+        atexit.register(th.join)
+    return th

@@ -23,7 +23,7 @@ from typing import Any, Mapping
 import numpy as np
 import scipy.sparse as sp
 
-from .._jax import jax_x64
+from .._jax import CachedKernel, jax_x64, source_key
 from ..assembly import SparsePattern, assemble_vector
 from ..materials import Hydrogel, Material
 from ..mesh import MeshError, SurfaceMesh
@@ -181,13 +181,13 @@ def _kernels(material: type[Material], n_gauss: int, variant: str) -> dict[str, 
         def value_grad_hess(*args):
             return jax.vmap(chained, in_axes=axes)(*args)
 
-        _KERNELS[key] = {
-            "value": jax.jit(jax.vmap(f, in_axes=axes)),
-            "value_grad": jax.jit(jax.vmap(value_and_grad, in_axes=axes)),
-            "value_grad_hess": jax.jit(value_grad_hess),
-            "value_grad_hess_ad": jax.jit(value_grad_hess_ad),
-            "fields": jax.jit(jax.vmap(_fields_fn(material, n_gauss, variant), in_axes=axes)),
-        }
+        ck = (source_key(material), str(n_gauss), variant)
+        fns = {"value": jax.vmap(f, in_axes=axes),
+               "value_grad": jax.vmap(value_and_grad, in_axes=axes),
+               "value_grad_hess": value_grad_hess,
+               "value_grad_hess_ad": value_grad_hess_ad,
+               "fields": jax.vmap(_fields_fn(material, n_gauss, variant), in_axes=axes)}
+        _KERNELS[key] = {k: CachedKernel(fn, f"shell.{k}", ck) for k, fn in fns.items()}
     return _KERNELS[key]
 
 
@@ -201,8 +201,9 @@ def _reference_kernel(variant: str) -> Any:
     :func:`_bucket` lets meshes of similar size share the executable."""
     if variant not in _REFERENCE_KERNELS:
         jax = jax_x64()
-        _REFERENCE_KERNELS[variant] = jax.jit(jax.vmap(
-            lambda q, s, k, pp, pn: kin.reference_forms(q, s, k, pp, pn, variant)))
+        _REFERENCE_KERNELS[variant] = CachedKernel(jax.vmap(
+            lambda q, s, k, pp, pn: kin.reference_forms(q, s, k, pp, pn, variant)),
+            "shell.reference_forms", (variant,))
     return _REFERENCE_KERNELS[variant]
 
 
@@ -261,11 +262,12 @@ def _material_kernels(material: type[Material], n_gauss: int) -> dict[str, Any]:
             return weight * e, weight * grad, weight * hess
 
         axes = (0,) * 7
-        _MATERIAL_KERNELS[key] = {
-            "value": jax.jit(jax.vmap(from_forms, in_axes=axes)),
-            "value_grad": jax.jit(jax.vmap(jax.value_and_grad(from_forms), in_axes=axes)),
-            "value_grad_hess": jax.jit(jax.vmap(value_grad_hess, in_axes=axes)),
-        }
+        ck = (source_key(material), str(n_gauss))
+        fns = {"value": jax.vmap(from_forms, in_axes=axes),
+               "value_grad": jax.vmap(jax.value_and_grad(from_forms), in_axes=axes),
+               "value_grad_hess": jax.vmap(value_grad_hess, in_axes=axes)}
+        _MATERIAL_KERNELS[key] = {k: CachedKernel(fn, f"material.{k}", ck)
+                                  for k, fn in fns.items()}
     return _MATERIAL_KERNELS[key]
 
 
@@ -291,6 +293,45 @@ def _fast_module(kernels: str) -> Any:
             _FAST_WARNED = True
         return None
     return fastforms
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    """``a``, made read-only (numba types read-only arrays apart)."""
+    a.flags.writeable = False
+    return a
+
+
+def fast_kernel_calls() -> list[tuple[str, tuple]]:
+    """One call of each numba entry kernel (:data:`gelshell.shell.fastforms.ENTRY`) with
+    arguments of the types :class:`ShellModel` passes: C-contiguous float64 and int64
+    arrays, the material's outputs read-only (numpy views of JAX arrays are), the variant
+    flag a bool, the block count an int. numba compiles one machine code per argument
+    types, so these are what to compile before the first call
+    (tests/test_startup.py checks them against a model's real calls)."""
+    i8 = np.int64
+    u, ids, nblk, tan = np.zeros(21), np.zeros(1, i8), 8, False
+    geo = (np.zeros((1, 21), i8), np.zeros((1, 6, 3)), np.zeros((1, 3)),
+           np.zeros((1, 3), i8), np.zeros((1, 3, 3)), np.zeros((1, 3, 3)))
+    f, J = np.zeros((1, 6)), np.zeros((1, 6, 21))
+    g, h = np.zeros((1, 21)), np.zeros((1, 21, 21))
+    lam, hphi = _readonly(np.zeros((1, 6))), _readonly(np.zeros((1, 6, 6)))
+    return [("forms", (u, *geo, ids, tan, f, nblk)),
+            ("forms_jacobian", (u, *geo, ids, tan, f, J, nblk)),
+            ("element_hessians", (u, *geo, ids, tan, lam, hphi, g, h, nblk)),
+            ("scatter_add", (np.zeros((1, 441), i8), ids, h, np.zeros(441))),
+            ("vector_add", (geo[0], ids, g, u)),
+            ("gradient_add", (geo[0], ids, J, lam, u))]
+
+
+def compile_fast_kernels(kernels: str = "auto") -> None:
+    """Start compiling (or loading from numba's cache) the numba kernels in a background
+    thread, once per process (:func:`gelshell.shell.fastforms.compile_in_background`);
+    nothing without numba or for ``kernels="jax"``. :class:`ShellModel` calls it first
+    thing, the run (:func:`gelshell.run.run_config`) before it builds the mesh, so the
+    compilation overlaps the meshing and the JAX kernels' set-up."""
+    fast = _fast_module(kernels)
+    if fast is not None:
+        fast.compile_in_background(fast_kernel_calls())
 
 
 @dataclass(frozen=True, eq=False)
@@ -348,6 +389,7 @@ class ShellModel:
         self.mesh = mesh
         self.variant = variant
         self._fast = _fast_module(kernels)
+        compile_fast_kernels(kernels)
         self.kernels = "jax" if self._fast is None else "numba"
         parts = np.unique(mesh.part)
         if isinstance(sections, Section):
@@ -460,9 +502,9 @@ class ShellModel:
                 self.variant == "tan")
         if jacobian:
             J = np.empty((n, 6, 21))
-            self._fast.forms_jacobian(*args, f, J, self._nblk())
+            self._fast.entry("forms_jacobian")(*args, f, J, self._nblk())
         else:
-            self._fast.forms(*args, f, self._nblk())
+            self._fast.entry("forms")(*args, f, self._nblk())
         # an element at rest (all its DOFs exactly 0) gets the reference forms bit for
         # bit: the hand-written forms differ from the JAX reference ones by round-off
         # (~1e-17), and within round-off of the identity the split density's eigen-gap
@@ -629,9 +671,9 @@ class ShellModel:
                 e, dphi, hphi = mk["value_grad_hess"](*self._material_args(ch, f, p_elem))
                 E += float(np.sum(np.asarray(e)[:n]))
                 g, h = gbuf[:n], hbuf[:n]
-                fast.element_hessians(u, self._dmap, self._X, self._sign, self._kind,
-                                      self._pp, self._pn, ch.ids, tan,
-                                      np.asarray(dphi)[:n], np.asarray(hphi)[:n], g, h, nblk)
+                fast.entry("element_hessians")(
+                    u, self._dmap, self._X, self._sign, self._kind, self._pp, self._pn,
+                    ch.ids, tan, np.asarray(dphi)[:n], np.asarray(hphi)[:n], g, h, nblk)
                 fast.scatter_add(self._scatter, ch.ids, h, data)
                 g[self._at_rest(u, ch)] = 0.0
                 fast.vector_add(self._dmap, ch.ids, g, grad)

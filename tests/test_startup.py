@@ -1,0 +1,236 @@
+"""The first-run and per-process costs (issue 14: the quick start under 30 s, no JAX
+recompilation when the cache is warm; docs/theory.md#kernels-and-linear-solvers).
+
+Checked: a kernel whose executable is on disk (``GELSHELL_JAX_CACHE/executables``) is
+loaded by a new kernel object without a single JAX trace or compilation
+(``jax.monitoring``'s events), and gives the traced kernel's results to the bit; a
+damaged cache file is traced instead (same bits); the key separates what must be
+separated; the numba kernels compiled ahead (:func:`gelshell.shell.model.fast_kernel_calls`)
+have the argument types of a model's real calls (else they would be compiled twice). The
+slow test runs two fresh processes on one cache: the second traces nothing and its run
+is the first's to the bit.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from collections import Counter
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+import pytest
+
+from gelshell import _jax
+from gelshell.geometry.simple import rectangle
+from gelshell.materials import Hydrogel, Ogden
+from gelshell.shell import model as smod
+from gelshell.shell.model import Section, ShellModel
+
+_jax.jax_x64()  # JAX's own persistent cache: the suite's (conftest), set before any test
+TRACE = "/jax/core/compile/jaxpr_trace_duration"
+COMPILE = "/jax/core/compile/backend_compile_duration"
+
+
+class Events:
+    """Counts of JAX's trace and backend-compile events while active."""
+
+    def __init__(self) -> None:
+        self.counts: Counter[str] = Counter()
+
+    def __call__(self, event: str, duration: float, **kw: Any) -> None:
+        if event in (TRACE, COMPILE):
+            self.counts[event] += 1
+
+    def __enter__(self) -> "Events":
+        import jax.monitoring
+
+        jax.monitoring.register_event_duration_secs_listener(self)
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        import jax.monitoring
+
+        jax.monitoring.unregister_event_duration_listener(self)
+
+
+@pytest.fixture
+def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
+    """An empty executables cache for this test, and fresh in-memory material kernels."""
+    monkeypatch.setenv("GELSHELL_JAX_CACHE", str(tmp_path))
+    monkeypatch.setattr(smod, "_MATERIAL_KERNELS", {})
+    yield tmp_path / "executables"
+
+
+def material_args(material: Any = None) -> tuple:
+    """The material kernel's arguments for a strained, damaged strip (256 padded
+    elements), as ShellModel makes them."""
+    mesh = rectangle(6, 2, 2.0, 0.5, jitter=0.3, seed=1)
+    model = ShellModel(mesh, Section(0.05, material or Hydrogel(1.0, 2.17, 1e-3)))
+    rng = np.random.default_rng(3)
+    u = 0.02 * rng.normal(size=model.n_dof)
+    ch = model._groups[0].chunks[0]
+    f, _ = model._chunk_forms(u, ch, jacobian=False)
+    p = rng.uniform(0.3, 1.0, mesh.n_triangles)
+    return model._material_args(ch, f, p)
+
+
+def bits(out: Any) -> list[bytes]:
+    return [np.asarray(a).tobytes() for a in out]
+
+
+def test_a_new_kernel_loads_the_executable_without_tracing(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # the suite's cache (conftest): warm but in a fresh clone, where the first call
+    # compiles and stores the executable
+    assert os.environ.get("GELSHELL_JAX_CACHE")
+    monkeypatch.setattr(smod, "_MATERIAL_KERNELS", {})
+    args = material_args()
+    first = smod._material_kernels(Hydrogel, 4)["value_grad_hess"](*args)
+    smod._MATERIAL_KERNELS.clear()  # as a new process: a new jit, nothing in memory
+    stats = Counter(_jax.KERNEL_STATS)
+    with Events() as ev:
+        kernel = smod._material_kernels(Hydrogel, 4)["value_grad_hess"]
+        second = kernel(*args)
+    assert _jax.KERNEL_STATS["loaded"] - stats["loaded"] == 1
+    assert _jax.KERNEL_STATS["traced"] == stats["traced"]
+    assert ev.counts == {}
+    assert bits(second) == bits(first)
+    # the plain jit of the same function (traced here) gives the same bits
+    with Events() as ev:
+        plain = kernel._jit(*args)
+    assert ev.counts[TRACE] >= 1
+    assert bits(plain) == bits(second)
+
+
+def test_a_damaged_cache_file_is_traced_again(cache: Path) -> None:
+    import jax.numpy as jnp
+
+    x = np.linspace(0.0, 1.0, 7)
+    first = _jax.CachedKernel(lambda v: jnp.sin(v) * 2.0, "test.sin")(x)
+    (path,) = cache.glob("*.xla")
+    size = path.stat().st_size
+    path.write_bytes(path.read_bytes()[:100])  # torn
+    stats = Counter(_jax.KERNEL_STATS)
+    second = _jax.CachedKernel(lambda v: jnp.sin(v) * 2.0, "test.sin")(x)
+    assert _jax.KERNEL_STATS["load failed"] - stats["load failed"] == 1
+    assert _jax.KERNEL_STATS["traced"] - stats["traced"] == 1
+    assert bits([second]) == bits([first])
+    assert path.stat().st_size == size  # written again, whole
+    stats = Counter(_jax.KERNEL_STATS)
+    third = _jax.CachedKernel(lambda v: jnp.sin(v) * 2.0, "test.sin")(x)
+    assert _jax.KERNEL_STATS["loaded"] - stats["loaded"] == 1
+    assert bits([third]) == bits([first])
+
+
+def test_the_key_separates_materials_shapes_and_sources(cache: Path) -> None:
+    k_h = smod._material_kernels(Hydrogel, 4)["value"]
+    k_h3 = smod._material_kernels(Hydrogel, 3)["value"]
+    k_o = smod._material_kernels(Ogden, 4)["value"]
+    sig = ((((256, 6), "<f8", False),) * 7)
+    other = ((((512, 6), "<f8", False),) * 7)
+    digests = {k._digest(s) for k in (k_h, k_h3, k_o) for s in (sig, other)}
+    assert len(digests) == 6
+    assert _jax.source_key(Hydrogel) == "gelshell.materials.Hydrogel"
+    # code outside gelshell: keyed by its file's content; no readable source: no disk cache
+    key = _jax.source_key(Events)
+    assert key.startswith(f"{__name__}.Events@") and len(key.split("@")[1]) == 64
+    exec_ns: dict[str, Any] = {}
+    exec("class Unseen:\n    pass\n", exec_ns)  # noqa: S102 - a class without a source file
+    assert _jax.source_key(exec_ns["Unseen"]) == ""
+    assert not _jax.CachedKernel(lambda x: x, "t", ("", "4")).cacheable
+
+
+def test_no_cache_folder_no_files(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("GELSHELL_JAX_CACHE", raising=False)
+    monkeypatch.setattr(smod, "_MATERIAL_KERNELS", {})
+    monkeypatch.chdir(tmp_path)
+    stats = Counter(_jax.KERNEL_STATS)
+    smod._material_kernels(Hydrogel, 4)["value"](*material_args())
+    assert _jax.KERNEL_STATS["not cacheable"] - stats["not cacheable"] == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_numba_kernels_are_compiled_ahead_for_the_real_argument_types() -> None:
+    ff = pytest.importorskip("gelshell.shell.fastforms")
+    import numba as nb
+
+    mesh = rectangle(6, 2, 2.0, 0.5, jitter=0.3, seed=1)
+    model = ShellModel(mesh, Section(0.05, Hydrogel(1.0, 2.17, 1e-3)))
+    seen: dict[str, set] = {}
+
+    class Recorder:
+        """fastforms, recording the argument types of every entry-kernel call."""
+
+        def __getattr__(self, name: str) -> Any:
+            if name == "entry":
+                return lambda kernel: self.record(kernel, ff.entry(kernel))
+            return self.record(name, getattr(ff, name)) if name in ff.ENTRY else \
+                getattr(ff, name)
+
+        @staticmethod
+        def record(name: str, fn: Any) -> Any:
+            def call(*args: Any) -> Any:
+                seen.setdefault(name, set()).add(tuple(nb.typeof(a) for a in args))
+                return fn(*args)
+            return call
+
+    model._fast = Recorder()
+    u = 0.01 * np.random.default_rng(0).normal(size=model.n_dof)
+    p = np.full(mesh.n_triangles, 0.7)
+    model.energy(u, p)
+    model.energy_gradient(u, p)
+    model.energy_gradient_hessian(u, p)
+    ahead = {name: {tuple(nb.typeof(a) for a in args)} for name, args in
+             smod.fast_kernel_calls()}
+    assert set(seen) == set(ff.ENTRY)
+    assert seen == ahead
+
+
+SCRIPT = textwrap.dedent("""
+    import json, sys
+    import numpy as np
+    import jax.monitoring
+    from gelshell import _jax
+    from gelshell.bcs import Displacement
+    from gelshell.fracture import FractureModel, run_fracture
+    from gelshell.geometry.simple import rectangle
+    from gelshell.materials import Hydrogel
+    from gelshell.phasefield import PhaseFieldParams
+    from gelshell.shell.model import Section
+
+    traces = []
+    jax.monitoring.register_event_duration_secs_listener(
+        lambda e, d, **kw: traces.append(kw.get("fun_name")) if e.endswith("trace_duration")
+        else None)
+    mesh = rectangle(6, 2, 2.0, 0.5, jitter=0.3, seed=1)
+    bcs = [Displacement.fixed("left", "x"), Displacement.fixed("corner", "yz"),
+           Displacement.fixed("all", "z"), Displacement.prescribed("right", x=0.6)]
+    model = FractureModel(mesh, Section(0.05, Hydrogel(1.0, 2.17, 1e-3)),
+                          PhaseFieldParams(0.15, 0.1), bcs)
+    res = run_fracture(model, 1.0, 2)
+    np.save(sys.argv[1], np.concatenate([res.state.u, res.state.p]))
+    print(json.dumps({"traces": traces, "stats": dict(_jax.KERNEL_STATS)}))
+""")
+
+
+@pytest.mark.slow
+def test_a_fresh_process_on_a_warm_cache_traces_no_kernel(tmp_path: Path) -> None:
+    env = dict(os.environ, GELSHELL_JAX_CACHE=str(tmp_path / "jax"))
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(Path(smod.__file__).parents[2]),
+                                                      env.get("PYTHONPATH")]))
+    runs = []
+    for i in range(2):
+        out = subprocess.run([sys.executable, "-c", SCRIPT, str(tmp_path / f"{i}.npy")],
+                             env=env, capture_output=True, text=True, check=True)
+        runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    assert runs[0]["stats"].get("traced", 0) >= 4 and not runs[0]["stats"].get("loaded")
+    assert runs[1]["stats"].get("loaded", 0) == runs[0]["stats"]["traced"]
+    assert not runs[1]["stats"].get("traced")
+    kernels = [t for t in runs[1]["traces"] if t not in runs[0]["traces"] or True]
+    assert kernels == [], runs[1]["traces"]
+    assert np.load(tmp_path / "0.npy").tobytes() == np.load(tmp_path / "1.npy").tobytes()
