@@ -4,7 +4,9 @@ model set-up, numba compilation, JAX tracing / lowering / XLA compilation, per k
     python benchmarks/startup.py                      # quick start: a cold, then a warm run
     python benchmarks/startup.py --runs cold warm warm --steps 2
     python benchmarks/startup.py --config notched-plate --set solver.max_steps=3
-    python benchmarks/startup.py --full               # the whole quick-start run (to the break)
+    python benchmarks/startup.py --full --out runs    # the whole quick-start run (to the break),
+                                                      # results kept in runs/cold-0, runs/warm-1
+    python benchmarks/startup.py --no-background      # numba compiled when first called
 
 Each run is a fresh Python process (what a user's ``gelshell run`` is) running
 ``run_config`` on the quick-start configuration (``capsule-compression-glued`` at element
@@ -127,9 +129,12 @@ def child(args: argparse.Namespace) -> dict[str, Any]:
         mark(f"step {rec.step + 1}")
 
     grun.build_mesh, grun.build_model = timed_mesh, timed_model
+    if args.no_background and nev is not None:  # compile on first call, as before
+        from gelshell.shell import fastforms as ff
+        ff.compile_in_background = lambda calls: None
     with tempfile.TemporaryDirectory() as out:
-        summary = grun.run_config(cfg, Path(out) / "run", quiet=True, pictures=False,
-                                  on_step=on_step)
+        folder = Path(args.out) if args.out else Path(out) / "run"
+        summary = grun.run_config(cfg, folder, quiet=True, pictures=False, on_step=on_step)
     last = clock["phase"]
     mark("end")
     phases["finish"] = phases.pop(last)
@@ -138,13 +143,15 @@ def child(args: argparse.Namespace) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- parent
-def run_child(kind: str, caches: Path, args: argparse.Namespace) -> dict[str, Any]:
+def run_child(kind: str, caches: Path, args: argparse.Namespace, i: int) -> dict[str, Any]:
     """One fresh process on the caches in ``caches``; adds its wall and CPU."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(caches / "numba"),
                GELSHELL_JAX_CACHE=str(caches / "jax"), XDG_CACHE_HOME=str(caches / "xdg"))
     out = caches / f"{kind}-{time.time_ns()}.json"
     cmd = [sys.executable, __file__, "--child", str(out), "--config", args.config,
-           "--steps", str(args.steps)] + (["--full"] if args.full else [])
+           "--steps", str(args.steps)] + (["--full"] if args.full else []) \
+        + (["--no-background"] if args.no_background else []) \
+        + (["--out", str(Path(args.out) / f"{kind}-{i}")] if args.out else [])
     for s in args.set:
         cmd += ["--set", s]
     t0 = time.perf_counter()
@@ -203,6 +210,9 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=1, help="steps after step 0 (max_steps)")
     ap.add_argument("--full", action="store_true", help="the whole run (no max_steps)")
     ap.add_argument("--runs", nargs="+", default=["cold", "warm"], choices=["cold", "warm"])
+    ap.add_argument("--out", help="keep the runs' results folders in OUT/<kind>-<i>")
+    ap.add_argument("--no-background", action="store_true",
+                    help="no background compilation of the numba kernels")
     ap.add_argument("--child", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child is not None:
@@ -212,14 +222,14 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="gelshell-startup-") as tmp:
         caches = Path(tmp)
         runs = []
-        for kind in args.runs:
+        for i, kind in enumerate(args.runs):
             if kind == "cold":  # empty caches again
                 for sub in ("numba", "jax", "xdg"):
                     d = caches / sub
                     if d.exists():
                         import shutil
                         shutil.rmtree(d)
-            runs.append(run_child(kind, caches, args))
+            runs.append(run_child(kind, caches, args, i))
     print(f"{args.config} {' '.join(QUICK + args.set)}, steps {runs[0]['steps']} "
           f"({runs[0]['status']}); load average before {load[0]:.2f} after "
           f"{os.getloadavg()[0]:.2f}")

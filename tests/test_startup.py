@@ -231,6 +231,31 @@ def test_a_fresh_process_on_a_warm_cache_traces_no_kernel(tmp_path: Path) -> Non
     assert runs[0]["stats"].get("traced", 0) >= 4 and not runs[0]["stats"].get("loaded")
     assert runs[1]["stats"].get("loaded", 0) == runs[0]["stats"]["traced"]
     assert not runs[1]["stats"].get("traced")
-    kernels = [t for t in runs[1]["traces"] if t not in runs[0]["traces"] or True]
-    assert kernels == [], runs[1]["traces"]
+    assert runs[1]["traces"] == [], runs[1]["traces"]  # nothing at all is traced
     assert np.load(tmp_path / "0.npy").tobytes() == np.load(tmp_path / "1.npy").tobytes()
+
+
+@pytest.mark.slow
+def test_the_parallel_twins_give_the_serial_bits(monkeypatch: pytest.MonkeyPatch) -> None:
+    ff = pytest.importorskip("gelshell.shell.fastforms")
+    mesh = rectangle(12, 6, 2.0, 1.0, jitter=0.3, seed=2)
+    model = ShellModel(mesh, Section(0.05, Hydrogel(1.0, 2.17, 1e-3)))
+    rng = np.random.default_rng(5)
+    u = 0.02 * rng.normal(size=model.n_dof)
+    p = rng.uniform(0.3, 1.0, mesh.n_triangles)
+
+    def outputs() -> list[bytes]:
+        model._kept_forms = None
+        E, g, H = model.energy_gradient_hessian(u, p)
+        E1, g1 = model.energy_gradient(u, p)
+        return bits([np.float64(E), g, H.data, np.float64(E1), g1, model.element_energies(u, p)])
+
+    serial = outputs()
+    monkeypatch.setenv("GELSHELL_KERNEL_THREADS", "2")
+    if ff.use_threads() < 2:
+        pytest.skip("numba has one thread here")
+    assert ff.entry("forms") is ff._PARALLEL["forms"]
+    parallel = outputs()
+    monkeypatch.delenv("GELSHELL_KERNEL_THREADS")
+    ff.use_threads()
+    assert parallel == serial

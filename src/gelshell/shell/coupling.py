@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from .._jax import jax_x64
+from .._jax import CachedKernel, jax_x64, source_key
 from ..materials import Material
 from .model import ShellModel, _fields_fn, _split_energy_fns
 
@@ -67,7 +67,8 @@ def _coupling_kernel(material: type[Material], n_gauss: int, variant: str) -> An
             w, (dw_dx, dw_dpe) = drive(*args)
             return mixed(*args), w, dw_dx, dw_dpe
 
-        _COUPLING[key] = jax.jit(jax.vmap(one, in_axes=(0,) * 12))
+        _COUPLING[key] = CachedKernel(jax.vmap(one, in_axes=(0,) * 12), "shell.coupling",
+                                      (source_key(material), str(n_gauss), variant))
     return _COUPLING[key]
 
 

@@ -473,14 +473,17 @@ class ShellModel:
             raise MeshError(f"triangle {t} has zero area in the reference configuration")
 
     def _build_chunks(self) -> None:
-        jnp = kin._jnp()
+        # device_put, not jnp.asarray: the same arrays, but jnp.asarray stages each one
+        # through a small jitted "stage" function, traced and compiled per shape in every
+        # process (tests/test_startup.py: a warm process traces nothing)
+        jax = jax_x64()
         for grp in self._groups:
             for ids in _chunks(grp.elements):
                 size = _bucket(len(ids))
                 pad = np.concatenate([ids, np.full(size - len(ids), ids[0])])
                 w = np.zeros(size)
                 w[:len(ids)] = 1.0
-                static = tuple(jnp.asarray(a) for a in (
+                static = tuple(jax.device_put(a) for a in (
                     self.abar[pad], self.bbar[pad], self.thickness[pad],
                     self.sections_params[pad], w))
                 grp.chunks.append(_Chunk(ids, pad, static))
