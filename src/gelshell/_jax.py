@@ -155,7 +155,8 @@ def _compile_fresh(jitted: Any, args: tuple) -> tuple[Any, bool]:
     So the compilation uses the :data:`FRESH` options (a key no plain jit shares) with
     JAX's cache writes held off (no entry under that key ever exists), and a cache hit
     all the same (``/jax/compilation_cache/cache_hits``) is reported, so that such an
-    executable is used but never stored."""
+    executable is used but never stored. (The write threshold is JAX's global setting:
+    a jit compiled by another thread meanwhile is not written to JAX's cache either.)"""
     import jax
     import jax.monitoring
 
@@ -188,18 +189,19 @@ class CachedKernel:
     jax and jaxlib versions, the backend (platform, version, devices), the host
     (:func:`_host`), gelshell's source (:func:`_package_digest`), ``name``, ``key`` and the
     signature. Found: the executable is loaded (no tracing, no compilation); not found or
-    not loadable (any error: logged, never raised): the kernel is traced and compiled as by
-    ``jax.jit`` (with JAX's own persistent cache) and the executable is written for the
-    next process (a temporary file renamed over the target: concurrent processes are
-    safe, a kill leaves no partial file under the name).
+    not loadable (any error: logged at DEBUG, never raised): the kernel is traced and
+    compiled afresh (:func:`_compile_fresh`) and the executable is written for the next
+    process (a temporary file renamed over the target: concurrent processes are safe, a
+    kill leaves no partial file under the name). Nothing is ever evicted: a file per
+    kernel and shape (0.1-1.5 MB); delete the folder to reclaim it.
 
-    Why: JAX's persistent cache saves the XLA compilation only; a new process still traces
-    and lowers every kernel to compute the cache key, 10-20 CPU s for the AD material
-    kernels on the 2-core machine (benchmarks/startup.py). The loaded executable is the
-    one a trace would compile, so the results are the same to the bit
-    (tests/test_startup.py). Trust: loading an executable runs machine code from the
-    cache folder, as JAX's own cache does; the folder is the user's
-    (``~/.cache/gelshell/jax`` by default).
+    Why: JAX's persistent cache is keyed by the lowered module, so a new process still
+    traced and lowered every kernel to look its executable up: 3.4 s of tracing, 0.7 s
+    of lowering and 0.8 s of retrieval before the quick start's step 1 (2.7 of its 7.5
+    CPU s; benchmarks/startup.py). The loaded executable is the one a trace compiles, so
+    the results are the same to the bit (tests/test_startup.py). Trust: loading an
+    executable runs machine code from the cache folder, as JAX's own cache does; the
+    folder is the user's (``~/.cache/gelshell/jax`` by default).
     """
 
     def __init__(self, fn: Callable[..., Any], name: str, key: tuple[str, ...] = ()) -> None:

@@ -778,14 +778,15 @@ def compile_in_background(calls: Sequence[tuple[str, tuple]]) -> threading.Threa
     """Start :func:`compile_for` in a thread (once per process; later calls return the
     same thread) and return it.
 
-    Why: a first run on a machine compiles the kernels for ~15 CPU s before its first
+    Why: a first run on a machine compiles the kernels for ~18 CPU s before its first
     energy; started before the mesh and the JAX kernels are built, the compilation runs
     while they do (gmsh and XLA release the GIL, so the second core works; numba's own
     passes and JAX's tracing are Python and share the GIL). The thread only compiles (it
     never runs a kernel, so no threading layer is touched from two threads); a call in
     the main thread that needs a signature still being compiled waits for it on numba's
     compiler lock, then finds it compiled. The process waits for the thread at exit
-    (atexit), so numba's cache files are never left half written."""
+    (atexit): a thread still inside LLVM while the interpreter tears down could crash
+    the exit (numba writes its cache files atomically, so they are safe either way)."""
     th = _BACKGROUND.get("thread")
     if th is None:
         def work() -> None:
