@@ -35,7 +35,8 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-QUICK = ["geometry.params.size=0.05"]
+QUICK_CONFIG = "capsule-compression-glued"
+QUICK = ["geometry.params.size=0.05"]  # the README's quick start (this config only)
 JAX_EVENTS = {"/jax/core/compile/jaxpr_trace_duration": "trace",
               "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower",
               "/jax/core/compile/backend_compile_duration": "compile"}
@@ -108,7 +109,8 @@ def child(args: argparse.Namespace) -> dict[str, Any]:
 
         nev.register("numba:compile", NumbaTimer())
 
-    cfg = load_config(resolve_config(args.config), overrides=QUICK + list(args.set)
+    quick = QUICK if args.config == QUICK_CONFIG else []
+    cfg = load_config(resolve_config(args.config), overrides=quick + list(args.set)
                       + ([] if args.full else [f"solver.max_steps={args.steps}"]))
     build_mesh, build_model = grun.build_mesh, grun.build_model
 
@@ -205,7 +207,7 @@ def table(runs: list[dict[str, Any]]) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--config", default="capsule-compression-glued")
+    ap.add_argument("--config", default=QUICK_CONFIG)
     ap.add_argument("--set", action="append", default=[], metavar="PATH=VALUE")
     ap.add_argument("--steps", type=int, default=1, help="steps after step 0 (max_steps)")
     ap.add_argument("--full", action="store_true", help="the whole run (no max_steps)")
@@ -230,7 +232,8 @@ def main() -> None:
                         import shutil
                         shutil.rmtree(d)
             runs.append(run_child(kind, caches, args, i))
-    print(f"{args.config} {' '.join(QUICK + args.set)}, steps {runs[0]['steps']} "
+    quick = QUICK if args.config == QUICK_CONFIG else []
+    print(f"{args.config} {' '.join(quick + args.set)}, steps {runs[0]['steps']} "
           f"({runs[0]['status']}); load average before {load[0]:.2f} after "
           f"{os.getloadavg()[0]:.2f}")
     print(table(runs))
