@@ -191,6 +191,25 @@ def test_numba_kernels_are_compiled_ahead_for_the_real_argument_types() -> None:
     assert seen == ahead
 
 
+def test_the_compile_note_sees_an_empty_numba_cache(tmp_path: Path) -> None:
+    """fastforms.cached (the run's "compiling" line): False on an empty numba cache, True
+    once the kernels of fast_kernel_calls are compiled."""
+    pytest.importorskip("numba")
+    code = ("from gelshell.shell import fastforms as ff\n"
+            "from gelshell.shell.model import fast_kernel_calls as calls\n"
+            "print(ff.cached(calls()))\n")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(Path(smod.__file__).parents[2]),
+                                                      env.get("PYTHONPATH")]))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, check=True)
+    assert out.stdout.split() == ["False"]
+    from gelshell.shell import fastforms as ff
+
+    ff.compile_for(smod.fast_kernel_calls())
+    assert ff.cached(smod.fast_kernel_calls())
+
+
 SCRIPT = textwrap.dedent("""
     import json, sys
     import numpy as np

@@ -304,8 +304,9 @@ def _compile_note() -> str | None:
     """The line saying that the element kernels will be compiled before step 0, or None.
 
     numba: the on-disk cache lacks a kernel the run calls, for its argument types
-    (:func:`gelshell.shell.fastforms.cached`; e.g. the first run after installing, ~15 CPU
-    s, started in the background before the mesh: :func:`gelshell.shell.model.compile_fast_kernels`).
+    (:func:`gelshell.shell.fastforms.cached`; e.g. the first run after installing: ~18 CPU
+    s, started in the background before the mesh,
+    :func:`gelshell.shell.model.compile_fast_kernels`).
     JAX: no persistent compilation cache (``GELSHELL_JAX_CACHE`` unset, as in a script,
     or an empty folder), so this process traces and compiles its kernels itself. Why a
     check of the caches and not a timer: the line must come before the silence, and only
