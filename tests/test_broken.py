@@ -98,6 +98,14 @@ def test_default_separation_is_the_monitor_against_the_holding_sets():
     assert "separated: no uncracked path joins right and left + corner" in res.reason
     assert model.separated(res.state.p, opts.crack_threshold)
     assert not any(model.separated(s.p, opts.crack_threshold) for s in res.states[:-1])
+    # stopped at the iterate of the break inside the running increment: recorded as such
+    # (not converged, at_break), the only such step
+    assert res.history[-1].at_break and not res.history[-1].converged
+    assert not any(r.at_break for r in res.history[:-1])
+    # every cutback is one rejected attempt, whose work is counted (the probes that
+    # locate the initiation are not cutbacks)
+    assert res.rejected["attempts"] == sum(r.cutbacks for r in res.history) > 0
+    assert res.rejected["stagger"] >= res.rejected["attempts"] and res.rejected["newton"] > 0
     ref = run_fracture(weak_band_strip(("left", "right")), 1.0, n_steps=10, options=opts)
     assert [r.lam for r in res.history] == [r.lam for r in ref.history]
     assert res.history[-1].force == pytest.approx(ref.history[-1].force, rel=1e-12)

@@ -143,3 +143,50 @@ def test_an_unconverged_step_is_marked_everywhere(tmp_path, monkeypatch, capsys)
                for ln in err.splitlines() if ln.strip() and ln.split()[0].isdigit())
     (mark,) = [m for m in marks if m[0].startswith("not converged")]
     assert len(mark[1]) == len(bad) and mark[3] == "warning"
+
+
+def test_the_iterate_at_the_break_is_not_an_unconverged_step():
+    """A run stopped inside its running increment at the break (stop_when_broken) ends as
+    asked: its last step is flagged at-break (not NOT-CONVERGED), the summary's
+    unconverged steps leave it out and the exit status is 0; another step that did not
+    converge still gives EXIT_UNCONVERGED, and a step flagged both ways keeps both
+    meanings apart."""
+    pr = _progress()
+    line = pr.line(_Rec(8, 0.42, converged=False, broken=True, running=True))
+    assert line.endswith("running NOT-CONVERGED broken")  # an unconverged break
+    at = _Rec(8, 0.42, converged=False, broken=True, running=True)
+    at.at_break = True  # type: ignore[attr-defined]
+    line = pr.line(at)
+    assert line.endswith("running broken at-break") and "NOT-CONVERGED" not in line
+    assert "at-break" in FLAGS
+    assert exit_status(_summary(at_break=8)) == 0
+    assert exit_status(_summary(at_break=8, unconverged=(5,))) == EXIT_UNCONVERGED
+
+
+def test_a_run_stopped_at_the_break_inside_the_running_crack_exits_0(tmp_path, capsys):
+    """The strip without the unstable-drop rule: its crack arrests once (step 5), then the
+    next running increment cuts the strip and the run stops at that iterate (separated
+    while the crack ran). history.csv keeps converged = 0 for it and says at_break = 1;
+    the manifest lists no unconverged step but names the break iterate; the progress line
+    says at-break, not NOT-CONVERGED; the summary says the last state is no equilibrium;
+    the exit status is 0."""
+    from gelshell.cli import main
+    from gelshell.cli.run import at_break_line
+
+    cfg = write_strip(tmp_path, strip_config(Gc=0.003, x=0.8, steps=6, tail=(
+        "[output]\nvtu = false\npictures = false\n")))
+    status = main(["run", str(cfg), "--out", str(tmp_path / "res"),
+                   "--set", "solver.unstable_is_broken=false"])
+    out, err = capsys.readouterr()
+    rows = list(csv.DictReader(open(tmp_path / "res" / "history.csv")))
+    last = rows[-1]
+    assert (last["running"], last["converged"], last["broken"], last["at_break"]) == \
+        ("1", "0", "1", "1")
+    assert all(r["at_break"] == "0" and r["converged"] == "1" for r in rows[:-1])
+    man = json.loads((tmp_path / "res" / "manifest.json").read_text())
+    assert man["status"] == "broken" and "(while the crack ran)" in man["reason"]
+    assert man["unconverged_steps"] == [] and man["at_break_step"] == int(last["step"])
+    assert at_break_line(int(last["step"])) in out and "NOT CONVERGED" not in out
+    (line,) = [ln for ln in err.splitlines() if ln.split()[:1] == [last["step"]]]
+    assert line.endswith("running broken at-break")
+    assert status == 0

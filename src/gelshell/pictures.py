@@ -108,7 +108,9 @@ def draw_pictures(folder: Path, levels: Sequence[float] | None = None,
         sel = np.nonzero(steps == k_ini)[0]
         if len(sel):
             marks.append(("crack initiation", x[sel[0]], y[sel[0]]))
-    bad = np.array([_number(r.get("converged", 1)) == 0 for r in rows], bool)
+    # the iterate at the break (at_break = 1) stopped by design, not a failed solve
+    bad = np.array([_number(r.get("converged", 1)) == 0 and _number(r.get("at_break", 0)) != 1
+                    for r in rows], bool)
     if bad.any():  # accepted without converging: the curve is doubtful there
         marks.append((f"not converged ({int(bad.sum())} step{'s' if bad.sum() > 1 else ''})",
                       x[bad], y[bad], "warning"))

@@ -203,7 +203,19 @@ def _options(cfg: SimulationConfig) -> Any:
 #: the flags at the end of a progress line, and what each means (printed in the header)
 FLAGS = {"running": "a crack ran at a fixed load",
          "NOT-CONVERGED": "accepted without meeting the tolerances (doubtful)",
-         "broken": "the break: the run ends here"}
+         "broken": "the break: the run ends here",
+         "at-break": "stopped inside the running increment where the break was found: "
+                     "the state is that iterate, not an equilibrium"}
+
+
+def step_flags(rec: Any) -> list[str]:
+    """The :data:`FLAGS` of one step record. A step that stopped at the break inside its
+    running increment (``at_break``: what ``stop_when_broken`` asks for) is not flagged
+    NOT-CONVERGED: its solve did not fail, the run ended there by design."""
+    at_break = bool(getattr(rec, "at_break", False))
+    return [k for k, on in (("running", rec.running),
+                            ("NOT-CONVERGED", not rec.converged and not at_break),
+                            ("broken", rec.broken), ("at-break", at_break)) if on]
 
 
 @dataclass
@@ -291,9 +303,7 @@ class Progress:
         left_s = _hms(left)
         if np.isfinite(left) and left > 0 and (not self.cracked or rec.running):
             left_s += "?"
-        flags = [k for k, on in (("running", rec.running),
-                                 ("NOT-CONVERGED", not rec.converged),
-                                 ("broken", rec.broken)) if on]
+        flags = step_flags(rec)
         return (f"{rec.step:5d} {rec.lam:9.4g} {rec.displacement_monitor:11.4e} "
                 f"{rec.force:11.4e} {rec.min_p:7.4f} {rec.newton_iterations:6d} "
                 f"{rec.stagger_iterations:7d} {_hms(el):>8s} {left_s:>9s}"
@@ -344,7 +354,7 @@ def _row(rec: Any) -> dict[str, Any]:
             row[f"reaction_{name}_{c}"] = float(v)
     for name in ("strain_energy", "crack_energy", "min_p", "cracked_vertices",
                  "newton_iterations", "tangents", "stagger_iterations", "cutbacks", "dp",
-                 "residual", "running", "converged", "broken", "wall"):
+                 "residual", "running", "converged", "broken", "at_break", "wall"):
         v = getattr(rec, name)
         row[name] = int(v) if isinstance(v, (bool, np.bool_)) else v
     for name, (fn, ft, along, travel, n_in) in getattr(rec, "obstacles", {}).items():
@@ -388,8 +398,13 @@ class RunSummary:
     initiation: dict[str, Any] | None
     peak_force: float
     peak_displacement: float
-    unconverged: tuple[int, ...] = ()  # steps accepted without converging (history.csv)
+    # steps accepted without converging (history.csv converged = 0), but for the one that
+    # stopped at the break inside its running increment (that one is ``at_break``)
+    unconverged: tuple[int, ...] = ()
     wall_total: float = float("nan")   # the whole run's solve time, across resumes
+    # the step whose state is the iterate at which the break was found inside its running
+    # increment (history.csv at_break = 1; not an equilibrium), None if there is none
+    at_break: int | None = None
 
 
 #: configuration keys a resumed run may change (what is written, not what is computed);
@@ -691,10 +706,17 @@ def _finish(rf: Any, result: Any, status: str, reason: str, wall: float) -> RunS
         initiation = rf.manifest["initiation"]
     timings = dict(rf.manifest.get("timings", {}))
     timings["solve_total"] = timings.get("solve_total", 0.0) + wall
+    # the iterate at the break (stop_when_broken inside a running increment) is recorded
+    # with converged = 0 but is not a failed solve: it is not an unconverged step
+    # (rows of a folder written before the at_break column have none, or "" once a
+    # resumed run added the column: not at the break)
+    at_break = [int(float(r["step"])) for r in rows if r.get("at_break") in ("1", 1)]
     unconverged = tuple(int(float(r["step"])) for r in rows
-                        if not int(float(r.get("converged", 1))))
+                        if not int(float(r.get("converged", 1)))
+                        and r.get("at_break") not in ("1", 1))
     rf.update_manifest(status=status, reason=reason, steps=len(rows), timings=timings,
                        unconverged_steps=list(unconverged),
+                       at_break_step=at_break[-1] if at_break else None,
                        initiation=initiation,
                        peak={"force": float(forces[k]) if k >= 0 else None,
                              "displacement": float(disps[k]) if k >= 0 else None,
@@ -707,4 +729,4 @@ def _finish(rf: Any, result: Any, status: str, reason: str, wall: float) -> RunS
     return RunSummary(rf.path, status, reason, len(rows), wall, initiation,
                       float(forces[k]) if k >= 0 else float("nan"),
                       float(disps[k]) if k >= 0 else float("nan"), unconverged,
-                      float(timings["solve_total"]))
+                      float(timings["solve_total"]), at_break[-1] if at_break else None)

@@ -14,9 +14,10 @@ def add_parser(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> No
                                    "cleanly, and after a kill at any moment --resume "
                                    "continues to the uninterrupted run's result (the "
                                    "configuration must be the run's; docs/results.md). "
-                                   "Exit status: 0 completed or broken; 3 the same but "
-                                   "with steps that did not converge; 1 stopped early, "
-                                   "interrupted or failed; 2 bad input.")
+                                   "Exit status: 0 completed or broken (also when the run "
+                                   "stopped inside the running increment at the break); "
+                                   "3 the same but with steps that did not converge; 1 "
+                                   "stopped early, interrupted or failed; 2 bad input.")
     p.add_argument("config", help="built-in example name (gelshell examples) or a .toml file")
     p.add_argument("--out", "-o", type=Path, default=None, help="results folder")
     p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
@@ -57,6 +58,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {initiation_line(ini)} at ({pt})")
     else:
         print("  no crack initiation")
+    if summary.at_break is not None:
+        print(f"  {at_break_line(summary.at_break)}")
     if summary.unconverged:
         print(f"  {unconverged_line(summary.unconverged)}")
     print(f"  results: {summary.folder}")
@@ -70,7 +73,12 @@ EXIT_UNCONVERGED = 3
 def exit_status(summary: Any) -> int:
     """0: completed or broken with every step converged; EXIT_UNCONVERGED (3): the same,
     but some steps were accepted unconverged (the result past them is doubtful); 1:
-    stopped early, interrupted or failed. (2 is the command line's error status.)"""
+    stopped early, interrupted or failed. (2 is the command line's error status.)
+
+    The step that stopped inside its running increment at the break (``at_break``) is not
+    an unconverged one: ``stop_when_broken`` asks the run to end at the iterate where the
+    break rule first holds, so ending there is the run doing what it was told, not a
+    failed solve (``summary.unconverged`` leaves it out; docs/results.md#how-a-run-ends)."""
     if summary.status not in ("completed", "broken"):
         return 1
     return EXIT_UNCONVERGED if summary.unconverged else 0
@@ -106,6 +114,13 @@ def summary_line(name: str, summary: Any) -> str:
     if total > summary.wall * (1 + 1e-9) + 1e-6:
         took += f" (this session {_duration(summary.wall)})"
     return f"{name}: {how}; {summary.steps} steps in {took}"
+
+
+def at_break_line(step: int) -> str:
+    """The note that the last state is the iterate at the break, not an equilibrium."""
+    return (f"the last state (step {step}) is the iterate at which the break was found "
+            f"inside the running increment, not an equilibrium (history.csv: converged = "
+            f"0, at_break = 1)")
 
 
 def unconverged_line(steps: Sequence[int]) -> str:

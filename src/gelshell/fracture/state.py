@@ -24,7 +24,11 @@ from ..newton import NewtonOptions
 #: Newton on (u, p) together (:mod:`gelshell.fracture.monolithic`)
 SCHEMES = ("staggered", "monolithic")
 
-__all__ = ["FractureOptions", "FractureState", "StepRecord", "Initiation", "FractureResult"]
+#: the counts of :attr:`FractureResult.rejected` (the work of cut-back attempts)
+REJECTED_KEYS = ("attempts", "newton", "tangents", "stagger", "cpu")
+
+__all__ = ["FractureOptions", "FractureState", "StepRecord", "Initiation", "FractureResult",
+           "REJECTED_KEYS"]
 
 
 @dataclass(frozen=True)
@@ -192,6 +196,11 @@ class StepRecord:
     # direction, travel along it, vertices in contact) (gelshell.contact)
     obstacles: dict[str, tuple[float, float, float, float, int]] = dataclasses.field(
         default_factory=dict)
+    # the step ended inside its running increment, at the iterate where a break rule first
+    # held (``stop_when_broken``): ``converged`` is False by design (the run stops there
+    # as asked, not because the solve failed) and its state is that iterate, not an
+    # equilibrium (docs/results.md#how-a-run-ends)
+    at_break: bool = False
 
 
 @dataclass(frozen=True)
@@ -230,6 +239,13 @@ class FractureResult:
     completed: bool
     broken: bool
     reason: str
+    # the work of the attempts the stepping cut back (rejected) in this call: counts of
+    # REJECTED_KEYS (attempts, their Newton iterations, tangent assemblies, staggered
+    # iterations, and their process time "cpu" in s); the accepted steps' own counts are in
+    # the history. Why: a step's counts are those of its accepted attempt only, so the work
+    # thrown away by cutbacks is otherwise seen only in the wall column
+    rejected: dict[str, float] = dataclasses.field(
+        default_factory=lambda: dict.fromkeys(REJECTED_KEYS, 0))
 
     @property
     def state(self) -> FractureState:

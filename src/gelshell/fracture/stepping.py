@@ -19,8 +19,8 @@ from .initiation import locate_initiation
 from .model import FractureModel
 from .monolithic import Monolithic
 from .staggered import Attempt, stagger
-from .state import (NO_ITERATIONS, FractureOptions, FractureResult, FractureState, Initiation,
-                    StepRecord)
+from .state import (NO_ITERATIONS, REJECTED_KEYS, FractureOptions, FractureResult,
+                    FractureState, Initiation, StepRecord)
 
 log = logging.getLogger(__name__)
 
@@ -77,11 +77,14 @@ def run_fracture(model: FractureModel, lam_end: float = 1.0, n_steps: int = 20,
             run.completed = False
             break
     h = run.history
-    log.info("fracture run: %s; %d steps, %d staggered and %d Newton iterations in %.1f s",
-             run.reason, len(h) - 1, sum(r.stagger_iterations for r in h),
-             sum(r.newton_iterations for r in h), time.perf_counter() - t_run)
+    rj = run.rejected
+    log.info("fracture run: %s; %d steps, %d staggered and %d Newton iterations in %.1f s; "
+             "%d rejected attempts: %d staggered, %d Newton iterations, %d tangents, "
+             "%.1f CPU s", run.reason, len(h) - 1, sum(r.stagger_iterations for r in h),
+             sum(r.newton_iterations for r in h), time.perf_counter() - t_run,
+             rj["attempts"], rj["stagger"], rj["newton"], rj["tangents"], rj["cpu"])
     return FractureResult(h, run.states, run.initiation, run.completed, run.broken,
-                          run.reason)
+                          run.reason, dict(rj))
 
 
 def _increment_solver(opts: FractureOptions) -> Callable[..., Attempt]:
@@ -158,6 +161,9 @@ class _Stepper:
         self.prev: tuple[float, np.ndarray] | None = None  # (lam, y) of the step before
         self.prev_smooth = False
         self.cuts = self.stalls = 0
+        # the work of the attempts that were cut back (rejected), for the run's log and
+        # FractureResult.rejected: what a better stepping could save
+        self.rejected: dict[str, float] = dict.fromkeys(REJECTED_KEYS, 0)
         self.reason, self.completed, self.broken = "completed", True, False
         self.broken_by = ""  # the rule that ended the structure, once it is broken
         self.step = 0.0      # the size of the last attempted increment
@@ -286,11 +292,13 @@ class _Stepper:
             can_cut = step > self.dmin * (1.0 + 1e-9)
             guess, fallback = self._guess(lam_try)
             watch = None if (self.initiation is not None or st.initiated) else self.new_ok
+            t_att = time.process_time()
             att = self.solve(self.model, st, lam_try, guess, fallback, opts, self.tan,
                              self.fnorm, can_cut, watch, peak_level=self.fpeak)
             self.step, self.lam_try = step, lam_try
             if att.status in ("converged", "broken", "stalled"):
                 return att, n_cut, t0
+            self._tally(att, time.process_time() - t_att)
             n_cut += 1
             log.info("cutback at lam = %.6g (dlam = %.3g): %s", lam_try, step, att.reason)
             if att.status == "failed":
@@ -309,6 +317,15 @@ class _Stepper:
                 jump = stuck >= opts.stuck_jump > 0 or 0.5 * step < 2.0 * self.dmin
                 self.dlam = self.dmin if jump else max(0.5 * step, self.dmin)
 
+    def _tally(self, att: Attempt, cpu: float) -> None:
+        """Add a rejected attempt's work to :attr:`rejected` (``cpu``: its process time)."""
+        r = self.rejected
+        r["attempts"] += 1
+        r["newton"] += att.newton
+        r["tangents"] += att.tangents
+        r["stagger"] += att.stagger
+        r["cpu"] += cpu
+
     def accept(self, att: Attempt, n_cut: int, t0: float) -> StepRecord:
         """Make the attempt the new state; its record (initiation and broken included),
         and the next increment size."""
@@ -325,7 +342,7 @@ class _Stepper:
                     stagger_iterations=att.stagger,
                     cutbacks=n_cut, dp=att.dp, running=att.running,
                     converged=att.status == "converged", broken=False,
-                    wall=time.perf_counter() - t0)
+                    wall=time.perf_counter() - t0, at_break=att.status == "broken")
         rec = model.record(st.step, st, att.r, att.E, att.rn, info, opts)  # type: ignore[arg-type]
         self.fnorm = max(att.force_level, 1e-300)
         self.fpeak = max(self.fpeak, att.force_level)
