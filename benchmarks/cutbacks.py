@@ -37,6 +37,7 @@ from solvers import overrides  # noqa: E402
 
 #: the causes of a rejected attempt, by the start of its reason
 CAUSES = (("p changes by", "dp_cut"), ("staggered iteration not contracting", "not contracting"),
+          ("staggered iteration diverging", "diverging"),
           ("staggered iteration not converged", "max_stagger"), ("Newton", "Newton failed"))
 
 

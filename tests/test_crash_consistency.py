@@ -203,7 +203,8 @@ def test_resume_with_a_changed_config_is_refused(strip, reference, tmp_path):
                        capture_output=True, text=True, timeout=TIMEOUT, cwd=strip.parent)
     assert p.returncode in ENDED, p.stderr
     man = json.loads((out / "manifest.json").read_text())
-    assert man["resumed"] == [{"step": 5, "changed": {"output.every": [1, 2]}}]
+    last = int(reference[0]["rows"][-1]["step"])  # type: ignore[index]
+    assert man["resumed"] == [{"step": last, "changed": {"output.every": [1, 2]}}]
     assert man["status"] == "broken"
     assert _contents(out)["rows"] == reference[0]["rows"]
 

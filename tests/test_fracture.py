@@ -137,14 +137,29 @@ def test_crack_initiates_in_weak_band_runs_and_breaks(caplog) -> None:
     assert sum(r.stagger_iterations for r in res.history) == res.stagger_iterations
     assert all(r.newton_iterations >= r.stagger_iterations - 1 for r in res.history[1:])
     assert res.dissipated > 0
-    # cutbacks: this strip's are all non-contracting staggered iterations near the peak;
-    # after the second one of an increment (stuck_jump = 2) it is retried at dlam_min
+    # cutbacks: this strip's are all non-contracting or diverging staggered iterations
+    # near the peak. Each halves the increment; after the second non-contracting one of an
+    # increment (stuck_jump = 2), or where half would be below 2 dlam_min, it is retried at
+    # dlam_min (a diverging cut only halves: staggered.DIVERGING)
     cuts = [m for m in caplog.messages if m.startswith("cutback")]
-    assert cuts and all("not contracting" in m or "not converged" in m for m in cuts)
-    multi = [(a, b) for a, b in zip(res.history, res.history[1:]) if b.cutbacks >= 2]
-    assert multi
-    for a, b in multi:
-        assert b.lam - a.lam == pytest.approx(1e-3, rel=1e-9)
+    assert cuts and all("not contracting" in m or "not converged" in m or "diverging" in m
+                        for m in cuts)
+    per_step: dict[int, list[tuple[float, str]]] = {}
+    pending: list[tuple[float, str]] = []
+    for m in caplog.messages:
+        if m.startswith("cutback"):
+            pending.append((float(m.split("lam = ")[1].split()[0]), m))  # the tried load
+        elif m.startswith("step ") and pending:
+            per_step[int(m.split()[1].rstrip(":"))], pending = pending, []
+    assert any(len(c) >= 2 for c in per_step.values())
+    dmin = 1e-3
+    for step, c in per_step.items():
+        stuck = sum("diverging" not in m for _, m in c)
+        k = [r.step for r in res.history].index(step)
+        lam0 = res.history[k - 1].lam
+        half = 0.5 * (c[-1][0] - lam0)  # the last cut increment, halved
+        want = dmin if stuck >= 2 or half < 2 * dmin else half
+        assert res.history[k].lam - lam0 == pytest.approx(want, rel=1e-4)  # lam: 6 digits
 
 
 def test_options_are_checked() -> None:

@@ -250,7 +250,8 @@ MEANINGS: dict[str, dict[str, tuple[str, str]]] = {
         "tol_p": ("-", "largest change of p of a converged staggered iteration"),
         "tol_r": ("-", "mechanics residual at the updated p, relative to the force level"),
         "max_stagger": ("-", "staggered iterations of an increment before it is cut back"),
-        "early_cut_check": ("-", "after this many, cut back if not contracting (0: never)"),
+        "early_cut_check": ("-", "after this many, cut back if not contracting; at once if "
+                                 "diverging (0: neither)"),
         "stuck_jump": ("-", "after this many such cuts in one increment: go to dlam_min"),
         "max_stagger_running": ("-", "staggered iterations at dlam_min (a running crack)"),
         "max_unconverged": ("-", "running steps in a row that may end unconverged "

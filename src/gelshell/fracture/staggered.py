@@ -35,6 +35,28 @@ __all__ = ["Attempt", "stagger", "LEVEL_FLOOR"]
 LEVEL_FLOOR = 1e-6
 
 
+#: An increment that can still be cut back is cut as soon as the fixed-point residual
+#: max |G(p) - p| has grown in this many staggered iterations in a row (with
+#: ``FractureOptions.early_cut_check`` > 0). Why: the Anderson mixing stops at the first
+#: growth, so growth after it is the plain iteration moving away from the fixed point,
+#: i.e. no stable equilibrium near this load (a crack about to run); such attempts were
+#: cut anyway, by dp_cut or by the contraction test after early_cut_check = 10
+#: iterations, typically 1-4 iterations later (the coarse notched plate: 4 of its 5
+#: rejected attempts, 40 staggered and 255 Newton iterations). The cut is halved like a
+#: dp_cut cut, not counted as "stuck" (towards the jump to dlam_min): counted so, it
+#: jumped to dlam_min earlier than the contraction test does and the coarse matrix-gc0.2
+#: took 40 instead of 36 steps and 14 % more Newton iterations
+#: (docs/phasefield.md#increments-that-overshoot-measured).
+DIVERGING = 3
+
+
+def _diverging(hist: list[float]) -> bool:
+    """The fixed-point residuals ``hist`` grew in each of the last :data:`DIVERGING`
+    iterations."""
+    n = DIVERGING
+    return len(hist) > n and all(hist[-i] > hist[-i - 1] for i in range(1, n + 1))
+
+
 def _iterations_left(hist: list[float], tol: float, window: int = 5) -> int | None:
     """Iterations still needed to bring the fixed-point residual below ``tol``, from its
     contraction over the last ``window`` iterations; None if it does not contract."""
@@ -245,6 +267,12 @@ def _verdict(model: FractureModel, st: FractureState, lam: float, opts: Fracture
             out.E, out.r, _ = model.forces(out.u, out.p, lam, out.contact)  # type: ignore[arg-type]
             out.rn = float(np.linalg.norm(model.amap.reduce_vector(out.r)))
             return "return", limit
+    if can_cut and opts.early_cut_check > 0 and _diverging(hist):
+        # halved like a dp_cut cut, not "stuck" (see DIVERGING)
+        out.status = "cut"
+        out.reason = (f"staggered iteration diverging: max |dp| grew in each of the last "
+                      f"{DIVERGING} iterations (to {dp:.3g})")
+        return "return", limit
     if can_cut and k == opts.early_cut_check + 1:
         # a third of the way to the limit: an iteration that does not contract, or
         # would need far more than the limit, is cut now rather than after

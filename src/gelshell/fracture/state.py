@@ -40,7 +40,8 @@ class FractureOptions:
     tol_p: float = 1e-4           # max |dp| of one staggered iteration
     tol_r: float = 1e-4           # mechanics residual at the updated p / force level
     max_stagger: int = 30         # per increment before it is cut back
-    early_cut_check: int = 10     # after this many, cut if not contracting (0: never)
+    early_cut_check: int = 10     # after this many, cut if not contracting; at once if
+    #                               diverging (staggered.DIVERGING; 0: neither)
     stuck_jump: int = 2           # after this many such cuts in one increment: dlam_min
     max_stagger_running: int = 200  # at the smallest increment (a running crack)
     max_unconverged: int = 3      # running steps in a row that may end unconverged
