@@ -186,6 +186,9 @@ def test_a_run_stopped_at_the_break_inside_the_running_crack_exits_0(tmp_path, c
     man = json.loads((tmp_path / "res" / "manifest.json").read_text())
     assert man["status"] == "broken" and "(while the crack ran)" in man["reason"]
     assert man["unconverged_steps"] == [] and man["at_break_step"] == int(last["step"])
+    # the work of the cut-back attempts: one attempt per cutback of the rows
+    assert man["rejected"]["attempts"] == sum(int(r["cutbacks"]) for r in rows)
+    assert man["rejected"]["stagger"] >= man["rejected"]["attempts"]
     assert at_break_line(int(last["step"])) in out and "NOT CONVERGED" not in out
     (line,) = [ln for ln in err.splitlines() if ln.split()[:1] == [last["step"]]]
     assert line.endswith("running broken at-break")

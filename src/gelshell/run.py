@@ -691,6 +691,19 @@ class _StepWriter:
         self.series.close()
 
 
+def _rejected(before: dict[str, Any], result: Any) -> dict[str, int]:
+    """The manifest's ``rejected`` entry: the work of the attempts the stepping cut back
+    (``FractureResult.rejected``: attempts, their staggered and Newton iterations and
+    tangent assemblies), this session's added to the earlier sessions' (``before``). Why:
+    a step's counts are its accepted attempt's, so without these the work thrown away is
+    seen only in the wall times (docs/phasefield.md#increments-that-overshoot-measured).
+    Not in ``convergence``, which a resumed run reproduces exactly: a killed session never
+    writes its share, so after a kill these are a lower bound."""
+    now = getattr(result, "rejected", None) or {}
+    return {k: int(before.get(k, 0)) + int(now.get(k, 0))
+            for k in ("attempts", "stagger", "newton", "tangents")}
+
+
 def _finish(rf: Any, result: Any, status: str, reason: str, wall: float) -> RunSummary:
     """Write the final manifest entries (status, peak, totals) and summarise the run."""
     rows = rf.rows
@@ -725,7 +738,8 @@ def _finish(rf: Any, result: Any, status: str, reason: str, wall: float) -> RunS
                                                                  for r in rows)),
                                     "stagger_iterations": int(sum(r.get("stagger_iterations", 0)
                                                                   for r in rows)),
-                                    "cutbacks": int(sum(r.get("cutbacks", 0) for r in rows))})
+                                    "cutbacks": int(sum(r.get("cutbacks", 0) for r in rows))},
+                       rejected=_rejected(rf.manifest.get("rejected") or {}, result))
     return RunSummary(rf.path, status, reason, len(rows), wall, initiation,
                       float(forces[k]) if k >= 0 else float("nan"),
                       float(disps[k]) if k >= 0 else float("nan"), unconverged,
