@@ -149,8 +149,9 @@ def test_no_cache_folder_no_files(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
     monkeypatch.delenv("GELSHELL_JAX_CACHE", raising=False)
     monkeypatch.setattr(smod, "_MATERIAL_KERNELS", {})
     monkeypatch.chdir(tmp_path)
+    args = material_args()  # (builds a model: its own kernels are not the one counted)
     stats = Counter(_jax.KERNEL_STATS)
-    smod._material_kernels(Hydrogel, 4)["value"](*material_args())
+    smod._material_kernels(Hydrogel, 4)["value"](*args)
     assert _jax.KERNEL_STATS["not cacheable"] - stats["not cacheable"] == 1
     assert list(tmp_path.iterdir()) == []
 
