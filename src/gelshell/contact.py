@@ -22,7 +22,8 @@ How it is enforced: augmented Lagrangian (Uzawa), why
         Phi_t = -mu_t . s + rho / 2 |s|^2          (stuck pairs, s the tangential slip)
 
     (a bonded pair, once stuck, has Phi_t with s the whole offset from its anchor and no
-    Phi_n: its anchor holds the normal direction too),
+    Phi_n: its anchor holds the normal direction too; it bonds at an accepted
+    equilibrium, not at a solver iterate: :meth:`Contact.bond`),
 
     a convex, once continuously differentiable function of u with a consistent
     (generalised) Hessian, so Newton with the energy line search minimises it as any
@@ -55,8 +56,9 @@ How it is enforced: augmented Lagrangian (Uzawa), why
     does not depend on it, only Newton's cost: 100x stiffer than the shell, the energy's
     kink where a vertex enters or leaves contact is sharp and the first mechanics solve
     of a step takes 10-23 Newton iterations; at the same load steps a penalty of 10 gives
-    the same force (1.5e-6) with 0.7x the tangents and CPU (bonded contact excepted: its
-    anchors are set at iterates, so its answer moves at the percent level). But the
+    the same force (1.5e-6) with 0.7x the tangents and CPU (bonded contact excepted while
+    its anchors were set at iterates, before session 13: its answer moved at the percent
+    level). But the
     cheaper Newton lets the adaptive stepping take larger steps, and the whole coarse
     capsule-compression run then jumps from the flattened cap to the inverted one (crack
     at u/R 0.156 instead of 0.122): a smaller default needs a stepping that does not step
@@ -65,8 +67,8 @@ How it is enforced: augmented Lagrangian (Uzawa), why
     Where a vertex enters contact the tangent has no stiffness for it yet, so a Newton step
     (and the secant predictor of a step) moves it through the obstacle; the penalty
     energy of that penetration is what cut the line search. The mechanics Newton
-    therefore starts from :meth:`Contact.feasible_start` (new penetrations of frictionless
-    pairs projected onto the contact face; measured in session 12, docs/contact.md "Entering contact inside a
+    therefore starts from :meth:`Contact.feasible_start` (new penetrations of the pairs that act
+    frictionless projected onto the contact face; measured in session 12, docs/contact.md "Entering contact inside a
     Newton step": 0.4-0.5x the tangents of the coarse capsule-compression's loading).
 
 The state of the multipliers is a plain :class:`ContactState` (part of the fracture
@@ -547,9 +549,10 @@ class Contact:
 
     # ------------------------------------------------------------------ Newton start
     def feasible_start(self, u: np.ndarray, lam: float, cs: ContactState) -> np.ndarray:
-        """u (n_dof,) with the vertices of the frictionless pairs that penetrate their
-        obstacle but carry no force yet (lam_n = 0: new contacts) moved onto the contact
-        face along the obstacle's normal (a copy; u itself if there is none).
+        """u (n_dof,) with the vertices of the pairs that penetrate their obstacle but
+        carry no force yet (lam_n = 0: new contacts) and act frictionless (frictionless
+        pairs, and bonded pairs not bonded yet) moved onto the contact face along the
+        obstacle's normal (a copy; u itself if there is none).
 
         Why: the secant predictor of a step extrapolates the growth of the contact region
         and moves the vertices just outside it through the obstacle (coarse
@@ -558,14 +561,14 @@ class Contact:
         after it too while those vertices were pushed back (docs/contact.md, "Entering
         contact inside a Newton step"). Only pairs without a force: a pair that has one
         penetrates by the penalty's force / rho at the frozen multipliers, which is its
-        equilibrium, not an error of the start. Only frictionless pairs: a rough or bonded
-        pair is anchored at the iterate of the update in which it first presses, so a
-        start that changes the iterates (and the larger steps that cheaper solves bring)
-        moves the stuck patch: measured on the coarse capsule-shear (bonded), the crack at
-        the same vertex but at a slide 13 % later and a slide force 7 % higher
-        (docs/contact.md)."""
+        equilibrium, not an error of the start. Not the rough pairs: a rough pair is
+        anchored at the iterate of the update in which it first presses, so a start that
+        changes the iterates moves its stuck patch (measured with bonded pairs when they
+        were anchored so: on the coarse capsule-shear the crack at the same vertex but at
+        a slide 13 % later, docs/contact.md). A bonded pair bonds at an accepted state
+        (:meth:`bond`), so the start changes only the iterates of its level."""
         x, g, n, H, T = self._geometry(u, lam)
-        new = (g < 0) & ~(cs.lam_n > 0) & ~self.sticky
+        new = (g < 0) & ~(cs.lam_n > 0) & ~self.rough & ~cs.stuck
         if not new.any():
             return u
         out = np.array(u, float)
@@ -580,9 +583,10 @@ class Contact:
         state ``cs``, and how far ``cs`` was from the fixed point. The new multipliers are
         the forces the frozen state applied at u (so u is in equilibrium with them).
         Rough pairs stick when their normal force becomes positive (anchored where they
-        are) and are released when it returns to zero. A bonded pair sticks the same way
-        (anchored on the contact face) and is never released: its multiplier mu_t is
-        its whole force, lam_n records the force's normal part (negative: it pulls)."""
+        are) and are released when it returns to zero. A bonded pair that is not bonded yet
+        is frictionless here (it bonds between load levels, :meth:`bond`); once bonded it
+        is never released: its multiplier mu_t is its whole force, lam_n records the
+        force's normal part (negative: it pulls)."""
         x, g, n, H, T = self._geometry(u, lam)
         bound = self._bound(cs)
         q = self._normal(g, cs)
@@ -592,13 +596,12 @@ class Contact:
         new.lam_n = np.where(bound, np.einsum("ki,ki->k", mu, n), q)
         new.mu_t = mu
         touch = (q > 0) | bound
-        start = self.sticky & touch & ~cs.stuck
+        # (a bonded pair does not bond here, at an iterate, but at an accepted state:
+        # :meth:`bond`)
+        start = self.rough & touch & ~cs.stuck
         new.anchor[start] = self._anchor(x, g, n, T)[start]
-        # a pair that bonds now carries its normal force into the bond's multiplier
-        bonds = start & self.bonded
-        new.mu_t[bonds] = (q[:, None] * n)[bonds]
         released = cs.stuck & ~touch
-        new.stuck = self.sticky & touch
+        new.stuck = (self.rough & touch) | bound
         new.mu_t[released] = 0.0
         tol = self.tol * 2.0 * self.h
         viol = np.maximum(-g, 0.0)
@@ -615,6 +618,36 @@ class Contact:
                         and np.array_equal(touch, touched))
         worst = float(np.max(viol / tol, initial=0.0)) * self.tol
         return new, UzawaReport(worst, rel, feasible and rel <= self.rtol, feasible)
+
+    def bond(self, u: np.ndarray, lam: float, cs: ContactState) -> ContactState:
+        """The state the next load level starts from once the equilibrium u (n_dof,) at
+        lam with the multipliers ``cs`` is accepted: the bonded pairs that press there
+        (lam_n > 0) and are not bonded yet are bonded, anchored at the nearest point of
+        the contact face, x - g n, with the normal force lam_n n as the bond's multiplier
+        (``cs`` itself, not a copy, if there is none; applied twice it changes nothing).
+
+        Why at an accepted state and not in :meth:`update`: an anchor set in the update in
+        which a pair first presses is set at an iterate of the solver (which scheme, which
+        tolerance, which start), so the bonded patch, and with it the answer of a slide,
+        depended on the solver's path (the coarse capsule-shear: the monolithic scheme's
+        peak force 62 % above the staggered one's, docs/contact.md "Bonding at accepted
+        states"). A gel adheres where it is pressed against the plate in equilibrium:
+        within a load level the pairs not bonded yet are frictionless, the level's answer
+        is the fixed point of that problem (independent of the iterates to the
+        tolerances), and the pairs that press in it bond for the next level. Why this
+        anchor and multiplier: at u the bond then applies the force the frictionless pair
+        applied, mu - rho s = (lam_n - rho g) n (the slip s = g n), so the accepted state
+        stays an equilibrium bit for bit in the forces, and a pair that penetrates within
+        the tolerance is not held at that penetration."""
+        new = self.bonded & ~cs.stuck & (cs.lam_n > 0)
+        if not new.any():
+            return cs
+        x, g, n, _, T = self._geometry(u, lam)
+        out = cs.copy()
+        out.stuck[new] = True
+        out.anchor[new] = self._anchor(x, g, n, T)[new]
+        out.mu_t[new] = cs.lam_n[new, None] * n[new]
+        return out
 
     # ------------------------------------------------------------------ what it reports
     def pair_forces(self, u: np.ndarray, lam: float, cs: ContactState) -> np.ndarray:
@@ -751,7 +784,10 @@ def solve_contact_path(problem: Any, amap: Any, lams: Sequence[float],
     """The contact equilibria at the load factors ``lams`` in order (each from the last;
     a static path without fracture, e.g. for verification). A level that fails is
     approached through intermediate levels (halving the step, at most ``max_cutbacks``
-    times in a row); only the requested levels are returned."""
+    times in a row); only the requested levels are returned. Each converged level is an
+    accepted equilibrium: its pressing bonded pairs bond for the next one
+    (:meth:`Contact.bond`; a given ``state`` is taken as the start of the first level, so
+    it is not bonded first)."""
     from .linsolve import make_solver
 
     solver = make_solver("auto")
@@ -772,6 +808,9 @@ def solve_contact_path(problem: Any, amap: Any, lams: Sequence[float],
                     raise
                 lam = 0.5 * (lam0 + lam)
                 continue
+            # an accepted level: its pressing bonded pairs bond for the next (Contact.bond;
+            # the forces at step.y are the same, so the step reports the bonded state)
+            step.state = problem.contact.bond(amap.expand(step.y, lam), lam, step.state)
             y, cs, lam0 = step.y, step.state, lam
             if lam == float(target):
                 break

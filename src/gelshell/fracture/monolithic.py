@@ -613,9 +613,11 @@ class Monolithic:
         changed status: :meth:`gelshell.contact.Contact.update`) and the solve at the
         updated multipliers needs no iteration (the acceptance test passes at once: the
         multipliers changed by less than tol_r of the force level). ``transient``: each
-        solve by :meth:`_transient` instead of :meth:`_newton` (a running crack)."""
+        solve by :meth:`_transient` instead of :meth:`_newton` (a running crack). The bonded
+        pairs that press in the accepted state ``st`` bond first
+        (:meth:`gelshell.contact.Contact.bond`, as in the staggered scheme)."""
         assert self.system is not None and model.contact is not None
-        cs = st.contact
+        cs = model.contact.bond(st.u, st.lam, st.contact)  # type: ignore[arg-type]
         y, p0 = np.array(y0, float), st.p
         newton = tangents = 0
         out = Attempt("failed", reason="contact multipliers not converged")

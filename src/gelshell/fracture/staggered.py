@@ -153,8 +153,11 @@ def stagger(model: FractureModel, st: FractureState, lam: float, y0: np.ndarray,
     out = Attempt("stalled")
     # contact multipliers (gelshell.contact): frozen in each mechanics solve, updated
     # (Uzawa) after it, so the multiplier fixed point is iterated together with the
-    # staggered one and the increment converges only when both have
+    # staggered one and the increment converges only when both have; the bonded pairs
+    # that press in the accepted state st bond before it (Contact.bond)
     cs = st.contact
+    if cs is not None:
+        cs = model.contact.bond(st.u, st.lam, cs)  # type: ignore[union-attr]
     out.contact, out.contact_ok = cs, cs is None
     limit = opts.max_stagger if can_cut else opts.max_stagger_running
     dp = np.inf
