@@ -115,11 +115,12 @@ def test_frictionless_plate_sliding_changes_nothing():
 
 
 def _indented_sheet(rough: bool, slide: float, bonded: bool = False,
-                    lift: float | None = None):
+                    lift: float | None = None, penalty: float = PENALTY,
+                    depth: float = 0.02):
     """A clamped flat 1 x 1 sheet (t = 0.05) pressed at its centre by a rigid sphere of
-    radius 0.5 by 0.02, then slid by ``slide`` along x (and, with ``lift``, moved to the
+    radius 0.5 by ``depth``, then slid by ``slide`` along x (and, with ``lift``, moved to the
     height ``lift`` above its start: a third stage; levels 0.25 ... 1 of the path, or
-    1/6 ... 1 with the lift)."""
+    1/6 ... 1 with the lift); ``penalty`` the contact's penalty factor."""
     mesh = rectangle(12, 12, 1.0, 1.0)
     t = 0.05
     bcs = [Clamp(s) for s in ("left", "right", "bottom", "top")]
@@ -127,14 +128,14 @@ def _indented_sheet(rough: bool, slide: float, bonded: bool = False,
     sec = Section(t, linear_material(1.0, 0.3))
     model = ShellModel(mesh, sec, mirror_edges=mirror)
     K0 = model.energy_gradient_hessian(np.zeros(model.n_dof))[2]
-    path: tuple = ((0.0, 0.0, -0.02), (slide, 0.0, -0.02))
+    path: tuple = ((0.0, 0.0, -depth), (slide, 0.0, -depth))
     lams = [0.25, 0.5, 0.75, 1.0]
     if lift is not None:
         path += ((slide, 0.0, lift),)
         lams = [k / 6 for k in range(1, 7)]
     ball = Obstacle("ball", "sphere", point=(0.5, 0.5, 0.5 + t / 2), radius=0.5,
                     rough=rough, bonded=bonded, path=path)
-    contact = Contact.build(mesh, {0: sec}, [ball], K0)
+    contact = Contact.build(mesh, {0: sec}, [ball], K0, penalty=penalty)
     problem = ShellProblem(model, contact=contact)
     steps = solve_contact_path(problem, amap, lams)
     return mesh, model, amap, problem, contact, steps
@@ -213,6 +214,60 @@ def test_bonded_contact_drags_and_pulls_without_lift_off():
     assert np.array_equal(lifted.state.stuck, slid.state.stuck) and slid.state.stuck.any()
     assert G["in_contact"] == int(slid.state.stuck.sum())
     assert reaction(u)[2] == pytest.approx(-G["force"][2], rel=1e-6)
+
+
+def test_bonded_anchors_do_not_depend_on_the_solver_path():
+    """The bonded sphere of the test above pressed deeper (by t: five vertices bond), slid
+    and lifted, with penalties 10 and 1000: the solver's iterates differ (the first solve
+    of each level penetrates 100x deeper at 10, and the levels need 36 multiplier updates
+    against 19), but a pair bonds at an accepted level (:meth:`Contact.bond`), so the
+    bonded sets are the same at every level, the anchors agree to the Uzawa gap tolerance
+    (1e-6 t) and the forces to its multiplier tolerance (1e-6). Measured: anchors to
+    2e-12 t, forces to 4e-8; with the anchors set in the Uzawa update in which a pair
+    first presses (the rule before session 13) the same paths gave anchors 3.1e-5 t and
+    forces 1.3e-4 apart, so this test fails on that rule."""
+    t = 0.05
+    runs = [_indented_sheet(False, 0.004, True, 0.01, penalty=pen, depth=t)
+            for pen in (10.0, 1000.0)]
+    (_, _, amap, _, ca, sa), (_, _, _, _, cb, sb) = runs
+    assert sum(s.uzawa for s in sa) > sum(s.uzawa for s in sb)  # other iterates
+    for a, b in zip(sa, sb):
+        np.testing.assert_array_equal(a.state.stuck, b.state.stuck)
+        st = a.state.stuck
+        assert np.abs(a.state.anchor[st] - b.state.anchor[st]).max() < 1e-6 * t
+        fa = ca.obstacle_forces(amap.expand(a.y, a.lam), a.lam, a.state)[0]["force"]
+        fb = cb.obstacle_forces(amap.expand(b.y, b.lam), b.lam, b.state)[0]["force"]
+        assert np.linalg.norm(fa - fb) <= 1e-6 * np.linalg.norm(fa)
+    assert sa[-1].state.stuck.sum() > 1  # more than the first touch bonded
+
+
+def test_bonding_keeps_the_accepted_state_in_equilibrium():
+    """:meth:`Contact.bond` at a converged frictionless level of the bonded sphere (the
+    pairs pressing there not bonded yet) bonds exactly the pressing pairs, anchored on
+    the contact face, and leaves every pair's force and the energy's gradient unchanged
+    (to the round-off of the anchor, rho times a few ulps of the positions, |x| <= 1.5):
+    the accepted state stays an equilibrium; a second call changes nothing."""
+    mesh, model, amap, problem, contact, steps = _indented_sheet(False, 0.0, True, depth=0.05)
+    s = steps[1]  # the end of the press (lam 0.5)
+    u = amap.expand(s.y, s.lam)
+    # the level before bonding: undo the bonds of the pairs that bonded at its end
+    before = s.state.copy()
+    fresh = before.stuck & ~steps[0].state.stuck
+    assert fresh.sum() > 1
+    before.stuck[fresh] = False
+    before.anchor[fresh] = 0.0
+    before.mu_t[fresh] = 0.0
+    after = contact.bond(u, s.lam, before)
+    np.testing.assert_array_equal(after.stuck, s.state.stuck)
+    f0, f1 = contact.pair_forces(u, s.lam, before), contact.pair_forces(u, s.lam, after)
+    ulp = 1e-15 * contact.rho.max()  # (measured: 3e-16 of forces up to 2.5e-6)
+    np.testing.assert_allclose(f1, f0, rtol=0, atol=ulp)
+    g0 = contact.energy_gradient(u, s.lam, before)[1]
+    g1 = contact.energy_gradient(u, s.lam, after)[1]
+    np.testing.assert_allclose(g1, g0, rtol=0, atol=ulp)
+    g = contact.gaps(u, s.lam)
+    assert np.abs(g[fresh]).max() < 1e-6 * 0.05  # on the face to the tolerance
+    assert contact.bond(u, s.lam, after) is after
 
 
 def test_only_the_obstacles_vertex_set_touches_it():
@@ -373,36 +428,41 @@ def test_capsule_plates_run_continued_from_its_last_state_is_bit_for_bit(plates_
 @pytest.fixture(scope="module")
 def shear_squeeze():
     """capsule-shear (bonded plates, half-turn cut) on a coarse quarter (h = 0.14 R), the
-    default squeeze and a little slide (lam_end 0.32, 2 steps, dlam_max 0.3; measured:
-    steps at lam 0.08, 0.2, 0.28, 0.2998, 0.32): (result, mesh, config, model, step 3's
-    state arrays as the run's checkpoint takes them). One run for the two tests below
+    default squeeze and a little slide (lam_end 0.32, 2 steps, dlam_max 0.15; measured:
+    steps at lam 0.15, 0.3 (the end of the squeeze), 0.32): (result, mesh, config, model,
+    step 1's state arrays as the run's checkpoint takes them). One run for the two tests below
     (the resume and the squeeze's pre-damage: ~10 s CPU each on their own)."""
-    ck, checkpoint = _arrays_at(3)
+    ck, checkpoint = _arrays_at(1)
     res, mesh, cfg, model = _capsule_run("capsule-shear", [
         "geometry.params.size=0.14", "solver.lam_end=0.32", "solver.steps=2",
-        "solver.dlam_max=0.3"], checkpoint)
+        "solver.dlam_max=0.15"], checkpoint)
     return res, mesh, cfg, model, ck
 
 
 def test_capsule_shear_bonded_run_continued_from_its_last_state_is_bit_for_bit(shear_squeeze):
     """capsule-shear (bonded plates, half-turn cut) on a coarse quarter (h = 0.14 R): a run
-    cut in the squeeze (step 3's state arrays, as the run's checkpoint takes them) and
+    cut in the squeeze (step 1's state arrays, as the run's checkpoint takes them) and
     continued from them takes the uninterrupted run's remaining steps, into the slide,
     bit for bit: the force, u, p and the whole contact state (the bonded set, its anchors
-    and multipliers), so the bonded pairs and their anchors are part of the restart."""
+    and multipliers), so the bonded pairs and their anchors are part of the restart, and
+    so are the pairs that press at the cut and bond at the next increment's start
+    (gelshell.contact.Contact.bond: derived from the saved multipliers and u)."""
     from gelshell.fracture import FractureState, run_fracture
     from gelshell.run import _options
 
-    # (measured: steps at lam 0.08, 0.2, 0.28, 0.3 (the end of the squeeze), 0.32 (a slide
-    # of 0.013 R); 18 vertices bonded at the cut, 38 at the end)
+    # (measured: steps at lam 0.15, 0.3 (the end of the squeeze), 0.32 (a slide of
+    # 0.0075 R); the pole bonded at the cut and 7 vertices pressing there, 33 bonded at
+    # the end)
     full, mesh, cfg, model, ck = shear_squeeze
     assert full.completed and full.history[-1].lam > 0.3  # into the slide
     opts = _options(cfg)
     assert ck["contact_stuck"].any() and float(ck["lam"]) < 0.3  # bonded, in the squeeze
+    pending = model.contact.bonded & ~ck["contact_stuck"] & (ck["contact_lam_n"] > 0)
+    assert pending.any()  # pairs that bond when the run goes on
     more = run_fracture(model, cfg.solver.lam_end, cfg.solver.steps, opts,
                         state=FractureState.from_arrays(ck))
-    assert [r.step for r in more.history] == [r.step for r in full.history[3:]]
-    np.testing.assert_array_equal(more.column("force"), full.column("force")[3:])
+    assert [r.step for r in more.history] == [r.step for r in full.history[1:]]
+    np.testing.assert_array_equal(more.column("force"), full.column("force")[1:])
     assert full.column("force")[-1] > 0  # the plate drags along the slide
     a, b = more.state, full.state
     np.testing.assert_array_equal(a.u, b.u)
@@ -410,7 +470,7 @@ def test_capsule_shear_bonded_run_continued_from_its_last_state_is_bit_for_bit(s
     for k in ("stuck", "anchor", "lam_n", "mu_t"):
         np.testing.assert_array_equal(getattr(a.contact, k), getattr(b.contact, k))
     # the continued steps bond more vertices (the bonded set is not frozen at the cut)
-    assert b.contact.stuck.sum() > ck["contact_stuck"].sum()
+    assert b.contact.stuck.sum() > ck["contact_stuck"].sum() + pending.sum()
 
 
 def _first_ring_rim(mesh, name: str) -> np.ndarray:
@@ -422,22 +482,23 @@ def _first_ring_rim(mesh, name: str) -> np.ndarray:
 def test_capsule_shear_deep_squeeze_damages_the_first_ring_of_holes(shear_squeeze):
     """The default squeeze of capsule-shear (0.11 R, up to lam = 0.3) on a coarse quarter
     (h = 0.14 R; the run of the resume test above, at its last step of the squeeze, lam
-    0.2998): the bonded contact region has reached the first ring of
-    holes (a bonded vertex within l of hole_0's rim) and the least intact vertex is on
+    0.3): the contact region (bonded, or pressing and bonded from the next increment on:
+    Contact.in_contact) has reached the first ring of holes (such a vertex within l of
+    hole_0's rim) and the least intact vertex is on
     the rim of a first-ring hole, the two (hole_0, hole_12: mirror images about x = 0,
     which the squeeze does not tell apart) equally damaged: the pre-damage from which the
     slide cracks a hole (docs/seed_devices.md; the shallow squeeze of session 9 leaves
     the least intact vertex inside the bonded region: the +x edge test below). Which of
-    the two holes the slide then cracks needs h < l (the slow test). (Measured: a bonded
-    vertex 0.70 l from hole_0's rim, min p 0.58 on a first-ring rim, p alike to 2e-15;
-    a run of its own to lam = 0.3 in six steps: 0.70 l, 0.59, 4e-15.)"""
+    the two holes the slide then cracks needs h < l (the slow test). (Measured: 33
+    vertices in contact, one 0.72 l from hole_0's rim, min p 0.62 on a first-ring rim, p
+    alike to 3e-11; session 12, bonding at iterates, in four steps: 0.70 l, 0.58, 2e-15.)"""
     res, mesh, cfg, model, _ = shear_squeeze
     assert res.completed
     k = max(i for i, r in enumerate(res.history) if r.lam <= 0.3)  # the squeeze's end
     assert res.history[k].lam > 0.299  # (the slide starts at lam = 0.3)
     l = cfg.parts[0].l
     st, rec = res.states[k], res.history[k]
-    bonded = mesh.points[model.contact.v[st.contact.stuck]]
+    bonded = mesh.points[model.contact.v[model.contact.in_contact(st.contact)]]
     r0, r12 = _first_ring_rim(mesh, "hole_0"), _first_ring_rim(mesh, "hole_12")
     gap = np.linalg.norm(bonded[:, None, :] - r0[None, :, :], axis=2).min()
     assert gap < l
@@ -476,44 +537,41 @@ def test_monolithic_scheme_updates_the_multipliers_as_the_staggered_one(size):
 
 def test_monolithic_scheme_with_bonded_plates_and_the_half_turn_cut_gives_the_staggered_answer():
     """capsule-shear (bonded plates, half-turn cut) on a coarse quarter (h = 0.14 R), the
-    start of the squeeze (lam <= 0.04, tol_r = 1e-6): at the load levels both schemes
-    visit, the bonded sets are the same and nothing penetrates; before new vertices bond
-    (only the pole, bonded from lam = 0) the plate's normal force agrees to the staggered
-    tolerance 1e-4 (measured 3e-6); after the same bonding step (0.02 -> 0.03: three
-    vertices bond) the normal force agrees to 1e-3 (measured 1.8e-4 at 0.03, 7e-5 at
-    0.04) and the tangential force (the bonded patch holding the membrane) to 3e-3 of
-    the normal force (measured 1.9e-3 at 0.03, where it is 2e-3 of the normal force,
-    and 1.0e-3 at 0.04, where it is 1.2 times it) (~5 s after compilation).
-    Why not to 1e-4 once vertices bond, and why the same bonding step: a bonded pair is
-    anchored where it is at the Uzawa update in which it first presses (docs/contact.md),
-    i.e. at an iterate of the scheme, so the anchors and the tangential force depend on
-    the load steps and on the iterates: measured, the monolithic scheme cuts the
-    increment 0.025 -> 0.05 to 0.0375 (its first iterate pushes p by > dp_cut), and with
-    those different steps the tangential force at lam = 0.05 is 2.2e-5 against the
-    staggered 1.2e-7."""
+    start of the squeeze in the same four increments of 0.01 (lam <= 0.04, tol_r =
+    1e-6) by both schemes: both take exactly those increments, and at every load level
+    the bonded sets are the same, the anchors agree to the Uzawa gap tolerance (1e-6 t),
+    nothing penetrates, and the plate's normal force agrees to 1e-4 and its tangential
+    force (the bonded patch holding the membrane once pairs bond, 1.2x the normal force
+    at lam 0.04) to 1e-4 of the normal force (measured: 1.7e-5 and 1.7e-6, anchors to
+    1e-12 t; three vertices bond after lam 0.03) (~15 s CPU after compilation).
+    Why it holds: a pair bonds at an accepted state (:meth:`gelshell.contact.Contact.bond`),
+    so at the same load levels the anchors do not depend on the scheme's iterates. With
+    the anchors set in the Uzawa update in which a pair first pressed (the rule before
+    session 13) the monolithic scheme cut the increment to 0.03 into four and, at lam
+    0.04, its normal force was 1.2e-2 and its tangential force 0.17 of the normal force
+    away from the staggered one's, its anchors 2e-5 apart (measured)."""
     out = {}
-    for scheme, dlam in (("staggered", 0.01), ("monolithic", 0.02)):
+    for scheme in ("staggered", "monolithic"):
         res, mesh, cfg, model = _capsule_run("capsule-shear", [
-            "geometry.params.size=0.14", "solver.lam_end=0.04", "solver.steps=2",
-            f"solver.dlam_max={dlam}", f"solver.scheme={scheme}", "solver.tol_r=1e-6"])
+            "geometry.params.size=0.14", "solver.lam_end=0.04", "solver.steps=4",
+            "solver.dlam_max=0.01", f"solver.scheme={scheme}", "solver.tol_r=1e-6"])
         assert res.completed
         t = cfg.parts[0].thickness
         for st in res.states:
             assert model.contact.gaps(st.u, st.lam).min() > -1e-6 * t
-        out[scheme] = {round(r.lam, 9): (r.obstacles["plate"], st.contact.stuck)
-                       for r, st in zip(res.history, res.states)}
+        out[scheme] = [(r.lam, r.obstacles["plate"], st.contact.stuck, st.contact.anchor)
+                       for r, st in zip(res.history, res.states)]
     a, b = out["staggered"], out["monolithic"]
-    common = sorted(set(a) & set(b))
-    assert common[-2:] == [0.03, 0.04]
-    assert a[0.02][1].sum() == 1 and a[0.03][1].sum() > 1  # new bonds in 0.02 -> 0.03
-    for lam in common:
-        (na, ta, *_), sa = a[lam]
-        (nb, tb, *_), sb = b[lam]
-        bonding = sa.sum() > 1  # vertices bonded in the run, not only the pole
-        assert nb == pytest.approx(na, rel=1e-3 if bonding else 1e-4), lam
-        assert abs(tb - ta) <= 3e-3 * na, lam
+    np.testing.assert_allclose([x[0] for x in a], [0.0, 0.01, 0.02, 0.03, 0.04],
+                               rtol=0, atol=1e-12)
+    assert [x[0] for x in b] == [x[0] for x in a]
+    for (lam, (na, ta, *_), sa, aa), (_, (nb, tb, *_), sb, ab) in zip(a, b):
         np.testing.assert_array_equal(sa, sb)
-    assert a[0.04][0][1] > 0.5 * a[0.04][0][0]  # a real tangential force to compare
+        assert np.abs(aa[sa] - ab[sa]).max(initial=0.0) < 1e-6 * t, lam
+        assert nb == pytest.approx(na, rel=1e-4, abs=1e-300), lam
+        assert abs(tb - ta) <= 1e-4 * na, lam
+    assert a[-1][2].sum() > a[-2][2].sum() == 1  # pairs bond after lam 0.03 (the pole before)
+    assert a[-1][1][1] > 0.5 * a[-1][1][0]  # a real tangential force to compare
 
 
 def _arrays_at(step: int):

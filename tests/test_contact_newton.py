@@ -31,8 +31,8 @@ def test_feasible_start_moves_only_the_new_penetrations_onto_the_contact_face():
     the contact face (gap 0) by a move along the normal alone; a pair that already
     carries a force (its penetration is the penalty's, force / rho) keeps its own; the
     other vertices and the edge angles do not move; without a new penetration u itself
-    comes back, and a rough or bonded plate's pairs are never moved (their anchors are
-    set at the iterates)."""
+    comes back; a rough plate's pairs are never moved (their anchors are set at the
+    iterates), a bonded plate's are moved until they are bonded."""
     mesh, model, c = _sheet_contact()
     n = mesh.n_vertices
     rng = np.random.default_rng(3)
@@ -55,9 +55,19 @@ def test_feasible_start_moves_only_the_new_penetrations_onto_the_contact_face():
     quiet = np.array(u)
     quiet[3 * up + 2] = -0.01  # all below the face
     assert c.feasible_start(quiet, 0.0, cs) is quiet
-    for friction in ("rough", "bonded"):
-        c = _sheet_contact(friction)[2]
-        assert c.feasible_start(u, 0.0, ContactState.zeros(c.n_pairs)) is u
+    c = _sheet_contact("rough")[2]
+    assert c.feasible_start(u, 0.0, ContactState.zeros(c.n_pairs)) is u
+    # a bonded plate: its pairs not bonded yet act frictionless within a load level (they
+    # bond at accepted states, Contact.bond) and are moved as above; bonded pairs are not
+    c = _sheet_contact("bonded")[2]
+    cb = ContactState.zeros(c.n_pairs)
+    cb.lam_n[pressed] = 1.0
+    held, free = new[:3], new[3:]
+    cb.stuck[held] = True
+    g2 = c.gaps(c.feasible_start(u, 0.0, cb), 0.0)
+    np.testing.assert_allclose(g2[free], 0.0, atol=1e-15)
+    np.testing.assert_array_equal(g2[held], g0[held])
+    np.testing.assert_array_equal(g2[pressed], g0[pressed])
 
 
 def _capsule(start_feasible: bool):

@@ -373,10 +373,6 @@ def test_modified_newton_takes_an_accepted_full_step_for_one_gradient():
     assert ref.iterations == m.iterations and np.array_equal(ref.y, m.y)
 
 
-@pytest.mark.xfail(strict=True, reason="known: the fallback solves to options.rtol; the "
-                   "fix (branch contact, commit 197dfc0) moves the bonded capsule-shear's "
-                   "anchors so that tests/test_contact.py's drag test fails; lead's call "
-                   "(docs/contact.md)")
 def test_modified_newton_fallback_solves_to_the_callers_tolerance():
     """The full Newton that takes over from :func:`modified_newton` (here at once: the
     double well's fresh tangent at y0 = 0.1 is indefinite) stops at the tolerance asked of

@@ -67,9 +67,10 @@ How it is enforced: augmented Lagrangian (Uzawa), why
     Where a vertex enters contact the tangent has no stiffness for it yet, so a Newton step
     (and the secant predictor of a step) moves it through the obstacle; the penalty
     energy of that penetration is what cut the line search. The mechanics Newton
-    therefore starts from :meth:`Contact.feasible_start` (new penetrations of the pairs that act
-    frictionless projected onto the contact face; measured in session 12, docs/contact.md "Entering contact inside a
-    Newton step": 0.4-0.5x the tangents of the coarse capsule-compression's loading).
+    therefore starts from :meth:`Contact.feasible_start` (new penetrations of the pairs
+    that act frictionless projected onto the contact face; measured in session 12,
+    docs/contact.md "Entering contact inside a Newton step": 0.4-0.5x the tangents of
+    the coarse capsule-compression's loading).
 
 The state of the multipliers is a plain :class:`ContactState` (part of the fracture
 restart state and of the checkpoint).
@@ -637,8 +638,8 @@ class Contact:
         tolerances), and the pairs that press in it bond for the next level. Why this
         anchor and multiplier: at u the bond then applies the force the frictionless pair
         applied, mu - rho s = (lam_n - rho g) n (the slip s = g n), so the accepted state
-        stays an equilibrium bit for bit in the forces, and a pair that penetrates within
-        the tolerance is not held at that penetration."""
+        stays an equilibrium (to the round-off of the positions), and a pair that
+        penetrates within the tolerance is not held at that penetration."""
         new = self.bonded & ~cs.stuck & (cs.lam_n > 0)
         if not new.any():
             return cs

@@ -825,8 +825,8 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
     direction) it is re-assembled at the current state. Converged when |r| <= atol + rtol *
     max(|r_0|, force_scale) (``rtol`` given by the caller, ``atol`` from ``options``). If
     this iteration fails, :func:`newton` with the inertia correction is the fallback (a
-    minimisation: an indefinite tangent is shifted so that it only descends), to
-    ``options.rtol`` (the caller's ``rtol`` and ``reduction`` do not reach it). ``start`` =
+    minimisation: an indefinite tangent is shifted so that it only descends), to the same
+    tolerance (the caller's ``rtol`` and ``reduction``, not ``options.rtol``). ``start`` =
     (E, r) at y0 if already known (r reduced, (n_free,)). ``reduction`` > 0 also accepts a
     residual below ``reduction`` times the starting one (an inexact solve); both
     tolerances are relative to the residual at y0. With contact, the iteration starts from
@@ -897,11 +897,16 @@ def modified_newton(problem: EnergyProblem, amap: AffineMap, y0: np.ndarray, lam
         return ModifiedNewtonResult(y, True, its, tangents, "residual", r0)
     log.debug("modified newton: |r| = %.3e > tol %.3e after %d iterations; full Newton",
               rn, tol, its)
-    # (the fallback solves to options.rtol, not to the caller's rtol and reduction: in
-    # the staggered scheme up to 1000x tighter than asked; solving to the caller's
-    # tolerance moves the bonded capsule-shear's anchors, docs/contact.md)
-    nr = newton(problem, amap, y, lam, dataclasses.replace(options, inertia_correction=True),
-                cache.solver, force_scale=max(force_scale, r0))
+    # the fallback solves to the tolerance asked of this call (the caller's rtol and
+    # reduction: tol_base), not to options.rtol (in the staggered scheme up to 1000x
+    # tighter than asked): newton's tolerance is atol + rtol' max(|r(y)|, ref), with
+    # |r(y)| = rn its own first residual, so rtol' = (tol_base - atol) / max(rn, ref)
+    ref = max(force_scale, r0)
+    top = max(rn, ref) if np.isfinite(rn) else ref
+    rtol_fb = (tol_base - options.atol) / top if top > 0 else rtol
+    nr = newton(problem, amap, y, lam,
+                dataclasses.replace(options, inertia_correction=True, rtol=rtol_fb),
+                cache.solver, force_scale=ref)
     cache.fac = None  # newton re-used the solver handle: the cached factors are gone
     tangents += nr.tangents
     cache.count += nr.tangents
