@@ -112,18 +112,47 @@ def test_a_damaged_cache_file_is_traced_again(cache: Path) -> None:
 
     x = np.linspace(0.0, 1.0, 7)
     first = _jax.CachedKernel(lambda v: jnp.sin(v) * 2.0, "test.sin")(x)
-    (path,) = cache.glob("*.xla")
-    size = path.stat().st_size
-    path.write_bytes(path.read_bytes()[:100])  # torn
+    paths = sorted(cache.glob("*.xla"))  # under the source key and the module key
+    assert len(paths) == 2
+    sizes = [p.stat().st_size for p in paths]
+    for p in paths:
+        p.write_bytes(p.read_bytes()[:100])  # torn
     stats = Counter(_jax.KERNEL_STATS)
     second = _jax.CachedKernel(lambda v: jnp.sin(v) * 2.0, "test.sin")(x)
-    assert _jax.KERNEL_STATS["load failed"] - stats["load failed"] == 1
+    assert _jax.KERNEL_STATS["load failed"] - stats["load failed"] == 2
     assert _jax.KERNEL_STATS["traced"] - stats["traced"] == 1
     assert bits([second]) == bits([first])
-    assert path.stat().st_size == size  # written again, whole
+    assert [p.stat().st_size for p in paths] == sizes  # written again, whole
     stats = Counter(_jax.KERNEL_STATS)
     third = _jax.CachedKernel(lambda v: jnp.sin(v) * 2.0, "test.sin")(x)
     assert _jax.KERNEL_STATS["loaded"] - stats["loaded"] == 1
+    assert bits([third]) == bits([first])
+
+
+def test_an_edit_elsewhere_costs_a_tracing_not_a_compilation(
+        cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """After an edit of gelshell's source (a new source key) an unchanged kernel is
+    traced and lowered, and its executable found by the lowered module's key: no XLA
+    compilation, the same bits, and the source key written for the next process."""
+    import jax.numpy as jnp
+
+    x = np.linspace(0.0, 1.0, 7)
+    first = _jax.CachedKernel(lambda v: jnp.cos(v) + 1.0, "test.cos")(x)
+    assert len(list(cache.glob("*.xla"))) == 2
+    monkeypatch.setattr(_jax, "_PACKAGE_DIGEST", "an edited source")
+    stats = Counter(_jax.KERNEL_STATS)
+    with Events() as ev:
+        second = _jax.CachedKernel(lambda v: jnp.cos(v) + 1.0, "test.cos")(x)
+    assert _jax.KERNEL_STATS["lowered"] - stats["lowered"] == 1
+    assert _jax.KERNEL_STATS["traced"] == stats["traced"]
+    assert ev.counts[TRACE] >= 1 and ev.counts.get(COMPILE, 0) == 0
+    assert bits([second]) == bits([first])
+    assert len(list(cache.glob("*.xla"))) == 3
+    stats = Counter(_jax.KERNEL_STATS)
+    with Events() as ev:
+        third = _jax.CachedKernel(lambda v: jnp.cos(v) + 1.0, "test.cos")(x)
+    assert _jax.KERNEL_STATS["loaded"] - stats["loaded"] == 1
+    assert _jax.KERNEL_STATS["lowered"] == stats["lowered"] and ev.counts == {}
     assert bits([third]) == bits([first])
 
 

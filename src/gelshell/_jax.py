@@ -146,8 +146,8 @@ def source_key(obj: Any) -> str:
 FRESH = {"xla_cpu_enable_fast_math": False}
 
 
-def _compile_fresh(jitted: Any, args: tuple) -> tuple[Any, bool]:
-    """(compiled executable, whether XLA compiled it here) of ``jitted`` for ``args``.
+def _compile_fresh(lowered: Any) -> tuple[Any, bool]:
+    """(compiled executable, whether XLA compiled it here) of a lowered jit.
 
     Why fresh: in jaxlib 0.10.2 an executable that JAX's persistent cache returned can
     be serialized, but the copy fails when it runs ("NOT_FOUND: Function
@@ -166,7 +166,6 @@ def _compile_fresh(jitted: Any, args: tuple) -> tuple[Any, bool]:
         if event == "/jax/compilation_cache/cache_hits":
             hits.append(event)
 
-    lowered = jitted.lower(*args)
     key = "jax_persistent_cache_min_compile_time_secs"
     old = getattr(jax.config, key)
     jax.monitoring.register_event_listener(on_event)
@@ -190,7 +189,8 @@ class CachedKernel:
     (:func:`_host`), gelshell's source (:func:`_package_digest`), ``name``, ``key`` and the
     signature. Found: the executable is loaded (no tracing, no compilation); not found or
     not loadable (any error: logged at DEBUG, never raised): the kernel is traced and
-    compiled afresh (:func:`_compile_fresh`) and the executable is written for the next
+    lowered and looked up by the lowered module (:meth:`_executable`), else compiled
+    afresh (:func:`_compile_fresh`) and the executable is written for the next
     process (a temporary file renamed over the target: concurrent processes are safe, a
     kill leaves no partial file under the name). Nothing is ever evicted: a file per
     kernel and shape (0.1-1.5 MB); delete the folder to reclaim it.
@@ -224,45 +224,88 @@ class CachedKernel:
         return fn(*args)
 
     # -------------------------------------------------------------- internals
-    def _digest(self, sig: tuple) -> str:
+    def _environment(self) -> list[str]:
+        """What every executable depends on besides its code: format, versions, backend,
+        host."""
         import jax
         import jaxlib
 
         dev = jax.devices()
-        text = "\n".join([_FORMAT, jax.__version__, jaxlib.__version__, dev[0].platform,
-                          dev[0].client.platform_version, f"{len(dev)} {dev[0].device_kind}",
-                          _host(), _package_digest(), self.name, self.key, repr(sig)])
+        return [_FORMAT, jax.__version__, jaxlib.__version__, dev[0].platform,
+                dev[0].client.platform_version, f"{len(dev)} {dev[0].device_kind}", _host()]
+
+    def _digest(self, sig: tuple) -> str:
+        text = "\n".join(self._environment() + [_package_digest(), self.name, self.key,
+                                                 repr(sig)])
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def _module_digest(self, lowered: Any) -> str:
+        """The key of the second level: the lowered module's text itself (as JAX's own
+        persistent cache keys it), which an edit elsewhere in gelshell leaves alone."""
+        text = "\n".join(self._environment() + ["module", lowered.as_text()])
         return hashlib.sha256(text.encode()).hexdigest()
 
     def _executable(self, sig: tuple, args: tuple) -> Callable[..., Any]:
+        """The executable of ``sig``: loaded by the source key (no tracing); else traced
+        and lowered, and loaded by the module key (no compilation); else compiled and
+        stored under both keys.
+
+        Why two levels: the source key changes with every edit of gelshell (each commit
+        of a developer, each test run of CI), and with it alone every such process
+        compiled every kernel again (the default test suite 414 s instead of ~220 s in a
+        fresh clone); the module key survives the edits that do not change the kernel,
+        at the price of a tracing, as JAX's own cache did."""
         folder = _executables_dir()
         if folder is None or not self.cacheable:
             KERNEL_STATS["not cacheable"] += 1
             return self._jit
         digest = self._digest(sig)
         path = folder / f"{digest}.xla"
-        if path.is_file():
-            try:
-                fn = self._load(path, digest, args)
-                KERNEL_STATS["loaded"] += 1
-                return fn
-            except Exception as exc:  # noqa: BLE001 - any failure: trace instead
-                KERNEL_STATS["load failed"] += 1
-                log.debug("kernel %s: cached executable %s not used (%s: %s)", self.name,
-                          path.name, type(exc).__name__, exc)
-        compiled, fresh = _compile_fresh(self._jit, args)
+        fn = self._try_load(path, digest, args)
+        if fn is not None:
+            return fn
+        lowered = self._jit.lower(*args)
+        mdigest = self._module_digest(lowered)
+        mpath = folder / f"{mdigest}.xla"
+        fn = self._try_load(mpath, mdigest, args)
+        if fn is not None:
+            KERNEL_STATS["lowered"] += 1
+            self._keep(path, digest, mpath)
+            return fn
+        compiled, fresh = _compile_fresh(lowered)
         KERNEL_STATS["traced"] += 1
         if not fresh:  # pragma: no cover - only with a JAX cache entry of FRESH options
             log.debug("kernel %s: compiled executable came from JAX's cache, not stored",
                       self.name)
             return compiled
         try:
-            self._store(path, digest, compiled)
+            self._store(mpath, mdigest, compiled)
+            self._keep(path, digest, mpath)
             KERNEL_STATS["stored"] += 1
         except Exception as exc:  # noqa: BLE001 - a cache that cannot be written: go on
             log.debug("kernel %s: executable not cached (%s: %s)", self.name,
                       type(exc).__name__, exc)
         return compiled
+
+    def _try_load(self, path: Path, digest: str, args: tuple) -> Callable[..., Any] | None:
+        """The executable in ``path`` if it is there and loads, else None (logged)."""
+        if not path.is_file():
+            return None
+        try:
+            fn = self._load(path, digest, args)
+        except Exception as exc:  # noqa: BLE001 - any failure: trace instead
+            KERNEL_STATS["load failed"] += 1
+            log.debug("kernel %s: cached executable %s not used (%s: %s)", self.name,
+                      path.name, type(exc).__name__, exc)
+            return None
+        KERNEL_STATS["loaded"] += 1
+        return fn
+
+    def _keep(self, path: Path, digest: str, mpath: Path) -> None:
+        """Write the module-keyed record ``mpath`` again under the source key."""
+        record = pickle.loads(mpath.read_bytes())
+        record["digest"] = digest
+        _write_atomically(path, digest, pickle.dumps(record))
 
     def _load(self, path: Path, digest: str, args: tuple) -> Callable[..., Any]:
         import jax
@@ -281,16 +324,22 @@ class CachedKernel:
 
         payload, _, out_tree = serialize(compiled)
         out = jax.tree_util.tree_unflatten(out_tree, list(range(out_tree.num_leaves)))
-        data = pickle.dumps({"digest": digest, "executable": payload, "out": out})
-        # not gelshell._atomic: its write events are counted by the crash-consistency
-        # tests (a cache write must not shift them), and a cache file needs no fsync (a
-        # torn one fails to load and is compiled again)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{digest[:16]}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        _write_atomically(path, digest,
+                          pickle.dumps({"digest": digest, "executable": payload, "out": out}))
+
+
+def _write_atomically(path: Path, digest: str, data: bytes) -> None:
+    """``data`` into ``path`` through a temporary file renamed over it.
+
+    Not gelshell._atomic: its write events are counted by the crash-consistency tests (a
+    cache write must not shift them), and a cache file needs no fsync (a torn one fails to
+    load and is compiled again)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{digest[:16]}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
