@@ -53,9 +53,9 @@ def test_every_example_and_command_is_named():
 
 
 def test_the_readme_says_how_long_the_default_suite_takes():
-    m = re.search(r"default suite[^.]*?(\d+) tests in (\d+)-(\d+) s", README)
+    m = re.search(r"default suite[^.]*?(\d+) tests in (\d+)(?:-(\d+))? s", README)
     assert m, "README: the default suite's size and time"
-    assert int(m.group(3)) <= 300  # the target of issue 19: at most 5 minutes idle
+    assert int(m.group(3) or m.group(2)) <= 300  # issue 19's target: at most 5 minutes idle
 
 
 def test_ci_runs_the_readme_test_command():
