@@ -23,6 +23,7 @@ import logging
 import os
 import pickle
 import tempfile
+import threading
 from collections import Counter
 from pathlib import Path
 from types import ModuleType
@@ -146,6 +147,10 @@ def source_key(obj: Any) -> str:
 FRESH = {"xla_cpu_enable_fast_math": False}
 
 
+_HOLD = {"depth": 0, "old": None}
+_HOLD_LOCK = threading.Lock()
+
+
 def _compile_fresh(lowered: Any) -> tuple[Any, bool]:
     """(compiled executable, whether XLA compiled it here) of a lowered jit.
 
@@ -156,24 +161,34 @@ def _compile_fresh(lowered: Any) -> tuple[Any, bool]:
     JAX's cache writes held off (no entry under that key ever exists), and a cache hit
     all the same (``/jax/compilation_cache/cache_hits``) is reported, so that such an
     executable is used but never stored. (The write threshold is JAX's global setting:
-    a jit compiled by another thread meanwhile is not written to JAX's cache either.)"""
+    a jit compiled by another thread meanwhile is not written to JAX's cache either.)
+    Thread-safe: compilations in several threads (:func:`prepare_in_background`) hold
+    the writes off together (the threshold is restored when the last one ends), and a
+    hit counts for the thread that compiles (JAX reports it in that thread)."""
     import jax
     import jax.monitoring
 
+    me = threading.get_ident()
     hits: list[str] = []
 
     def on_event(event: str, **kw: Any) -> None:
-        if event == "/jax/compilation_cache/cache_hits":
+        if event == "/jax/compilation_cache/cache_hits" and threading.get_ident() == me:
             hits.append(event)
 
     key = "jax_persistent_cache_min_compile_time_secs"
-    old = getattr(jax.config, key)
     jax.monitoring.register_event_listener(on_event)
-    jax.config.update(key, float("inf"))
+    with _HOLD_LOCK:
+        if _HOLD["depth"] == 0:
+            _HOLD["old"] = getattr(jax.config, key)
+            jax.config.update(key, float("inf"))
+        _HOLD["depth"] += 1
     try:
         compiled = lowered.compile(compiler_options=dict(FRESH))
     finally:
-        jax.config.update(key, old)
+        with _HOLD_LOCK:
+            _HOLD["depth"] -= 1
+            if _HOLD["depth"] == 0:
+                jax.config.update(key, _HOLD["old"])
         jax.monitoring.unregister_event_listener(on_event)
     return compiled, not hits
 
@@ -211,17 +226,33 @@ class CachedKernel:
         self.cacheable = all(key)  # a part "": code of unknown source (source_key)
         self._jit = jax.jit(fn)
         self._compiled: dict[tuple, Callable[..., Any]] = {}
+        # held while an executable is looked up or compiled: a call in another thread
+        # (prepare_in_background) waits for it instead of compiling it a second time
+        self._lock = threading.Lock()
 
     def __call__(self, *args: Any) -> Any:
+        fn = self._for(args)
+        return self._jit(*args) if fn is None else fn(*args)
+
+    def prepare(self, *args: Any) -> None:
+        """Load or compile the executable for the signature of ``args`` (arrays, or
+        anything with ``shape`` and ``dtype``) without running it."""
+        self._for(args)
+
+    def _for(self, args: tuple) -> Callable[..., Any] | None:
+        """The executable of the signature of ``args`` (None: not all arrays, plain jit)."""
         try:
             sig = tuple((a.shape, a.dtype.str, bool(getattr(a, "weak_type", False)))
                         for a in args)
-        except AttributeError:  # not all arrays: plain jit
-            return self._jit(*args)
+        except AttributeError:
+            return None
         fn = self._compiled.get(sig)
         if fn is None:
-            fn = self._compiled[sig] = self._executable(sig, args)
-        return fn(*args)
+            with self._lock:
+                fn = self._compiled.get(sig)
+                if fn is None:
+                    fn = self._compiled[sig] = self._executable(sig, args)
+        return fn
 
     # -------------------------------------------------------------- internals
     def _environment(self) -> list[str]:
@@ -343,3 +374,38 @@ def _write_atomically(path: Path, digest: str, data: bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+_PREPARING: list[threading.Thread] = []
+
+
+def prepare_in_background(calls: list[tuple[CachedKernel, tuple]]) -> threading.Thread:
+    """Load or compile the executables of ``calls`` ((kernel, example arguments) pairs,
+    in the order given) in a new thread, and return it.
+
+    Why: on a first run the XLA compilation of the material kernels (~20 CPU s for the
+    quick start, the tangent's alone ~10 s) came after the numba kernels, one after the
+    other on one core, as each was first called; started as soon as the model is built,
+    it runs while numba compiles in its own thread and the main thread meshes and solves
+    (XLA's compiler releases the GIL). A call in the main thread that needs a kernel
+    being prepared waits for it (:class:`CachedKernel`'s lock) and finds it compiled; the
+    executable is the one the call would have compiled (the same bits). Errors are logged
+    at DEBUG and left to the call (which compiles again). The process waits for the
+    thread at exit (atexit), since an XLA compilation still running while the
+    interpreter tears down could crash the exit."""
+    import atexit
+
+    def work() -> None:
+        for kernel, args in calls:
+            try:
+                kernel.prepare(*args)
+            except Exception as exc:  # noqa: BLE001 - the call compiles it instead
+                log.debug("kernel %s: not prepared in the background (%s: %s)",
+                          kernel.name, type(exc).__name__, exc)
+
+    th = threading.Thread(target=work, name="gelshell-jax-prepare", daemon=True)
+    if not _PREPARING:
+        atexit.register(lambda: [t.join() for t in _PREPARING])
+    _PREPARING.append(th)
+    th.start()
+    return th

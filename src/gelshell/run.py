@@ -458,6 +458,7 @@ def _run(cfg: SimulationConfig, rf: Any, quiet: bool, pictures: bool | None,
     t_mesh = time.perf_counter() - t0
     t0 = time.perf_counter()
     model = build_model(cfg, mesh)
+    model.shell.prepare_kernels()  # XLA compiles (or loads) the JAX kernels meanwhile too
     t_model = time.perf_counter() - t0
     mesh_sha = mesh_fingerprint(mesh)
     state = None

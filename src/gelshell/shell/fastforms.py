@@ -227,7 +227,7 @@ def _edge_w(n, npr, e, phi, s, free, tan, want_h, g, H, sv, sm):
     return 2.0 * h * F
 
 
-@nb.njit(**_OPTS)
+@nb.njit(inline="always", **_OPTS)  # inlined: called with the constant rows 0 and 3
 def _cross_jac(J, row, ca, cb, a, b):
     """J[row:row+3, 3v:3v+3] += d(a x b)/dq_v for a = sum_v ca[v] q_v, b = sum_v cb[v] q_v:
     d(a x b)/da = C(b), d(a x b)/db = -C(a)."""
@@ -432,10 +432,13 @@ def _edge_q(q, i, phi_i, s_i, kind_i, pp_i, pn_i, tan, want_h, w, ww, g10, H10, 
 
 
 @nb.njit(**_OPTS)
-def _element(x, X, sign, kind, pp, pn, tan, coef, want_h, f, Jf, Hk, q, w, ww, g10, H10,
+def _element(x, X, sign, kind, pp, pn, tan, coef, f, Jf, Hk, q, w, ww, g10, H10,
              J, g13, H13, idx, sv, sm):
-    """Forms f (6,), their Jacobian Jf (6, 21) and (want_h) the contracted kinematic
-    Hessian Hk = sum_k coef[k] d2 f_k/dx2 (21, 21) of one element."""
+    """Forms f (6,), their Jacobian Jf (6, 21) and, when Hk is (21, 21) (not a (1, 1)
+    placeholder), the contracted kinematic Hessian Hk = sum_k coef[k] d2 f_k/dx2 of one
+    element. (Whether the Hessian is wanted is read from Hk's shape, not passed as a
+    constant True / False: numba would compile the function once per constant.)"""
+    want_h = Hk.shape[0] == 21
     for v in range(6):
         for a in range(3):
             q[v, a] = X[v, a] + x[3 * v + a]
@@ -547,7 +550,7 @@ def forms_jacobian(u, dmap, X, sign, kind, pp, pn, ids, tan, f, Jf, nblk):
         for k in range(blk * n // nblk, (blk + 1) * n // nblk):
             el = ids[k]
             _gather(u, dmap[el], xe)
-            _element(xe, X[el], sign[el], kind[el], pp[el], pn[el], tan, coef, False,
+            _element(xe, X[el], sign[el], kind[el], pp[el], pn[el], tan, coef,
                      f[k], Jf[k], Hk, q, w, ww, g10, H10, J, g13, H13, idx, sv, sm)
 
 
@@ -565,12 +568,14 @@ def element_hessians(u, dmap, X, sign, kind, pp, pn, ids, tan, lam, hphi, g, H, 
         Jf = np.empty((6, 21))
         T = np.empty((6, 21))
         xe = np.empty(21)
+        la = np.empty(6)  # lam[k] copied: writable, as forms_jacobian's coef (one _element)
         for k in range(blk * n // nblk, (blk + 1) * n // nblk):
             el = ids[k]
             _gather(u, dmap[el], xe)
             He = H[k]
-            la = lam[k]
-            _element(xe, X[el], sign[el], kind[el], pp[el], pn[el], tan, la, True,
+            for c in range(6):
+                la[c] = lam[k, c]
+            _element(xe, X[el], sign[el], kind[el], pp[el], pn[el], tan, la,
                      f, Jf, He, q, w, ww, g10, H10, J, g13, H13, idx, sv, sm)
             hp = hphi[k]
             for a in range(21):
@@ -681,9 +686,17 @@ def _element_forms(x, X, sign, kind, pp, pn, tan, f, q, w):
         for a in range(3):
             q[v, a] = X[v, a] + x[3 * v + a]
     _first_form(q, f)
-    ii0 = _edge_q_value(q, 0, x[18], sign[0], kind[0], pp[0], pn[0], tan, w)
-    ii1 = _edge_q_value(q, 1, x[19], sign[1], kind[1], pp[1], pn[1], tan, w)
-    ii2 = _edge_q_value(q, 2, x[20], sign[2], kind[2], pp[2], pn[2], tan, w)
+    ii0 = 0.0
+    ii1 = 0.0
+    ii2 = 0.0
+    for i in range(3):  # a loop, not three calls with the constants 0, 1, 2: one compilation
+        val = _edge_q_value(q, i, x[18 + i], sign[i], kind[i], pp[i], pn[i], tan, w)
+        if i == 0:
+            ii0 = val
+        elif i == 1:
+            ii1 = val
+        else:
+            ii2 = val
     f[3] = ii0 + ii1
     f[4] = ii0
     f[5] = ii0 + ii2

@@ -23,7 +23,7 @@ from typing import Any, Mapping
 import numpy as np
 import scipy.sparse as sp
 
-from .._jax import CachedKernel, jax_x64, source_key
+from .._jax import CachedKernel, jax_x64, prepare_in_background, source_key
 from ..assembly import SparsePattern, assemble_vector
 from ..materials import Hydrogel, Material
 from ..mesh import MeshError, SurfaceMesh
@@ -487,6 +487,39 @@ class ShellModel:
                     self.abar[pad], self.bbar[pad], self.thickness[pad],
                     self.sections_params[pad], w))
                 grp.chunks.append(_Chunk(ids, pad, static))
+
+    # ------------------------------------------------------------ JAX kernels
+    def jax_kernel_calls(self) -> list[tuple[CachedKernel, tuple]]:
+        """(kernel, example arguments) of every JAX kernel this model's energy, gradient,
+        tangent and :meth:`point_fields` call, with the arguments' real shapes and types,
+        the tangent's first (its compilation is the longest) and the energy's last (the
+        first one a run calls: its own thread compiles it meanwhile)."""
+        calls: list[tuple[CachedKernel, tuple]] = []
+        x = np.zeros((self.mesh.n_triangles, 21))
+        for grp in self._groups:
+            ad = _kernels(grp.material, grp.n_gauss, self.variant)
+            if self._fast is not None:
+                mk = _material_kernels(grp.material, grp.n_gauss)
+                for ch in grp.chunks:
+                    margs = self._material_args(ch, np.zeros((len(ch.ids), 6)), None)
+                    calls += [(mk[k], margs) for k in ("value_grad_hess",)]
+                calls.append((ad["fields"], self._args(grp, x, None)))
+                calls += [(mk[k], self._material_args(ch, np.zeros((len(ch.ids), 6)), None))
+                          for k in ("value_grad", "value") for ch in grp.chunks]
+            else:
+                args = self._args(grp, x, None)
+                calls += [(ad[k], args) for k in ("value_grad_hess", "fields", "value_grad",
+                                                  "value")]
+        return calls
+
+    def prepare_kernels(self) -> None:
+        """Load or compile the JAX kernels of :meth:`jax_kernel_calls` in a background
+        thread (:func:`gelshell._jax.prepare_in_background`); :func:`gelshell.run.run_config`
+        calls it once the model is built, so that their XLA compilation on a first run
+        overlaps the numba compilation and the first steps instead of following them.
+        Not done by every model (a test or a script may never call the tangent: its
+        compilation would be wasted)."""
+        prepare_in_background(self.jax_kernel_calls())
 
     # ------------------------------------------------------------ fast kernels
     def _nblk(self) -> int:
