@@ -221,6 +221,119 @@ def test_numba_kernels_are_compiled_ahead_for_the_real_argument_types() -> None:
     assert seen == ahead
 
 
+def _njit_helpers(tree: Any) -> set[str]:
+    """Names of the functions of a module's syntax tree decorated ``nb.njit(...)`` without
+    ``inline="always"`` (numba compiles those as their own functions, per argument types)."""
+    import ast
+
+    names = set()
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.FunctionDef):
+            continue
+        for dec in node.decorator_list:
+            if isinstance(dec, ast.Call) and getattr(dec.func, "attr", "") == "njit":
+                inline = [k.value.value for k in dec.keywords
+                          if k.arg == "inline" and isinstance(k.value, ast.Constant)]
+                if inline != ["always"]:
+                    names.add(node.name)
+    return names
+
+
+def test_no_numba_helper_is_called_with_a_constant_int_or_bool() -> None:
+    """numba types an int or bool constant argument as a literal and compiles the callee
+    once per value (measured: ``_edge_q_value`` three times, ``_cross_jac`` and
+    ``_element`` twice each, ~3 of the ~22 CPU s of a first compilation): a helper
+    compiled on its own must be called with run-time values (or be inlined)."""
+    import ast
+
+    ff = pytest.importorskip("gelshell.shell.fastforms")
+    tree = ast.parse(Path(ff.__file__).read_text())
+    helpers = _njit_helpers(tree)
+    assert {"_element", "_edge_q", "_edge_q_value", "_edge_w"} <= helpers
+    bad = [f"line {call.lineno}: {call.func.id}(... {ast.unparse(a)} ...)"
+           for call in ast.walk(tree) if isinstance(call, ast.Call)
+           and isinstance(call.func, ast.Name) and call.func.id in helpers
+           for a in call.args if isinstance(a, ast.Constant)
+           and isinstance(a.value, (bool, int))]
+    assert bad == []
+
+
+@pytest.mark.slow
+def test_a_first_compilation_compiles_each_numba_function_once(tmp_path: Path) -> None:
+    """On an empty numba cache, compiling the entry kernels for the model's argument types
+    compiles every function of fastforms for one signature only (no second specialisation
+    for a literal argument or a read-only array; ~20 s)."""
+    pytest.importorskip("numba")
+    code = textwrap.dedent("""
+        import json
+        import numba as nb
+        from gelshell.shell import fastforms as ff
+        from gelshell.shell.model import fast_kernel_calls
+        ff.compile_for(fast_kernel_calls())
+        print(json.dumps({name: len(d.overloads) for name, d in vars(ff).items()
+                          if isinstance(d, nb.core.registry.CPUDispatcher)}))
+    """)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(Path(smod.__file__).parents[2]),
+                                                      env.get("PYTHONPATH")]))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, check=True)
+    counts = json.loads(out.stdout.strip().splitlines()[-1])
+    assert counts["_element"] == counts["_edge_q"] == counts["forms_jacobian"] == 1
+    assert {k: n for k, n in counts.items() if n > 1} == {}
+
+
+def test_a_kernel_prepared_in_a_thread_is_not_compiled_again(cache: Path) -> None:
+    """prepare_in_background compiles (and stores) the executable; the call in the main
+    thread then neither traces nor compiles, and gives the plain jit's bits. Two threads
+    compiling at once leave JAX's cache-write threshold as it was."""
+    import jax
+    import jax.numpy as jnp
+
+    x = np.linspace(0.0, 1.0, 9)
+    kernels = [_jax.CachedKernel(lambda v, c=c: jnp.sin(v) * c, f"test.prep{c}")
+               for c in (2.0, 3.0, 4.0)]
+    key = "jax_persistent_cache_min_compile_time_secs"
+    before = getattr(jax.config, key)
+    stats = Counter(_jax.KERNEL_STATS)
+    threads = [_jax.prepare_in_background([(k, (x,))]) for k in kernels[:2]]
+    kernels[2].prepare(x)  # a third compilation in this thread meanwhile
+    for th in threads:
+        th.join()
+    assert getattr(jax.config, key) == before
+    assert _jax.KERNEL_STATS["traced"] - stats["traced"] == 3
+    assert _jax.KERNEL_STATS["stored"] - stats["stored"] == 3
+    with Events() as ev:
+        out = [k(x) for k in kernels]
+    assert ev.counts == {}
+    assert _jax.KERNEL_STATS["traced"] - stats["traced"] == 3
+    assert bits(out) == bits([k._jit(x) for k in kernels])
+
+
+def test_the_prepared_kernels_are_the_ones_a_model_calls(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """ShellModel.jax_kernel_calls has the shapes and types of the model's real calls
+    (energy, gradient, tangent, point fields): after preparing them (from the suite's
+    cache) the calls load, trace and compile nothing."""
+    monkeypatch.setattr(smod, "_MATERIAL_KERNELS", {})
+    monkeypatch.setattr(smod, "_KERNELS", {})
+    mesh = rectangle(6, 2, 2.0, 0.5, jitter=0.3, seed=1)
+    for kernels in ("auto", "jax"):
+        model = ShellModel(mesh, Section(0.05, Hydrogel(1.0, 2.17, 1e-3)), kernels=kernels)
+        for kernel, args in model.jax_kernel_calls():
+            kernel.prepare(*args)
+        u = 0.01 * np.random.default_rng(0).normal(size=model.n_dof)
+        p = np.full(mesh.n_triangles, 0.7)
+        stats = Counter(_jax.KERNEL_STATS)
+        with Events() as ev:
+            model.energy(u, p)
+            model.energy_gradient(u, p)
+            model.energy_gradient_hessian(u, p)
+            model.point_fields(u, p)
+        assert ev.counts == {}, kernels
+        assert _jax.KERNEL_STATS == stats, kernels
+
+
 def test_the_compile_note_sees_an_empty_numba_cache(tmp_path: Path) -> None:
     """fastforms.cached (the run's "compiling" line): False on an empty numba cache, True
     once the kernels of fast_kernel_calls are compiled."""
