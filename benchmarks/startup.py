@@ -7,6 +7,7 @@ model set-up, numba compilation, JAX tracing / lowering / XLA compilation, per k
     python benchmarks/startup.py --full --out runs    # the whole quick-start run (to the break),
                                                       # results kept in runs/cold-0, runs/warm-1
     python benchmarks/startup.py --no-background      # numba compiled when first called
+    python benchmarks/startup.py --no-prepare         # JAX kernels compiled when first called
 
 Each run is a fresh Python process (what a user's ``gelshell run`` is) running
 ``run_config`` on the quick-start configuration (``capsule-compression-glued`` at element
@@ -134,6 +135,9 @@ def child(args: argparse.Namespace) -> dict[str, Any]:
     if args.no_background and nev is not None:  # compile on first call, as before
         from gelshell.shell import fastforms as ff
         ff.compile_in_background = lambda calls: None
+    if args.no_prepare:  # the JAX kernels compiled on first call, not in a thread ahead
+        from gelshell.shell.model import ShellModel
+        ShellModel.prepare_kernels = lambda self: None  # type: ignore[method-assign]
     with tempfile.TemporaryDirectory() as out:
         folder = Path(args.out) if args.out else Path(out) / "run"
         summary = grun.run_config(cfg, folder, quiet=True, pictures=False, on_step=on_step)
@@ -153,6 +157,7 @@ def run_child(kind: str, caches: Path, args: argparse.Namespace, i: int) -> dict
     cmd = [sys.executable, __file__, "--child", str(out), "--config", args.config,
            "--steps", str(args.steps)] + (["--full"] if args.full else []) \
         + (["--no-background"] if args.no_background else []) \
+        + (["--no-prepare"] if args.no_prepare else []) \
         + (["--out", str(Path(args.out) / f"{kind}-{i}")] if args.out else [])
     for s in args.set:
         cmd += ["--set", s]
@@ -215,6 +220,8 @@ def main() -> None:
     ap.add_argument("--out", help="keep the runs' results folders in OUT/<kind>-<i>")
     ap.add_argument("--no-background", action="store_true",
                     help="no background compilation of the numba kernels")
+    ap.add_argument("--no-prepare", action="store_true",
+                    help="no background compilation of the JAX kernels")
     ap.add_argument("--child", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child is not None:

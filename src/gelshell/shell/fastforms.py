@@ -725,6 +725,11 @@ def forms(u, dmap, X, sign, kind, pp, pn, ids, tan, f, nblk):
 # GELSHELL_KERNEL_THREADS > 1. Why: the default is one thread, and numba's parfor passes
 # made the first compilation ~1.5x dearer for no gain there; both give the same results
 # to the bit (the same loop body in the same order per element; tests/test_startup.py).
+# Each helper compiled on its own (not inline="always") is called with run-time values
+# only: numba types an int or bool constant argument as a literal and compiles the
+# callee once per value (_edge_q_value was compiled three times for i = 0, 1, 2,
+# _cross_jac twice for its rows 0 and 3, _element twice for want_h False / True and a
+# read-only lam; ~3 of the first compilation's ~22 CPU s; tests/test_startup.py).
 
 #: the entry kernels :mod:`gelshell.shell.model` calls (the others are inlined or called
 #: from these and compiled with them)
