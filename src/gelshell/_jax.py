@@ -379,9 +379,11 @@ def _write_atomically(path: Path, digest: str, data: bytes) -> None:
 _PREPARING: list[threading.Thread] = []
 
 
-def prepare_in_background(calls: list[tuple[CachedKernel, tuple]]) -> threading.Thread:
+def prepare_in_background(calls: list[tuple[CachedKernel, tuple]],
+                          after: threading.Thread | None = None) -> threading.Thread:
     """Load or compile the executables of ``calls`` ((kernel, example arguments) pairs,
-    in the order given) in a new thread, and return it.
+    in the order given) in a new thread, once the thread ``after`` has ended, and return
+    it.
 
     Why: on a first run the XLA compilation of the material kernels (~20 CPU s for the
     quick start, the tangent's alone ~10 s) came after the numba kernels, one after the
@@ -396,6 +398,8 @@ def prepare_in_background(calls: list[tuple[CachedKernel, tuple]]) -> threading.
     import atexit
 
     def work() -> None:
+        if after is not None:
+            after.join()
         for kernel, args in calls:
             try:
                 kernel.prepare(*args)

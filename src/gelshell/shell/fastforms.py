@@ -89,6 +89,10 @@ def use_threads() -> int:
     return n
 
 _OPTS = dict(cache=True, fastmath=False, nogil=True)
+#: the helpers, only ever called from the entry kernels: no CPython or C wrapper to
+#: compile (the wrapper of a 23-array function is long code of its own; ~1 of the first
+#: compilation's ~16 CPU s)
+_HELPER = dict(_OPTS, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 
 
 @nb.njit(inline="always", **_OPTS)
@@ -114,7 +118,7 @@ def _angle_xT(n, npr, e):
     return x, T, c0, c1, c2
 
 
-@nb.njit(**_OPTS)
+@nb.njit(**_HELPER)
 def _edge_w(n, npr, e, phi, s, free, tan, want_h, g, H, sv, sm):
     """II = 2 h F(psi) of one edge and its gradient g (10,) and (want_h) Hessian
     H (10, 10) in w = (n, n', e, phi). free: theta = 0 (n' unused). sv (6, 10) and
@@ -238,7 +242,7 @@ def _cross_jac(J, row, ca, cb, a, b):
             _cadd(J, row, 3 * v, a, -cb[v])
 
 
-@nb.njit(**_OPTS)
+@nb.njit(**_HELPER)
 def _cross_hess(H, lam, ca, cb, s):
     """H (13, 13) += s * d2(lam . (a x b))/dq2: the (a, b) block is C(lam), (b, a) its
     transpose -C(lam)."""
@@ -311,7 +315,7 @@ def _edge_vectors(q, o, st, en, w):
     npr[2] = ea2[0] * eb2[1] - ea2[1] * eb2[0]
 
 
-@nb.njit(**_OPTS)
+@nb.njit(**_HELPER)
 def _edge_q(q, i, phi_i, s_i, kind_i, pp_i, pn_i, tan, want_h, w, ww, g10, H10, J,
             g13, H13, idx, sv, sm):
     """II_i, its gradient g13 and (want_h) Hessian H13 in the 13 local variables
@@ -431,7 +435,7 @@ def _edge_q(q, i, phi_i, s_i, kind_i, pp_i, pn_i, tan, want_h, w, ww, g10, H10, 
     return val
 
 
-@nb.njit(**_OPTS)
+@nb.njit(**_HELPER)
 def _element(x, X, sign, kind, pp, pn, tan, coef, f, Jf, Hk, q, w, ww, g10, H10,
              J, g13, H13, idx, sv, sm):
     """Forms f (6,), their Jacobian Jf (6, 21) and, when Hk is (21, 21) (not a (1, 1)
@@ -518,14 +522,14 @@ def _element(x, X, sign, kind, pp, pn, tan, coef, f, Jf, Hk, q, w, ww, g10, H10,
     f[5] = ii0 + ii2
 
 
-@nb.njit(**_OPTS)
+@nb.njit(**_HELPER)
 def _scratch():
     return (np.empty((6, 3)), np.empty((12, 4)), np.empty((3, 3)), np.empty(10),
             np.empty((10, 10)), np.empty((10, 13)), np.empty(13), np.empty((13, 13)),
             np.empty(13, np.int64), np.empty((6, 13)), np.empty((4, 10, 13)))
 
 
-@nb.njit(**_OPTS)
+@nb.njit(**_HELPER)
 def _gather(u, dofs, xe):
     for a in range(21):
         xe[a] = u[dofs[a]]
@@ -645,7 +649,7 @@ def gradient_add(dmap, ids, Jf, lam, out):
 # :func:`_edge_w`, in the same order (fastmath off: no reassociation, no fused
 # multiply-add), so f is the same to the bit; tests/test_fast_hessian.py checks that.
 
-@nb.njit(**_OPTS)
+@nb.njit(**_HELPER)
 def _edge_value(n, npr, e, phi, s, free, tan):
     """II = 2 h F(psi) of one edge in w = (n, n', e, phi): the value of :func:`_edge_w`."""
     N = np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
@@ -666,7 +670,7 @@ def _edge_value(n, npr, e, phi, s, free, tan):
     return 2.0 * h * F
 
 
-@nb.njit(**_OPTS)
+@nb.njit(**_HELPER)
 def _edge_q_value(q, i, phi_i, s_i, kind_i, pp_i, pn_i, tan, w):
     """II_i of edge i from the six stencil positions q (6, 3): the value of
     :func:`_edge_q` (w (12, 4) scratch)."""
@@ -679,7 +683,7 @@ def _edge_q_value(q, i, phi_i, s_i, kind_i, pp_i, pn_i, tan, w):
     return _edge_value(w[5], w[6], w[7], phi_i, s_i, free, tan)
 
 
-@nb.njit(**_OPTS)
+@nb.njit(**_HELPER)
 def _element_forms(x, X, sign, kind, pp, pn, tan, f, q, w):
     """Forms f (6,) of one element: those of :func:`_element`, without derivatives."""
     for v in range(6):

@@ -519,7 +519,10 @@ class ShellModel:
         overlaps the numba compilation and the first steps instead of following them.
         Not done by every model (a test or a script may never call the tangent: its
         compilation would be wasted)."""
-        prepare_in_background(self.jax_kernel_calls())
+        after = None
+        if self._fast is not None:  # the numba compilation's thread (started already)
+            after = self._fast.compile_in_background(fast_kernel_calls())
+        prepare_in_background(self.jax_kernel_calls(), after)
 
     # ------------------------------------------------------------ fast kernels
     def _nblk(self) -> int:
