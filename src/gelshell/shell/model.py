@@ -494,31 +494,37 @@ class ShellModel:
         tangent and :meth:`point_fields` call, with the arguments' real shapes and types,
         the tangent's first (its compilation is the longest) and the energy's last (the
         first one a run calls: its own thread compiles it meanwhile)."""
-        calls: list[tuple[CachedKernel, tuple]] = []
         x = np.zeros((self.mesh.n_triangles, 21))
+        order = ("value_grad_hess", "fields", "value_grad", "value")
+        calls: dict[str, list[tuple[CachedKernel, tuple]]] = {k: [] for k in order}
         for grp in self._groups:
             ad = _kernels(grp.material, grp.n_gauss, self.variant)
-            if self._fast is not None:
-                mk = _material_kernels(grp.material, grp.n_gauss)
-                for ch in grp.chunks:
-                    margs = self._material_args(ch, np.zeros((len(ch.ids), 6)), None)
-                    calls += [(mk[k], margs) for k in ("value_grad_hess",)]
-                calls.append((ad["fields"], self._args(grp, x, None)))
-                calls += [(mk[k], self._material_args(ch, np.zeros((len(ch.ids), 6)), None))
-                          for k in ("value_grad", "value") for ch in grp.chunks]
-            else:
-                args = self._args(grp, x, None)
-                calls += [(ad[k], args) for k in ("value_grad_hess", "fields", "value_grad",
-                                                  "value")]
-        return calls
+            calls["fields"].append((ad["fields"], self._args(grp, x, None)))
+            if self._fast is None:  # the AD kernels of the whole element
+                for k in ("value_grad_hess", "value_grad", "value"):
+                    calls[k].append((ad[k], self._args(grp, x, None)))
+                continue
+            mk = _material_kernels(grp.material, grp.n_gauss)
+            for ch in grp.chunks:
+                margs = self._material_args(ch, np.zeros((len(ch.ids), 6)), None)
+                for k in ("value_grad_hess", "value_grad", "value"):
+                    calls[k].append((mk[k], margs))
+        return [c for k in order for c in calls[k]]
 
     def prepare_kernels(self) -> None:
         """Load or compile the JAX kernels of :meth:`jax_kernel_calls` in a background
-        thread (:func:`gelshell._jax.prepare_in_background`); :func:`gelshell.run.run_config`
-        calls it once the model is built, so that their XLA compilation on a first run
-        overlaps the numba compilation and the first steps instead of following them.
-        Not done by every model (a test or a script may never call the tangent: its
-        compilation would be wasted)."""
+        thread (:func:`gelshell._jax.prepare_in_background`) once the numba kernels'
+        background compilation has ended; :func:`gelshell.run.run_config` calls it once
+        the model is built, so that on a first run the tangent's XLA compilation overlaps
+        the first energies and gradients (and their kernels' compilation in the main
+        thread) instead of following them.
+
+        Why after numba and not beside it: run beside it, the numba compilation took
+        twice its wall time (its thread gives the GIL up for every call into LLVM and
+        waited for the JAX tracing's switch interval to get it back), and the cold quick
+        start reached step 1 later than without the thread (docs/theory.md). Not done by
+        every model: a test or a script may never call the tangent, and its
+        compilation would be wasted."""
         after = None
         if self._fast is not None:  # the numba compilation's thread (started already)
             after = self._fast.compile_in_background(fast_kernel_calls())
