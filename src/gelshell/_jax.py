@@ -385,16 +385,18 @@ def prepare_in_background(calls: list[tuple[CachedKernel, tuple]],
     in the order given) in a new thread, once the thread ``after`` has ended, and return
     it.
 
-    Why: on a first run the XLA compilation of the material kernels (~20 CPU s for the
-    quick start, the tangent's alone ~10 s) came after the numba kernels, one after the
-    other on one core, as each was first called; started as soon as the model is built,
-    it runs while numba compiles in its own thread and the main thread meshes and solves
-    (XLA's compiler releases the GIL). A call in the main thread that needs a kernel
-    being prepared waits for it (:class:`CachedKernel`'s lock) and finds it compiled; the
-    executable is the one the call would have compiled (the same bits). Errors are logged
-    at DEBUG and left to the call (which compiles again). The process waits for the
-    thread at exit (atexit), since an XLA compilation still running while the
-    interpreter tears down could crash the exit."""
+    Why: on a first run each kernel was compiled when first called, one after the
+    other in the main thread (the material tangent, ~6.5 CPU s for the quick start,
+    after the first energies and gradients); in this thread the tangent compiles while
+    the main thread compiles and runs the others (XLA's compiler releases the GIL).
+    ``after`` is the numba compilation's thread: run beside it, the JAX tracing (Python,
+    holding the GIL) doubled the numba compilation's wall time (docs/theory.md). A call
+    in another thread that needs a kernel being prepared waits for it
+    (:class:`CachedKernel`'s lock) and finds it compiled; the executable is the one the
+    call would have compiled (the same bits). Errors are logged at DEBUG and left to the
+    call (which compiles again). The process waits for the thread at exit (atexit),
+    since an XLA compilation still running while the interpreter tears down could crash
+    the exit."""
     import atexit
 
     def work() -> None:
