@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -55,3 +56,68 @@ def test_default_jax_cache_location(monkeypatch, tmp_path):
     assert default_jax_cache() == str(tmp_path / "gelshell" / "jax")
     monkeypatch.delenv("XDG_CACHE_HOME")
     assert default_jax_cache().endswith(".cache/gelshell/jax")
+
+
+# --------------------------------------------------------- a built-in name and a local path
+def test_a_folder_named_like_a_built_in_does_not_hide_it(tmp_path, monkeypatch, caplog,
+                                                         capsys):
+    """An earlier run's ``--out capsule-shear`` folder in the working folder: the name
+    still means the built-in (logged at INFO with the ignored path), for every command
+    that takes NAME|FILE.toml."""
+    import logging
+
+    from gelshell.cli.run import resolve_config
+    from gelshell.examples import example_path
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "capsule-shear").mkdir()
+    with caplog.at_level(logging.INFO, logger="gelshell.cli"):
+        assert resolve_config("capsule-shear") == example_path("capsule-shear")
+    assert str(tmp_path / "capsule-shear") in caplog.text and "ignored" in caplog.text
+    # the commands read the built-in and get as far as its check of a bad --set, never
+    # "not a regular file"
+    bad = ["--set", "solver.no_such_key=1"]
+    for argv in (["run", "capsule-shear", *bad], ["sweep", "capsule-shear", *bad],
+                 ["tune", "capsule-shear", "--target", "survive", "--lam", "1", *bad]):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert "not a regular file" not in err, argv
+        assert "unknown key 'no_such_key' in [solver]" in err, err
+    assert main(["info", "nothere.msh", "--config", "capsule-shear"]) == 2
+    err = capsys.readouterr().err
+    assert "nothere.msh" in err and "not a regular file" not in err, err
+
+
+def test_a_file_named_like_a_built_in_wins_with_a_warning(tmp_path, monkeypatch, caplog):
+    import logging
+
+    from gelshell.cli.run import resolve_config
+    from gelshell.examples import example_path
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "notched-plate").write_text(example_path("notched-plate").read_text())
+    with caplog.at_level(logging.WARNING, logger="gelshell.cli"):
+        assert resolve_config("notched-plate") == Path("notched-plate")
+    assert "shadows" in caplog.text and "'notched-plate'" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="gelshell.cli"):
+        assert resolve_config("./notched-plate") == Path("./notched-plate")  # a path
+        assert resolve_config("notched-plate.toml") == Path("notched-plate.toml")
+    assert caplog.text == ""
+
+
+def test_neither_a_file_nor_a_built_in_lists_the_built_ins(tmp_path, monkeypatch):
+    from gelshell.cli.run import resolve_config
+    from gelshell.config import ConfigError
+    from gelshell.examples import example_names
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "old-results").mkdir()
+    for name, what in (("no-such-run", "no such configuration file or built-in example"),
+                       ("old-results", "not a regular file")):
+        with pytest.raises(ConfigError) as err:
+            resolve_config(name)
+        msg = str(err.value)
+        assert msg.startswith(f"{name}: {what}") and "\n" not in msg
+        assert all(n in msg for n in example_names())
+

@@ -18,8 +18,9 @@ def add_parser(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> No
     p.add_argument("file", type=Path)
     p.add_argument("--no-merge", action="store_true",
                    help="keep coincident vertices apart (meshes with real slits)")
-    p.add_argument("--config", type=Path, default=None,
-                   help="a configuration whose [[set]] tables are applied to the mesh")
+    p.add_argument("--config", default=None, metavar="NAME|FILE.toml",
+                   help="a configuration (a .toml file or a built-in example name) whose "
+                        "[[set]] tables are applied to the mesh")
     p.add_argument("--pictures", type=Path, default=None, metavar="DIR",
                    help="folder of the set pictures (default: FILE's name + '_sets', in "
                         "the working folder)")
@@ -34,8 +35,9 @@ def run(args: argparse.Namespace) -> int:
     cfg = None
     if args.config is not None:
         from ..config import load_config
+        from .run import resolve_config
 
-        cfg = load_config(args.config)  # a bad file fails before the mesh is read
+        cfg = load_config(resolve_config(args.config))  # a bad file fails before the mesh
     raw = read_mesh(args.file)
     mesh, report = validate(raw, raise_on_error=False, merge=not args.no_merge)
     print(f"{args.file}:")

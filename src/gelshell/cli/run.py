@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import logging
+import os
 from pathlib import Path
 from typing import Any, Sequence
+
+log = logging.getLogger(__name__)
 
 
 def add_parser(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> None:
@@ -29,14 +33,51 @@ def add_parser(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> No
     p.set_defaults(func=run)
 
 
-def resolve_config(name: str) -> Path:
-    """A path for a built-in example name or a configuration file."""
-    p = Path(name)
-    if p.suffix == ".toml" or p.exists():
-        return p
-    from ..examples import example_path
+def resolve_config(name: str | Path) -> Path:
+    """The configuration file that the command line's NAME|FILE.toml means (``run``,
+    ``sweep``, ``tune`` and ``info --config`` all ask here: one rule for all).
 
-    return example_path(name)
+    * A path (it ends in ``.toml`` or holds a ``/``): that file.
+    * A bare word that is a built-in example's name (``gelshell examples``): the built-in,
+      unless a regular file of that name is in the working folder: then that file, with a
+      WARNING naming the built-in it shadows. A directory (or anything else that is not a
+      regular file) of that name is ignored, logged at INFO with its path.
+    * Any other word: the regular file of that name; else a one-line error that lists the
+      built-in names.
+
+    Why: results go to ``results/NAME`` but ``--out NAME`` is natural, and then the next
+    ``gelshell run NAME`` in that folder found the results directory and failed ("not a
+    regular file"). A directory can never be a configuration, so taking the built-in
+    costs nothing; a regular file of that name was put there by the user (and was read
+    before this rule), so it still wins, but loudly, since the built-in of that name is
+    what the docs tell a user to run. ``./NAME`` names the local path without doubt.
+    """
+    from ..examples import example_names, example_path
+    from ..schema import ConfigError
+
+    text = str(name)
+    p = Path(text)
+    if p.suffix == ".toml" or "/" in text or os.sep in text:
+        return p
+    builtin = text in example_names()
+    if builtin:
+        if p.is_file():
+            log.warning("%s: the file %s is read, not the built-in example %r that it "
+                        "shadows (give ./%s to mean the file and silence this)", text,
+                        p.resolve(), text, text)
+            return p
+        if p.exists():
+            log.info("%s: the built-in example is run; %s is not a configuration file "
+                     "and is ignored", text, p.resolve())
+        return example_path(text)
+    if p.is_file():
+        return p
+    known = ", ".join(example_names())
+    if p.exists():
+        raise ConfigError(f"{text}: not a regular file; give a configuration file (.toml) "
+                          f"or a built-in example name ({known})")
+    raise ConfigError(f"{text}: no such configuration file or built-in example "
+                      f"(built-in: {known})")
 
 
 def run(args: argparse.Namespace) -> int:
