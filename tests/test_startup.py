@@ -308,3 +308,95 @@ def test_the_parallel_twins_give_the_serial_bits(monkeypatch: pytest.MonkeyPatch
     monkeypatch.delenv("GELSHELL_KERNEL_THREADS")
     ff.use_threads()
     assert parallel == serial
+
+
+# ---------------------------------------------------------------- the cache's cap
+def _sine(v: Any) -> Any:
+    import jax.numpy as jnp
+
+    return jnp.sin(v) * 3.0
+
+
+def _call(n: int) -> Any:
+    """A new kernel object (as a new process) called on n points."""
+    return _jax.CachedKernel(_sine, "test.cap")(np.linspace(0.0, 1.0, n))
+
+
+def _source_file(cache: Path, n: int) -> Path:
+    k = _jax.CachedKernel(_sine, "test.cap")
+    return cache / f"{k._digest(((((n,), '<f8', False),)))}.xla"
+
+
+def test_the_cache_is_kept_under_its_cap_least_recently_used_first(
+        cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Five shapes, two files each, into a cap of about five files: after every write
+    the folder is under the cap, and the shape that was loaded again before each write
+    (its mtime refreshed) outlives the ones written after it but not used since."""
+    import time
+
+    _call(3)
+    size = max(p.stat().st_size for p in cache.glob("*.xla"))
+    cap = 5 * size
+    monkeypatch.setenv("GELSHELL_JAX_CACHE_MB", str(cap / 1e6))
+    for n in range(4, 9):
+        time.sleep(0.02)  # distinct mtimes
+        stats = Counter(_jax.KERNEL_STATS)
+        _call(3)  # loaded: used again
+        assert _jax.KERNEL_STATS["loaded"] - stats["loaded"] == 1
+        time.sleep(0.02)
+        _call(n)
+        total = sum(p.stat().st_size for p in cache.glob("*.xla"))
+        assert total <= cap, (n, total, cap)
+    assert _source_file(cache, 3).is_file()
+    assert not _source_file(cache, 4).exists()
+    assert _source_file(cache, 8).is_file()  # just written: never the one deleted
+
+
+def test_no_cap_and_stale_temporary_files(cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("GELSHELL_JAX_CACHE_MB", "0")
+    for n in range(3, 6):
+        _call(n)
+    assert len(list(cache.glob("*.xla"))) == 6  # 0: no cap, nothing deleted
+    old, new = cache / ".0123.stale.tmp", cache / ".4567.writing.tmp"
+    for p in (old, new):
+        p.write_bytes(b"x")
+    os.utime(old, (0, os.path.getmtime(new) - 2 * _jax._STALE_TMP))
+    assert _jax.sweep_cache(cache, 10**9) == 1  # a killed writer's file only
+    assert not old.exists() and new.exists() and len(list(cache.glob("*.xla"))) == 6
+    monkeypatch.setenv("GELSHELL_JAX_CACHE_MB", "lots")
+    with pytest.raises(ValueError, match="GELSHELL_JAX_CACHE_MB='lots'"):
+        _jax.cache_cap()
+
+
+def test_a_file_swept_by_another_process_costs_a_compilation_not_an_error(
+        cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Another process's sweep deletes a file between this one's load and its copy under
+    the new source key, or between the listing and the read: the kernel still runs and
+    gives the same bits (the next process compiles it again)."""
+    x = np.linspace(0.0, 1.0, 5)
+    first = _jax.CachedKernel(_sine, "test.swept")(x)
+    monkeypatch.setattr(_jax, "_PACKAGE_DIGEST", "an edited source")  # source key misses
+    real = _jax.CachedKernel._load
+
+    def swept_after(self: Any, path: Path, digest: str, args: tuple) -> Any:
+        fn = real(self, path, digest, args)
+        path.unlink()
+        return fn
+
+    monkeypatch.setattr(_jax.CachedKernel, "_load", swept_after)
+    stats = Counter(_jax.KERNEL_STATS)
+    second = _jax.CachedKernel(_sine, "test.swept")(x)  # loaded by the module key
+    assert _jax.KERNEL_STATS["lowered"] - stats["lowered"] == 1
+    assert bits([second]) == bits([first])
+
+    def swept_before(self: Any, path: Path, digest: str, args: tuple) -> Any:
+        path.unlink(missing_ok=True)
+        return real(self, path, digest, args)
+
+    _jax.CachedKernel(_sine, "test.swept")(x)  # compiled and stored again
+    monkeypatch.setattr(_jax.CachedKernel, "_load", swept_before)
+    stats = Counter(_jax.KERNEL_STATS)
+    third = _jax.CachedKernel(_sine, "test.swept")(x)
+    assert _jax.KERNEL_STATS["load failed"] - stats["load failed"] >= 1
+    assert _jax.KERNEL_STATS["traced"] - stats["traced"] == 1
+    assert bits([third]) == bits([first])

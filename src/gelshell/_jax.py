@@ -70,6 +70,7 @@ def jax_x64() -> ModuleType:
         jax.config.update("jax_enable_x64", True)
         cache = os.environ.get("GELSHELL_JAX_CACHE")
         if cache:
+            cache_cap()  # a bad GELSHELL_JAX_CACHE_MB fails here, before any compilation
             jax.config.update("jax_compilation_cache_dir", cache)
             jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
         _CONFIGURED = True
@@ -82,6 +83,91 @@ def _executables_dir() -> Path | None:
     ask for one: nothing is written)."""
     cache = os.environ.get("GELSHELL_JAX_CACHE")
     return Path(cache) / "executables" if cache else None
+
+
+#: the executables folder's default cap in MB (``GELSHELL_JAX_CACHE_MB`` sets it; 0: none)
+CACHE_CAP_MB = 500.0
+#: a sweep deletes the least recently used files down to this fraction of the cap, so that
+#: the next few writes do not sweep again at once
+CACHE_SWEEP_TO = 0.75
+#: a temporary file older than this (s) is a killed writer's, not one being written
+_STALE_TMP = 3600.0
+
+
+def cache_cap() -> int:
+    """The executables folder's cap in bytes: ``GELSHELL_JAX_CACHE_MB`` (MB, a number;
+    0 or less: no cap) or :data:`CACHE_CAP_MB`. A value that is not a number is an
+    error naming the variable (a typo must not silently mean "no cap")."""
+    text = os.environ.get("GELSHELL_JAX_CACHE_MB", "").strip()
+    try:
+        mb = float(text) if text else CACHE_CAP_MB
+        if mb != mb:
+            raise ValueError
+    except ValueError:
+        raise ValueError(f"GELSHELL_JAX_CACHE_MB={text!r}: must be a number of MB "
+                         f"(0: no cap)") from None
+    return int(mb * 1e6) if 0 < mb < float("inf") else 0
+
+
+def sweep_cache(folder: Path, cap: int, keep: tuple[Path, ...] = ()) -> int:
+    """Delete the least recently used executables of ``folder`` (and temporary files of
+    killed writers) until the rest take at most :data:`CACHE_SWEEP_TO` of ``cap`` bytes,
+    if they take more than ``cap``; never the files ``keep`` (the ones just written).
+    Returns the bytes deleted. No cap (``cap`` <= 0): nothing.
+
+    "Used" is the file's mtime, which a load refreshes (:meth:`CachedKernel._try_load`)
+    and a write sets: not the atime, which the file system may not keep (``noatime``;
+    ``relatime``, the Linux default, updates it at most once a day) and which any reader
+    (a backup, a grep) moves. Safe with several processes: a file deleted under a reader
+    is a failed load, which traces and compiles instead (a cost, never an error); two
+    processes sweeping at once may together delete more than one would (the same cost);
+    a file that vanished while the folder is listed is skipped."""
+    if cap <= 0:
+        return 0
+    import time
+
+    files: list[tuple[float, int, Path]] = []
+    total, now, freed = 0, time.time(), 0
+    kept = {k.name for k in keep}
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return 0
+    for e in entries:
+        try:
+            st = e.stat(follow_symlinks=False)
+        except OSError:  # deleted meanwhile
+            continue
+        if e.name.endswith(".tmp"):
+            if now - st.st_mtime > _STALE_TMP:
+                freed += _unlink(Path(e.path), st.st_size)
+            continue
+        if not e.name.endswith(".xla"):
+            continue
+        total += st.st_size
+        if e.name not in kept:
+            files.append((st.st_mtime, st.st_size, Path(e.path)))
+    if total <= cap:
+        return freed
+    target = CACHE_SWEEP_TO * cap
+    for _, size, path in sorted(files, key=lambda f: f[0]):
+        if total <= target:
+            break
+        got = _unlink(path, size)
+        freed += got
+        total -= size  # gone, by us or by another process's sweep
+    log.debug("executables cache %s: swept %.1f MB (cap %.0f MB)", folder, freed / 1e6,
+              cap / 1e6)
+    return freed
+
+
+def _unlink(path: Path, size: int) -> int:
+    """``size`` if ``path`` was deleted here, 0 if it was already gone or cannot be."""
+    try:
+        path.unlink()
+    except OSError:
+        return 0
+    return size
 
 
 def _package_digest() -> str:
@@ -192,8 +278,11 @@ class CachedKernel:
     lowered and looked up by the lowered module (:meth:`_executable`), else compiled
     afresh (:func:`_compile_fresh`) and the executable is written for the next
     process (a temporary file renamed over the target: concurrent processes are safe, a
-    kill leaves no partial file under the name). Nothing is ever evicted: a file per
-    kernel and shape (0.1-1.5 MB); delete the folder to reclaim it.
+    kill leaves no partial file under the name). A file per kernel, shape and key
+    (0.1-1.5 MB), so every edit of gelshell's sources leaves files behind: after each
+    write the folder is kept under a cap (``GELSHELL_JAX_CACHE_MB``, default
+    :data:`CACHE_CAP_MB`) by deleting the least recently used files
+    (:func:`sweep_cache`).
 
     Why: JAX's persistent cache is keyed by the lowered module, so a new process still
     traced and lowered every kernel to look its executable up: 3.4 s of tracing, 0.7 s
@@ -270,7 +359,7 @@ class CachedKernel:
         fn = self._try_load(mpath, mdigest, args)
         if fn is not None:
             KERNEL_STATS["lowered"] += 1
-            self._keep(path, digest, mpath)
+            self._write_cache(folder, lambda: self._keep(path, digest, mpath), path, mpath)
             return fn
         compiled, fresh = _compile_fresh(lowered)
         KERNEL_STATS["traced"] += 1
@@ -278,14 +367,32 @@ class CachedKernel:
             log.debug("kernel %s: compiled executable came from JAX's cache, not stored",
                       self.name)
             return compiled
-        try:
+
+        def store() -> None:
             self._store(mpath, mdigest, compiled)
             self._keep(path, digest, mpath)
             KERNEL_STATS["stored"] += 1
-        except Exception as exc:  # noqa: BLE001 - a cache that cannot be written: go on
+
+        self._write_cache(folder, store, path, mpath)
+        return compiled
+
+    def _write_cache(self, folder: Path, write: Callable[[], None], *new: Path) -> None:
+        """Run ``write`` (files ``new`` into the cache), then keep the folder under its
+        cap (:func:`sweep_cache`). Any failure is logged at DEBUG, never raised: a cache
+        that cannot be written, or whose file another process's sweep deleted between
+        its load and this copy, costs the next process a compilation, not this one an
+        error."""
+        try:
+            write()
+        except Exception as exc:  # noqa: BLE001 - see above
             log.debug("kernel %s: executable not cached (%s: %s)", self.name,
                       type(exc).__name__, exc)
-        return compiled
+        cap = cache_cap()  # a bad GELSHELL_JAX_CACHE_MB is the user's to fix: raised
+        try:
+            sweep_cache(folder, cap, keep=new)
+        except Exception as exc:  # noqa: BLE001 - a cache that cannot be swept: go on
+            log.debug("executables cache %s not swept (%s: %s)", folder,
+                      type(exc).__name__, exc)
 
     def _try_load(self, path: Path, digest: str, args: tuple) -> Callable[..., Any] | None:
         """The executable in ``path`` if it is there and loads, else None (logged)."""
@@ -299,6 +406,10 @@ class CachedKernel:
                       path.name, type(exc).__name__, exc)
             return None
         KERNEL_STATS["loaded"] += 1
+        try:  # "recently used" for the sweep (sweep_cache: mtime, not atime)
+            os.utime(path)
+        except OSError:  # deleted meanwhile, or a read-only cache: no matter
+            pass
         return fn
 
     def _keep(self, path: Path, digest: str, mpath: Path) -> None:
