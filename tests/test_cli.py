@@ -121,3 +121,42 @@ def test_neither_a_file_nor_a_built_in_lists_the_built_ins(tmp_path, monkeypatch
         assert msg.startswith(f"{name}: {what}") and "\n" not in msg
         assert all(n in msg for n in example_names())
 
+
+# ------------------------------------------- an early exit and the background compilation
+SLOW_COMPILE = """
+import sys, time
+from pathlib import Path
+from gelshell.shell import fastforms
+
+def slow(calls):  # a cold machine's numba compilation, made long
+    time.sleep(float(sys.argv[2]))
+    Path(sys.argv[1]).write_text("compiled")
+
+fastforms.compile_for = slow
+fastforms.compile_in_background([])
+if sys.argv[3] == "cli":
+    sys.argv = ["gelshell", "run", "no-such-configuration"]
+    from gelshell.cli import main
+    sys.exit(main())
+"""
+
+
+def test_an_early_error_exit_does_not_wait_for_the_background_compilation(tmp_path):
+    """The command line ends at once with its error (status 2, one line) while the
+    numba compilation is still running; a script's process still waits for it."""
+    import time
+
+    script = tmp_path / "slow.py"
+    script.write_text(SLOW_COMPILE)
+    marker = tmp_path / "marker"
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, str(script), str(marker), "60", "cli"],
+                       capture_output=True, text=True, timeout=40)
+    took = time.perf_counter() - t0
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert "no-such-configuration" in lines[0] and not marker.exists()
+    assert took < 30, took  # the compilation alone would take 60 s
+    r = subprocess.run([sys.executable, str(script), str(marker), "1", "script"],
+                       capture_output=True, text=True, timeout=40)
+    assert r.returncode == 0 and marker.read_text() == "compiled", r.stderr

@@ -35,6 +35,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command ``argv`` (default: the process's own arguments) and return its exit
+    status.
+
+    Called as the program (``argv`` None: the ``gelshell`` script, ``python -m
+    gelshell``), the process then ends without waiting for a numba compilation still
+    running in the background (:func:`gelshell.shell.fastforms.abandon_at_exit`): a run
+    that failed at its mesh returns at once, not ~20 s later on a cold machine. A caller
+    that passes ``argv`` (a test, a script) keeps its process as it was."""
+    status = _main(argv)
+    if argv is None:
+        fast = sys.modules.get("gelshell.shell.fastforms")  # imported: it may be compiling
+        if fast is not None:
+            fast.abandon_at_exit(status)
+    return status
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    """:func:`main`'s work: parse, set up the logging and the cache, run the command."""
     parser = build_parser()
     args = parser.parse_args(argv)
     # the library never chooses a cache location (no side effects); the command line does

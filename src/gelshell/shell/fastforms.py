@@ -784,9 +784,10 @@ def compile_in_background(calls: Sequence[tuple[str, tuple]]) -> threading.Threa
     passes and JAX's tracing are Python and share the GIL). The thread only compiles (it
     never runs a kernel, so no threading layer is touched from two threads); a call in
     the main thread that needs a signature still being compiled waits for it on numba's
-    compiler lock, then finds it compiled. The process waits for the thread at exit
-    (atexit): a thread still inside LLVM while the interpreter tears down could crash
-    the exit (numba writes its cache files atomically, so they are safe either way)."""
+    compiler lock, then finds it compiled. At exit (:func:`_at_exit`) the process waits
+    for the thread: a thread still inside LLVM while the interpreter tears down could
+    crash the exit. The command line, which knows that nothing else will run, ends the
+    process at once instead (:func:`abandon_at_exit`)."""
     th = _BACKGROUND.get("thread")
     if th is None:
         def work() -> None:
@@ -799,5 +800,42 @@ def compile_in_background(calls: Sequence[tuple[str, tuple]]) -> threading.Threa
         th = threading.Thread(target=work, name="gelshell-numba-compile", daemon=True)
         _BACKGROUND["thread"] = th
         th.start()
-        atexit.register(th.join)
+        atexit.register(_at_exit)
     return th
+
+
+def abandon_at_exit(status: int) -> None:
+    """Let the process end with exit status ``status`` without waiting for a background
+    compilation that is still running (:func:`_at_exit`); for a program's own exit only
+    (the ``gelshell`` command: :func:`gelshell.cli.main`), never a library's call.
+
+    Why: on a cold machine the compilation runs ~20 s, and a run whose configuration
+    fails at the mesh (a set name the mesh lacks) returned its one-line error at once but
+    the process then waited for the thread. Not a daemon thread left to die with the
+    interpreter: its LLVM code would race the teardown. ``os._exit`` ends every thread
+    at once, before any teardown; what it leaves is safe: numba writes each cache file
+    to a temporary name and renames it (an abandoned one is a stray ``*.tmp.*`` file),
+    and an index entry whose data file is missing is a cache miss (numba.core.caching)."""
+    _BACKGROUND["abandon"] = int(status)
+
+
+def _at_exit() -> None:
+    """The atexit handler of the background compilation: nothing if it has ended; else
+    join it, or with :func:`abandon_at_exit` flush the output and end the process now."""
+    th = _BACKGROUND.get("thread")
+    if th is None or not th.is_alive():
+        return
+    status = _BACKGROUND.get("abandon")
+    if status is None:
+        th.join()
+        return
+    import sys
+
+    log.debug("exit without waiting for the background compilation of the numba kernels")
+    logging.shutdown()  # what the skipped atexit handlers would flush
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError, AttributeError):
+            pass
+    os._exit(status)
