@@ -51,6 +51,23 @@ def test_residual_share_of_a_homogeneously_damaged_strip_is_the_closed_form(p0: 
                                                               rel=1e-6, abs=1e-9)
 
 
+def test_residual_share_keeps_its_solver_and_stays_the_closed_form():
+    """One model, four damage states in turn: the share's solver (its pattern analysed
+    once, then only refactorised) is kept across the calls and each share is still the
+    closed form of the state it was asked for, not of an earlier factorisation."""
+    K = 0.01
+    model = _strip(K, 1.3)
+    solvers = []
+    for p0 in (1.0, 0.3, 0.8, 0.0):
+        p = np.full(model.mesh.n_vertices, p0)
+        u = _equilibrium(model, p)
+        g = (1 - K) * p0 ** 2 + K
+        assert model.residual_share(u, p, 1.0) == pytest.approx(K * (1 - p0 ** 2) / g,
+                                                                  rel=1e-6, abs=1e-9)
+        solvers.append(model._share_solver)
+    assert all(s is solvers[0] for s in solvers)
+
+
 def test_force_criterion_counts_the_residual_stiffness_not_a_fraction_of_the_peak():
     """K = 0.1 and p = 0 everywhere: the force is 10 % of the intact one, above the 5 %
     fraction, yet all of it is K's (s = 1): broken. The same strip cracked at one vertex

@@ -165,6 +165,7 @@ class FractureModel:
         self._p_init: np.ndarray | None = None
         self._bcs, self._mirror, self._variant = list(bcs), mirror, variant
         self._shell_dK: ShellModel | None = None  # the shell with K -> K (1 + _DK)
+        self._share_solver = None  # residual_share's solver: its pattern is analysed once
 
     # ------------------------------------------------------------------ states
     @property
@@ -271,8 +272,10 @@ class FractureModel:
         _, g1 = self.shell.energy_gradient(u, pe)
         drdk = (g2 - g1) / _DK  # d r / d ln K: the internal forces change with K
         amap = self.amap
-        from ..linsolve import make_solver
-        fac = make_solver("auto").factorize(amap.reduce_matrix(Kt))
+        if self._share_solver is None:  # kept: PARDISO analyses the tangent's pattern
+            from ..linsolve import make_solver  # once (about half of a factorisation);
+            self._share_solver = make_solver("auto")  # the symmetric analysis is values-free
+        fac = self._share_solver.factorize(amap.reduce_matrix(Kt))
         dy = -fac.solve(amap.reduce_vector(drdk))
         dr = drdk + Kt @ (amap.T @ dy)
         return float(self.monitored_force(dr) / F)
