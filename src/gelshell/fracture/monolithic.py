@@ -530,6 +530,10 @@ class Monolithic:
             out = again
         unstable = out.status == "converged" and self._unstable(model, st, lam, opts, out)
         if out.status != "failed" and not unstable:
+            # at the smallest increment a change of p beyond dp_cut is a running crack, as
+            # in the staggered iteration (the break test FractureModel.unstable_drop
+            # reads it), whichever solve reached the state
+            out.running = out.running or (not can_cut and out.dp > opts.dp_cut)
             return out
         if can_cut:
             # p was moving fast when Newton gave up: a crack about to run, as a staggered
@@ -620,6 +624,7 @@ class Monolithic:
         cs = model.contact.bond(st.u, st.lam, st.contact)  # type: ignore[arg-type]
         y, p0 = np.array(y0, float), st.p
         newton = tangents = 0
+        running, first = False, None
         out = Attempt("failed", reason="contact multipliers not converged")
         for _ in range(MAX_UZAWA):
             self.system.contact_state = cs
@@ -629,6 +634,13 @@ class Monolithic:
             newton += steps
             tangents += out.tangents
             out.newton, out.tangents = newton, tangents
+            # the increment's, not the last solve's: a crack that ran in the first solve
+            # (110 pseudo-time steps at the coarse sheared capsule's break) and a crack
+            # first seen there; the later solves start from its p and move it little, so
+            # with the last solve's flag the break test (FractureModel.unstable_drop)
+            # never saw the running crack and the run followed the post-break path
+            running = out.running = running or out.running
+            first = out.first_crack = first if first is not None else out.first_crack
             if out.status != "converged":
                 break
             new, rep = model.contact.update(out.u, lam, cs)  # type: ignore[arg-type]
