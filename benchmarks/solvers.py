@@ -4,6 +4,7 @@
     python benchmarks/solvers.py capsule-shear notched-plate --schemes staggered
     python benchmarks/solvers.py --size seed capsule-shear   # the seed's own mesh
     python benchmarks/solvers.py notched-plate --schemes monolithic monolithic-staggered
+    python benchmarks/solvers.py capsule-shear --set solver.dlam_max=0.025   # extra overrides
 
 Each configuration is built once (``gelshell.run.build_mesh`` / ``build_model``, the
 coarse overrides of ``COARSE`` unless ``--size seed``) and run with ``run_fracture`` exactly
@@ -120,14 +121,18 @@ def install_timers() -> Timers:
     return t
 
 
-def run_one(name: str, scheme: str, size: str, timers: Timers) -> dict[str, Any]:
-    """One run of config ``name`` with ``scheme``; its row."""
+def run_one(name: str, scheme: str, size: str, timers: Timers,
+            extra: list[str] | None = None) -> dict[str, Any]:
+    """One run of config ``name`` with ``scheme``; its row. ``extra``: overrides after the
+    coarse ones (both schemes at the same increments: a bonded answer depends on them,
+    docs/contact.md#bonding-at-accepted-states-session-13)."""
     from gelshell.config import load_config
     from gelshell.examples import example_path
     from gelshell.fracture import run_fracture
     from gelshell.run import _options, build_mesh, build_model
 
-    cfg = load_config(example_path(name), overrides(name) if size == "coarse" else [])
+    cfg = load_config(example_path(name),
+                      (overrides(name) if size == "coarse" else []) + list(extra or []))
     mesh = build_mesh(cfg)
     model = build_model(cfg, mesh)
     opts = _options(cfg)
@@ -208,6 +213,8 @@ def main() -> None:
     ap.add_argument("configs", nargs="*", default=CONFIGS)
     ap.add_argument("--schemes", nargs="+", default=["staggered", "monolithic"])
     ap.add_argument("--size", choices=["coarse", "seed"], default="coarse")
+    ap.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                    help="an extra configuration override for every run (repeatable)")
     args = ap.parse_args()
     from gelshell.fracture import FractureOptions
 
@@ -220,7 +227,7 @@ def main() -> None:
     try:
         for name in args.configs:
             for scheme in schemes:
-                rows.append(run_one(name, scheme, args.size, timers))
+                rows.append(run_one(name, scheme, args.size, timers, args.set))
                 r = rows[-1]
                 print(f"# {name} {scheme}: {r['wall']:.1f} s ({r['cpu']:.1f} CPU s), "
                       f"{r['steps']} steps, {r['newton']} Newton, {r['stagger']} staggered, "
