@@ -99,34 +99,3 @@ def test_monolithic_localises_the_softening_strip_with_the_test(strip) -> None:
         opts = FractureOptions(scheme="monolithic", stable_only=stable, stop_when_broken=False)
         out[stable] = run_fracture(strip, lam_end, n_steps=1, options=opts).state.p.min()
     assert out[True] < FractureOptions().crack_threshold < 0.2 < out[False], out
-
-
-@pytest.mark.parametrize("rate, neg, rejected", [(0.5, 1, True), (0.5, 0, False),
-                                                 (0.5, None, False), (1.5, 0, True)])
-def test_converged_increment_at_a_saddle_of_the_mechanics_is_rejected(
-        monkeypatch, rate: float, neg: int | None, rejected: bool) -> None:
-    """A converged increment whose J_uu has a negative pivot is a saddle of the energy at
-    frozen p, which the staggered mechanics Newton leaves: rejected as unstable, as mu > 1
-    is (measured on the coarse capsule-compression: the monolithic run followed such a
-    branch 0.0125 in lam past the staggered snap-through, peak force +6.5 %,
-    docs/seed_devices.md). A solver without inertia (None) leaves the rate alone. The
-    rate and the inertia are stubbed; the increment is a real one of the 6 x 2 strip."""
-    from gelshell.fracture import Monolithic
-    from gelshell.newton import TangentCache
-
-    mesh = rectangle(6, 2, 2.0, 0.5, jitter=0.3, seed=1)
-    bcs = [Displacement.fixed("left", "x"), Displacement.fixed("corner", "yz"),
-           Displacement.prescribed("right", x=0.6 * 2.0), Displacement.fixed("all", "z")]
-    model = FractureModel(mesh, Section(0.05, Hydrogel(1.0, 2.17, 1e-3)),
-                          PhaseFieldParams(0.15, 0.1), bcs)
-    monkeypatch.setattr(CoupledSystem, "staggered_rate",
-                        lambda self, pt, solver, tol=1e-3: (rate, neg))
-    opts = FractureOptions(scheme="monolithic")
-    st = model.initial_state()
-    y = model.amap.reduce(st.u)
-    mono = Monolithic(opts)
-    att = mono(model, st, 0.1, y, None, opts, TangentCache(make_solver("auto")), 1.0, True)
-    assert (att.status == "cut") is rejected and mono.unstable == int(rejected), att.reason
-    if rejected:
-        assert att.stuck and "unstable solution" in att.reason
-        assert ("negative pivot" in att.reason) is (rate <= STABLE_RATE)

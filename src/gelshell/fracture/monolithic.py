@@ -575,14 +575,11 @@ class Monolithic:
                   opts: FractureOptions, out: Attempt) -> bool:
         """True when the converged increment ``out`` is an unstable solution: a state the
         staggered iteration started next to it would move away from
-        (:meth:`CoupledSystem.staggered_rate` mu > :data:`STABLE_RATE`), or one whose
-        mechanics tangent J_uu has a negative pivot (a saddle of the energy at frozen p:
-        the staggered mechanics Newton leaves it, session 14). ``out`` then
+        (:meth:`CoupledSystem.staggered_rate` mu > :data:`STABLE_RATE`). ``out`` then
         says so (status "cut", reason). Why: Newton on (R_u, R_p) converges to whichever
         root is near, and past a softening bifurcation the diffuse-damage root is still
         near while the staggered scheme (and the physics: any perturbation) localises the
-        damage into a crack; past a buckling point of the shell the unbuckled root is still
-        near too (docs/phasefield.md#which-equilibrium). Not tested with
+        damage into a crack (docs/phasefield.md#which-equilibrium). Not tested with
         ``stable_only`` off."""
         cs = self.system
         assert cs is not None
@@ -603,19 +600,12 @@ class Monolithic:
             cs.contact_state = None
         log.debug("monolithic increment to lam = %.6g: staggered rate mu = %.4g, %s "
                   "negative pivots of J_uu", lam, mu, neg)
-        # a negative pivot of J_uu: the mechanics at frozen p is a saddle, which the
-        # staggered scheme's Newton (with its inertia correction) leaves; on the coarse
-        # capsule-compression the shell under the plate became one at lam 0.354 and the
-        # monolithic run followed that branch to a peak force 4.6 % above the staggered
-        # scheme's at the same increments (docs/phasefield.md#which-equilibrium)
-        if mu <= STABLE_RATE and not neg:
+        if mu <= STABLE_RATE:
             return False
         self.unstable += 1
         out.status = "cut"
         out.reason = (f"unstable solution: the staggered iteration moves away from it "
-                      f"(mu = {mu:.3g} > {STABLE_RATE:g})" if mu > STABLE_RATE else
-                      f"unstable solution: the mechanics tangent J_uu has {neg} negative "
-                      f"pivot{'s' if neg != 1 else ''} (a saddle of the energy at frozen p)")
+                      f"(mu = {mu:.3g} > {STABLE_RATE:g})")
         log.info("monolithic increment to lam = %.6g rejected: %s", lam, out.reason)
         return True
 
