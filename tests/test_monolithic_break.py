@@ -93,7 +93,7 @@ def test_sheared_capsule_both_schemes_stop_at_the_break_by_the_same_rule() -> No
     at the break by rule (c) within 1 % of each other in lam, with the displacement at
     initiation within 2 %, the dissipated energy within 3 % (issue 14 point 3), the first
     cracked vertex the same and the same cracked set. The peak force is not asserted: it
-    is 1.22 % apart (point 3 asks 1 %; docs/seed_devices.md). Slow (~130 CPU s); the
+    is 1.22 % apart (point 3 asks 1 %; docs/seed_devices.md). Slow (150 s); the
     default suite has the two flags' tests above."""
     import dataclasses
 
