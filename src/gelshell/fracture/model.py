@@ -5,7 +5,7 @@ force monitor (what is solved and what each step reports; the solving is in
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 
@@ -19,6 +19,9 @@ from ..phasefield import PhaseField, PhaseFieldParams
 from ..problem import ShellProblem
 from ..shell.model import Section, ShellModel
 from .state import FractureOptions, FractureState, StepRecord
+
+if TYPE_CHECKING:
+    from ..linsolve import LinearSolver
 
 __all__ = ["FractureModel"]
 
@@ -165,7 +168,7 @@ class FractureModel:
         self._p_init: np.ndarray | None = None
         self._bcs, self._mirror, self._variant = list(bcs), mirror, variant
         self._shell_dK: ShellModel | None = None  # the shell with K -> K (1 + _DK)
-        self._share_solver = None  # residual_share's solver: its pattern is analysed once
+        self._share_solver: LinearSolver | None = None  # residual_share's, kept
 
     # ------------------------------------------------------------------ states
     @property
@@ -272,9 +275,11 @@ class FractureModel:
         _, g1 = self.shell.energy_gradient(u, pe)
         drdk = (g2 - g1) / _DK  # d r / d ln K: the internal forces change with K
         amap = self.amap
-        if self._share_solver is None:  # kept: PARDISO analyses the tangent's pattern
-            from ..linsolve import make_solver  # once (about half of a factorisation);
-            self._share_solver = make_solver("auto")  # the symmetric analysis is values-free
+        if self._share_solver is None:
+            # kept across calls: PARDISO then analyses the tangent's pattern once (about
+            # half of a factorisation); its symmetric analysis does not read the values
+            from ..linsolve import make_solver
+            self._share_solver = make_solver("auto")
         fac = self._share_solver.factorize(amap.reduce_matrix(Kt))
         dy = -fac.solve(amap.reduce_vector(drdk))
         dr = drdk + Kt @ (amap.T @ dy)
